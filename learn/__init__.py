@@ -1,0 +1,9 @@
+"""Learning: Gymnasium environments over the sitl physics, and (later) PPO and transfer.
+
+The one place where `sitl` and the autopilot's shared definitions meet. Importing this
+package registers the environment ids.
+"""
+
+from learn.envs import register_envs
+
+register_envs()

@@ -1,0 +1,45 @@
+"""The one action scaling (equations 5 and 6 of the paper), shared by training and the autopilot.
+
+A policy action a in [-1, 1]^n maps to physical commands:
+  thrust F_i = F_h + a_j (F_max - F_min) / 2, F_h = m g / 4, clipped to [F_min, F_max]
+  tilt rate  = a_j (rate_max - rate_min) / 2 = a_j rate_max (symmetric servo range)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vectorpilot.messages import ActuatorCommand
+from vectorpilot.vehicle import VehicleParams
+
+
+class ActionError(ValueError):
+    """An action of the wrong shape, or with non-finite entries."""
+
+
+def check_action(action, n_actuators: int) -> np.ndarray:
+    """Return `action` as float64 of shape (..., n_actuators) or raise ActionError saying why."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.ndim == 0 or a.shape[-1] != n_actuators:
+        raise ActionError(f"action must have {n_actuators} entries per vehicle, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ActionError(f"action has non-finite entries: {a}")
+    return a
+
+
+def scale_action(action: np.ndarray, params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 4|8) actions -> thrusts (..., 4) N and tilt rates (..., 4|0) rad/s.
+
+    Actions outside [-1, 1] are clipped first: the policy's Gaussian samples may exceed it.
+    """
+    a = np.clip(action, -1.0, 1.0)
+    half_range = (params.thrust_max_n - params.thrust_min_n) / 2.0
+    thrust = np.clip(params.hover_thrust_n + a[..., :4] * half_range, params.thrust_min_n, params.thrust_max_n)
+    tilt_rate = a[..., 4:8] * params.tilt_rate_max_rads
+    return thrust, tilt_rate
+
+
+def command_from_action(action: np.ndarray, params: VehicleParams) -> ActuatorCommand:
+    """One vehicle's ActuatorCommand from a validated policy action."""
+    thrust, tilt_rate = scale_action(check_action(action, params.n_actuators), params)
+    return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt_rate)

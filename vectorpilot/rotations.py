@@ -1,0 +1,84 @@
+"""Rotations in the one internal convention: MuJoCo world (x forward/east, y left/north, z up),
+quaternions scalar-first (w, x, y, z) rotating body vectors into the world.
+
+Every function takes a single value or a batch (leading dimensions) alike.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _product_to_matrix() -> np.ndarray:
+    """(16, 9) map from the outer product q q^T (row-major) to the flattened rotation matrix."""
+    w, x, y, z = range(4)
+    entries = [  # each entry of R as (coefficient, i, j) terms of q_i q_j
+        [(1, w, w), (1, x, x), (-1, y, y), (-1, z, z)], [(2, x, y), (-2, w, z)], [(2, x, z), (2, w, y)],
+        [(2, x, y), (2, w, z)], [(1, w, w), (-1, x, x), (1, y, y), (-1, z, z)], [(2, y, z), (-2, w, x)],
+        [(2, x, z), (-2, w, y)], [(2, y, z), (2, w, x)], [(1, w, w), (-1, x, x), (-1, y, y), (1, z, z)],
+    ]
+    out = np.zeros((16, 9))
+    for k, terms in enumerate(entries):
+        for coeff, i, j in terms:
+            out[4 * i + j, k] = coeff
+    return out
+
+
+_PRODUCT_TO_MATRIX = _product_to_matrix()
+
+
+def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions -> (..., 3, 3) rotation matrices R_{B/E} (body to world).
+
+    One outer product and one matrix product, so a batch of 64 costs about as much as one."""
+    q = np.asarray(quat, dtype=np.float64)
+    outer = (q[..., :, None] * q[..., None, :]).reshape(q.shape[:-1] + (16,))
+    return (outer @ _PRODUCT_TO_MATRIX).reshape(q.shape[:-1] + (3, 3))
+
+
+def matrix_to_euler(rot: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> (..., 3) roll, pitch, yaw (Z-Y-X, the paper's psi-theta-phi), radians."""
+    r = np.asarray(rot)
+    roll = np.arctan2(r[..., 2, 1], r[..., 2, 2])
+    pitch = -np.arcsin(np.clip(r[..., 2, 0], -1.0, 1.0))
+    yaw = np.arctan2(r[..., 1, 0], r[..., 0, 0])
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def euler_to_quat(euler: np.ndarray) -> np.ndarray:
+    """(..., 3) roll, pitch, yaw (Z-Y-X) -> (..., 4) quaternion (w, x, y, z)."""
+    e = np.asarray(euler, dtype=np.float64)
+    cr, sr = np.cos(e[..., 0] / 2), np.sin(e[..., 0] / 2)
+    cp, sp = np.cos(e[..., 1] / 2), np.sin(e[..., 1] / 2)
+    cy, sy = np.cos(e[..., 2] / 2), np.sin(e[..., 2] / 2)
+    return np.stack([
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ], axis=-1)
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b of (..., 4) quaternions."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
+    return np.stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ], axis=-1)
+
+
+def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, dtype=np.float64)
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def uniform_quaternion(u: np.ndarray) -> np.ndarray:
+    """(..., 3) uniforms in [0, 1) -> (..., 4) quaternions uniform on SO(3) (Shoemake's method)."""
+    u = np.asarray(u, dtype=np.float64)
+    a, b = np.sqrt(1 - u[..., 0]), np.sqrt(u[..., 0])
+    t1, t2 = 2 * np.pi * u[..., 1], 2 * np.pi * u[..., 2]
+    return np.stack([b * np.cos(t2), a * np.sin(t1), a * np.cos(t1), b * np.sin(t2)], axis=-1)
