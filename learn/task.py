@@ -74,38 +74,31 @@ def sample_initial_state(task: HoverTask, rng: np.random.Generator, episode_inde
             "angular_velocity_rads": rates, "tilt_rad": tilt}
 
 
-def _norm3(x: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.einsum("...i,...i->...", x, x))
-
-
-def _group_matrix(dim: int) -> np.ndarray:
-    """(dim, 4) 0/1 matrix summing squared observation entries into |e_p|^2, |e_v|^2, |e_omega|^2, |e_tilt|^2."""
-    groups = np.zeros((dim, 4))
-    for k, part in enumerate((E_P, E_V, E_OMEGA, E_TILT)):
-        groups[part, k] = 1.0
-    return groups
-
-
-_GROUPS = {dim: _group_matrix(dim) for dim in (18, 22)}
+def _norm(x: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis by element-wise sums (bit-identical in any batch)."""
+    sq = x * x
+    total = sq[..., 0]
+    for k in range(1, x.shape[-1]):
+        total = total + sq[..., k]
+    return np.sqrt(total)
 
 
 def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray) -> dict[str, np.ndarray]:
     """The signed parts of reward (3), or (4) with a tilt observation; their sum is the reward."""
     has_tilt = obs.shape[-1] > E_TILT.start
-    norms = np.sqrt((obs * obs) @ _GROUPS[obs.shape[-1]])
     roll = np.arctan2(obs[..., _R21], obs[..., _R22])
     pitch = np.arcsin(np.clip(obs[..., _R20], -1.0, 1.0))
     terms = {
         "alive": np.full(obs.shape[:-1], task.beta),
-        "action": -task.alpha_a * np.sqrt(np.einsum("...i,...i->...", action, action)),
-        "position": -task.alpha_p * norms[..., 0],
-        "velocity": -task.alpha_v * norms[..., 1],
-        "rate": -task.alpha_omega * norms[..., 2],
+        "action": -task.alpha_a * _norm(action),
+        "position": -task.alpha_p * _norm(obs[..., E_P]),
+        "velocity": -task.alpha_v * _norm(obs[..., E_V]),
+        "rate": -task.alpha_omega * _norm(obs[..., E_OMEGA]),
         "roll": -task.alpha_phi * np.abs(roll),
         "pitch": -task.alpha_theta * np.abs(pitch),
     }
     if has_tilt:
-        terms["tilt"] = -task.alpha_tilt * norms[..., 3]
+        terms["tilt"] = -task.alpha_tilt * _norm(obs[..., E_TILT])
     return terms
 
 
@@ -117,4 +110,4 @@ def out_of_bounds(task: HoverTask, obs: np.ndarray) -> np.ndarray:
 
 
 def distance_to_goal(obs: np.ndarray) -> np.ndarray:
-    return _norm3(obs[..., E_P])
+    return _norm(obs[..., E_P])

@@ -16,7 +16,6 @@ from vectorpilot.vehicle import ROTORS, VehicleParams
 
 MODEL_DIR = Path(__file__).parent / "models"
 ROTOR_DIRECTIONS = {"front": (1.0, 0.0), "left": (0.0, 1.0), "back": (-1.0, 0.0), "right": (0.0, -1.0)}
-ROTOR_INERTIA_KGM2 = (2e-5, 2e-5, 3e-5)
 
 
 def robot_file(params: VehicleParams) -> Path:
@@ -42,7 +41,7 @@ def build_spec(params: VehicleParams, *, scene: bool = True) -> mujoco.MjSpec:
         dx, dy = ROTOR_DIRECTIONS[rotor]
         body.pos = [dx * params.arm_length_m, dy * params.arm_length_m, 0.0]
         body.mass = params.rotor_mass_kg
-        body.inertia = list(ROTOR_INERTIA_KGM2)
+        body.inertia = list(params.rotor_inertia_kgm2)
         thrust = spec.actuator(f"thrust_{rotor}")
         thrust.ctrlrange = [params.thrust_min_n, params.thrust_max_n]
         thrust.dynprm[0] = params.motor_time_constant_s

@@ -156,7 +156,13 @@ class VehicleBatch:
                 self.held_tilt_rate = np.where(accept, rate, self.held_tilt_rate)
             else:
                 self.held_tilt_rate[:] = rate
-            ctrl[:, 4:8] = self.held_tilt_rate
+            # The servo's end stops: never command a rate that would carry a tilt past its
+            # range within this control period (the hinge limit catches what is left).
+            period = substeps * p.timestep_s
+            tilt = self.qpos[:, TILT]
+            upper = (p.tilt_range_rad - tilt) / period
+            lower = (-p.tilt_range_rad - tilt) / period
+            ctrl[:, 4:8] = np.minimum(np.maximum(self.held_tilt_rate, lower), upper)
         if not np.all(np.isfinite(ctrl)):
             raise ValueError("actuator commands must be finite")
         wind = self.faults.has_wind

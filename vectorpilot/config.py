@@ -107,8 +107,6 @@ def from_mapping(cls: type[T], mapping: Any, where: str = "") -> T:
             raise ConfigError(f"{label}: missing required field {name!r}")
     try:
         return cls(**values)
-    except ConfigError:
-        raise
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{label}: {exc}") from None
 

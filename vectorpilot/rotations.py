@@ -9,31 +9,29 @@ from __future__ import annotations
 import numpy as np
 
 
-def _product_to_matrix() -> np.ndarray:
-    """(16, 9) map from the outer product q q^T (row-major) to the flattened rotation matrix."""
-    w, x, y, z = range(4)
-    entries = [  # each entry of R as (coefficient, i, j) terms of q_i q_j
-        [(1, w, w), (1, x, x), (-1, y, y), (-1, z, z)], [(2, x, y), (-2, w, z)], [(2, x, z), (2, w, y)],
-        [(2, x, y), (2, w, z)], [(1, w, w), (-1, x, x), (1, y, y), (-1, z, z)], [(2, y, z), (-2, w, x)],
-        [(2, x, z), (-2, w, y)], [(2, y, z), (2, w, x)], [(1, w, w), (-1, x, x), (-1, y, y), (1, z, z)],
-    ]
-    out = np.zeros((16, 9))
-    for k, terms in enumerate(entries):
-        for coeff, i, j in terms:
-            out[4 * i + j, k] = coeff
-    return out
-
-
-_PRODUCT_TO_MATRIX = _product_to_matrix()
-
-
 def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions -> (..., 3, 3) rotation matrices R_{B/E} (body to world).
 
-    One outer product and one matrix product, so a batch of 64 costs about as much as one."""
+    Element-wise arithmetic only (no BLAS), so a vehicle's matrix is bit-identical whether
+    it is computed alone or inside a batch: training and the autopilot see the same numbers.
+    """
     q = np.asarray(quat, dtype=np.float64)
-    outer = (q[..., :, None] * q[..., None, :]).reshape(q.shape[:-1] + (16,))
-    return (outer @ _PRODUCT_TO_MATRIX).reshape(q.shape[:-1] + (3, 3))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    x2, y2, z2 = x + x, y + y, z + z
+    xx, yy, zz = x * x2, y * y2, z * z2
+    xy, xz, yz = x * y2, x * z2, y * z2
+    wx, wy, wz = w * x2, w * y2, w * z2
+    out = np.empty(q.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1.0 - (yy + zz)
+    out[..., 0, 1] = xy - wz
+    out[..., 0, 2] = xz + wy
+    out[..., 1, 0] = xy + wz
+    out[..., 1, 1] = 1.0 - (xx + zz)
+    out[..., 1, 2] = yz - wx
+    out[..., 2, 0] = xz - wy
+    out[..., 2, 1] = yz + wx
+    out[..., 2, 2] = 1.0 - (xx + yy)
+    return out
 
 
 def matrix_to_euler(rot: np.ndarray) -> np.ndarray:

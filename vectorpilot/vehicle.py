@@ -28,6 +28,8 @@ class VehicleParams:
     timestep_s: float = param(0.01, unit="s", lo=1e-4, hi=0.05, doc="physics step (Table 1)")
     mass_kg: float = param(1.5, unit="kg", lo=0.05, hi=50.0, doc="total mass, rotors included (Table 1)")
     rotor_mass_kg: float = param(0.05, unit="kg", lo=0.0, hi=5.0, doc="mass of each rotor assembly (motor, propeller, servo horn)")
+    rotor_inertia_kgm2: tuple[float, ...] = param((2e-5, 2e-5, 3e-5), unit="kg m^2", lo=0.0, hi=1.0, length=3,
+                                                  doc="principal inertia of each rotor assembly about its centre")
     core_inertia_kgm2: tuple[float, ...] = param((0.006, 0.006, 0.010), unit="kg m^2", lo=1e-6, hi=10.0, length=3,
                                                   doc="principal inertia of the core (frame, battery, electronics) about its centre")
     arm_length_m: float = param(0.13, unit="m", lo=0.02, hi=2.0, doc="centre of mass to rotor axis (Table 1)")
@@ -72,6 +74,15 @@ class VehicleParams:
     @property
     def core_mass_kg(self) -> float:
         return self.mass_kg - 4 * self.rotor_mass_kg
+
+    @property
+    def inertia_kgm2(self) -> tuple[float, float, float]:
+        """Principal inertia of the whole vehicle at zero tilt (core plus rotors at the arm ends)."""
+        arm_term = self.rotor_mass_kg * self.arm_length_m ** 2
+        core, rotor = self.core_inertia_kgm2, self.rotor_inertia_kgm2
+        return (core[0] + 4 * rotor[0] + 2 * arm_term,
+                core[1] + 4 * rotor[1] + 2 * arm_term,
+                core[2] + 4 * rotor[2] + 4 * arm_term)
 
 
 def load_vehicle(name_or_path: str | Path) -> VehicleParams:

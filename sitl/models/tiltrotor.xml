@@ -27,7 +27,7 @@
       <default class="tilt">
         <joint type="hinge" range="-1.0471975511965976 1.0471975511965976" damping="0" armature="0.001"/>
         <!-- velocity servo: torque = kv (rate command - rate); ctrl is the tilt rate in rad/s -->
-        <velocity kv="0.2" ctrlrange="-3.141592653589793 3.141592653589793"/>
+        <velocity kv="0.2" ctrlrange="-6.283185307179586 6.283185307179586"/>
       </default>
     </default>
   </default>

@@ -4,6 +4,7 @@ kind: quadcopter
 timestep_s: 0.01
 mass_kg: 1.5
 rotor_mass_kg: 0.05
+rotor_inertia_kgm2: [2.0e-5, 2.0e-5, 3.0e-5]
 core_inertia_kgm2: [0.006, 0.006, 0.010]
 arm_length_m: 0.13
 thrust_min_n: 0.0

@@ -1,0 +1,1 @@
+"""Controllers: pure computations `update(state, setpoint, dt) -> ActuatorCommand` with `reset()`."""

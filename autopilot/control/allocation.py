@@ -1,0 +1,91 @@
+"""Control allocation: from a body wrench to rotor thrusts and tilt-angle targets.
+
+Rotor i pushes along its unit axis d_i (body frame). Front and back tilt about body x,
+so d = (0, -sin t, cos t); left and right tilt about body y, so d = (sin t, 0, cos t)
+(Eq. 1 of the paper). Its wrench per newton is [d_i; r_i x d_i + s_i (k_m/k_f) d_i],
+with s_i its spin direction.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vectorpilot.vehicle import VehicleParams
+
+# Unit rotor positions (times arm length) and which axis each rotor tilts about.
+_ROTOR_XY = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+_TILTS_ABOUT_X = np.array([True, False, True, False])
+
+
+def rotor_axes(tilt_rad: np.ndarray) -> np.ndarray:
+    """(4, 3) thrust directions in the body frame for the given tilt angles."""
+    s, c = np.sin(tilt_rad), np.cos(tilt_rad)
+    axes = np.zeros((4, 3))
+    axes[:, 0] = np.where(_TILTS_ABOUT_X, 0.0, s)
+    axes[:, 1] = np.where(_TILTS_ABOUT_X, -s, 0.0)
+    axes[:, 2] = c
+    return axes
+
+
+def wrench_matrix(params: VehicleParams, tilt_rad: np.ndarray) -> np.ndarray:
+    """(6, 4) map from rotor thrusts (N) to the body wrench [force (3); torque (3)]."""
+    axes = rotor_axes(tilt_rad)
+    positions = np.zeros((4, 3))
+    positions[:, :2] = _ROTOR_XY * params.arm_length_m
+    spin = np.asarray(params.spin_directions, dtype=float)[:, None]
+    torques = np.cross(positions, axes) + spin * params.drag_torque_ratio_m * axes
+    return np.concatenate([axes, torques], axis=1).T
+
+
+class Mixer:
+    """Thrusts that realise (collective Fz, roll, pitch, yaw torque) within [F_min, F_max].
+
+    A weighted least-squares fit with the rotor limits as box constraints. The weights
+    rank what matters when the rotors cannot do it all: roll and pitch torque first,
+    collective thrust next, yaw last. Unsaturated demands (the usual case) take one
+    linear solve; saturated ones a projected Gauss-Seidel descent on the 4-variable
+    quadratic, which converges to the constrained optimum.
+    """
+
+    def __init__(self, params: VehicleParams, weights=(1.0, 10.0, 10.0, 3.0), sweeps: int = 40):
+        self.params = params
+        self.sweeps = sweeps
+        arm = params.arm_length_m
+        # Torque rows divided by the arm turn them into forces, so weights compare like with like.
+        self._row_scale = np.sqrt(np.asarray(weights)) * np.array([1.0, 1 / arm, 1 / arm, 1 / arm])
+
+    def allocate(self, thrust_z_n: float, torque_nm: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
+        p = self.params
+        rows = wrench_matrix(p, tilt_rad)[[2, 3, 4, 5]] * self._row_scale[:, None]
+        demand = np.array([thrust_z_n, *torque_nm]) * self._row_scale
+        thrust = np.linalg.lstsq(rows, demand, rcond=None)[0]
+        lo, hi = p.thrust_min_n, p.thrust_max_n
+        if thrust.min() >= lo and thrust.max() <= hi:
+            return thrust
+        gram = (rows.T @ rows).tolist()
+        target = (rows.T @ demand).tolist()
+        f = np.clip(thrust, lo, hi).tolist()
+        for _ in range(self.sweeps):
+            moved = 0.0
+            for i in range(4):
+                row = gram[i]
+                gradient = row[0] * f[0] + row[1] * f[1] + row[2] * f[2] + row[3] * f[3] - target[i]
+                new = min(max(f[i] - gradient / row[i], lo), hi)
+                moved = max(moved, abs(new - f[i]))
+                f[i] = new
+            if moved < 1e-6:
+                break
+        return np.array(f)
+
+
+def tilt_targets(params: VehicleParams, lateral_force_n: np.ndarray, yaw_torque_nm: float,
+                 rotor_thrust_n: np.ndarray) -> np.ndarray:
+    """Tilt angles that would give the body-frame lateral force (Fx, Fy) and a yaw torque
+    from differential tilt, shared equally by each pair of rotors."""
+    fx, fy = lateral_force_n
+    differential = yaw_torque_nm / (4.0 * params.arm_length_m)
+    horizontal = np.array([-fy / 2 - differential, fx / 2 - differential,
+                           -fy / 2 + differential, fx / 2 + differential])
+    # Front/back push -y per unit of sin(t); left/right push +x: h_i = F_i sin(t_i) in both cases.
+    vertical = np.maximum(rotor_thrust_n, 0.05 * params.thrust_max_n)
+    return np.clip(np.arctan2(horizontal, vertical), -params.tilt_range_rad, params.tilt_range_rad)

@@ -1,0 +1,5 @@
+import sys
+
+from vectorpilot.cli import main
+
+sys.exit(main())

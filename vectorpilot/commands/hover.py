@@ -1,0 +1,64 @@
+"""`vectorpilot hover`: one thrown start flown to the goal in-process, with a summary and a plot.
+
+Until the sitl and autopilot processes exist this is `make demo`: the autopilot's PID
+brings the tilt-rotor from a thrown-like state (the paper's ablation start: within
+1 m of (0, 0, 3), attitude within +-60 deg, tilts within +-60 deg) to the goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from vectorpilot.vehicle import VEHICLES, load_vehicle
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--vehicle", default="tiltrotor", help=f"{' or '.join(VEHICLES)}, or a vehicle YAML file")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the initial state (default 1)")
+    parser.add_argument("--seconds", type=float, default=6.0, help="flight time in simulated seconds (default 6)")
+    parser.add_argument("--faulty-servos", type=int, default=0, choices=range(5), help="tilt servos with the paper's fault")
+    parser.add_argument("--plot", metavar="PNG", help="write the flight's figure here")
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from autopilot.control.pid import CascadedPID
+    from learn.task import HoverTask
+    from learn.trials import run_trial
+    from vectorpilot.rotations import matrix_to_euler, quat_to_matrix
+
+    params = load_vehicle(args.vehicle)
+    task = HoverTask.ablation()
+    steps = max(1, int(round(args.seconds / (task.control_substeps * params.timestep_s))))
+    task = dataclasses.replace(task, max_steps=steps)
+    result = run_trial(params, task, CascadedPID(params), args.seed, n_faulty_servos=args.faulty_servos, record=True)
+    tr = result.trajectory
+    goal = np.asarray(task.goal_m)
+    start_euler = np.degrees(matrix_to_euler(quat_to_matrix(tr["quaternion_wxyz"][0])))
+    final_euler = np.degrees(matrix_to_euler(quat_to_matrix(tr["quaternion_wxyz"][-1])))
+    print(f"vehicle            {params.kind} (PID controller, seed {args.seed})")
+    print(f"start              {np.linalg.norm(tr['position_m'][0] - goal):.2f} m from the goal, "
+          f"roll {start_euler[0]:+.0f} pitch {start_euler[1]:+.0f} yaw {start_euler[2]:+.0f} deg")
+    if params.has_tilt:
+        print(f"start tilts        {' '.join(f'{v:+.0f}' for v in np.degrees(tr['tilt_rad'][0]))} deg")
+    if result.faulty_servos:
+        print(f"faulty servos      {', '.join(result.faulty_servos)}")
+    if result.reached:
+        print(f"reached            within {task.success_radius_m} m after {result.steps_to_reach * params.timestep_s * task.control_substeps:.2f} s")
+    else:
+        print("reached            no" + (" (left the bound cube)" if result.left_bounds else ""))
+    print(f"final              {result.final_distance_m * 100:.1f} cm from the goal after {args.seconds:g} s, "
+          f"roll {final_euler[0]:+.1f} pitch {final_euler[1]:+.1f} deg")
+    if params.has_tilt:
+        print(f"final tilts        {' '.join(f'{v:+.1f}' for v in np.degrees(tr['tilt_rad'][-1]))} deg")
+    if args.plot:
+        from vectorpilot.plotting import plot_flight
+
+        path = plot_flight(args.plot, tr["time_s"], tr["position_m"], tr["quaternion_wxyz"],
+                           tr["tilt_rad"] if params.has_tilt else None, goal,
+                           f"{params.kind}: PID from a thrown start (seed {args.seed})")
+        print(f"plot               {path}")
+    return 0 if result.reached and result.final_distance_m <= task.success_radius_m else 1
