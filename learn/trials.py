@@ -90,3 +90,21 @@ def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, se
     return TrialResult(seed=seed, reached=reached_at is not None and not (left and reached_at is None),
                        steps_to_reach=reached_at, left_bounds=left,
                        final_distance_m=float(distance_to_goal(obs)[0]), faulty_servos=broken, trajectory=trajectory)
+
+
+def _run_one(job) -> TrialResult:
+    params, task, make_controller, seed, kwargs = job
+    return run_trial(params, task, make_controller(), seed, **kwargs)
+
+
+def run_trials(params: VehicleParams, task: HoverTask, make_controller, seeds, *, processes: int = 1,
+               **kwargs) -> list[TrialResult]:
+    """Independent trials, fanned out over local processes (each trial is seeded, so the
+    result does not depend on how many). `make_controller` must be picklable."""
+    jobs = [(params, task, make_controller, int(seed), kwargs) for seed in seeds]
+    if processes <= 1:
+        return [_run_one(job) for job in jobs]
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(processes) as pool:
+        return pool.map(_run_one, jobs, chunksize=max(1, len(jobs) // (4 * processes)))

@@ -17,5 +17,5 @@ rate_i: [5.0, 5.0, 3.0]
 rate_d: [0.0, 0.0, 0.0]
 rate_integral_limit_rads2: 20.0
 tilt_p: 12.0
-lateral_share: 1.0
-yaw_tilt_share: 0.7
+lateral_share: 0.3
+yaw_tilt_share: 0.5

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vectorpilot.rotations import cross
 from vectorpilot.vehicle import VehicleParams
 
 # Unit rotor positions (times arm length) and which axis each rotor tilts about.
@@ -33,7 +34,7 @@ def wrench_matrix(params: VehicleParams, tilt_rad: np.ndarray) -> np.ndarray:
     positions = np.zeros((4, 3))
     positions[:, :2] = _ROTOR_XY * params.arm_length_m
     spin = np.asarray(params.spin_directions, dtype=float)[:, None]
-    torques = np.cross(positions, axes) + spin * params.drag_torque_ratio_m * axes
+    torques = cross(positions, axes) + spin * params.drag_torque_ratio_m * axes
     return np.concatenate([axes, torques], axis=1).T
 
 

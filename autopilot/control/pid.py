@@ -24,7 +24,7 @@ import numpy as np
 from autopilot.control.allocation import Mixer, tilt_targets
 from vectorpilot.config import load_yaml, param
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
-from vectorpilot.rotations import quat_conjugate, quat_multiply, quat_to_matrix
+from vectorpilot.rotations import cross, quat_conjugate, quat_multiply, quat_to_matrix
 from vectorpilot.vehicle import GRAVITY_MPS2, VehicleParams
 
 GAINS_DIR = Path(__file__).resolve().parent.parent / "config"
@@ -52,8 +52,8 @@ class PIDGains:
     rate_d: tuple[float, ...] = param((0.0, 0.0, 0.0), unit="-", lo=0.0, hi=10.0, length=3, doc="derivative gain on measured rate")
     rate_integral_limit_rads2: float = param(20.0, unit="rad/s^2", lo=0.0, hi=1000.0, doc="clamp on the rate integral")
     tilt_p: float = param(12.0, unit="1/s", lo=0.0, hi=200.0, doc="tilt-rotor: tilt-rate command per radian of tilt error")
-    lateral_share: float = param(1.0, lo=0.0, hi=1.0, doc="tilt-rotor: share of the body-frame lateral force given by the tilts")
-    yaw_tilt_share: float = param(0.7, lo=0.0, hi=1.0, doc="tilt-rotor: share of yaw torque given by differential tilt")
+    lateral_share: float = param(0.3, lo=0.0, hi=1.0, doc="tilt-rotor: share of the body-frame lateral force given by the tilts")
+    yaw_tilt_share: float = param(0.5, lo=0.0, hi=1.0, doc="tilt-rotor: share of yaw torque given by differential tilt")
 
 
 def load_gains(vehicle: str) -> PIDGains:
@@ -135,7 +135,7 @@ class CascadedPID:
         rate_change = np.zeros(3) if self._last_rate is None or dt <= 0 else (rate - self._last_rate) / dt
         self._last_rate = rate.copy()
         angular_accel = np.asarray(g.rate_p) * error + self._rate_integral - np.asarray(g.rate_d) * rate_change
-        return self.inertia * angular_accel + np.cross(rate, self.inertia * rate)
+        return self.inertia * angular_accel + cross(rate, self.inertia * rate)
 
 
 def _limit_norm(v: np.ndarray, limit: float) -> np.ndarray:
@@ -158,10 +158,10 @@ def _limit_tilt(force: np.ndarray, max_tilt_rad: float) -> np.ndarray:
 def _attitude_from_axis(z_axis: np.ndarray, yaw_rad: float) -> np.ndarray:
     """The quaternion whose body z is `z_axis` and whose heading is `yaw_rad`."""
     x_course = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
-    y_axis = np.cross(z_axis, x_course)
+    y_axis = cross(z_axis, x_course)
     norm = np.linalg.norm(y_axis)
     y_axis = y_axis / norm if norm > 1e-6 else np.array([0.0, 1.0, 0.0])
-    x_axis = np.cross(y_axis, z_axis)
+    x_axis = cross(y_axis, z_axis)
     return _matrix_to_quat(np.column_stack([x_axis, y_axis, z_axis]))
 
 
@@ -185,13 +185,13 @@ def _matrix_to_quat(r: np.ndarray) -> np.ndarray:
 
 def _shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation (world frame) taking unit vector a onto unit vector b."""
-    cross = np.cross(a, b)
+    axis_sin = cross(a, b)
     dot = float(a @ b)
     if dot < -0.999999:
-        axis = np.cross(a, [1.0, 0.0, 0.0])
+        axis = cross(a, [1.0, 0.0, 0.0])
         if np.linalg.norm(axis) < 1e-6:
-            axis = np.cross(a, [0.0, 1.0, 0.0])
+            axis = cross(a, [0.0, 1.0, 0.0])
         axis /= np.linalg.norm(axis)
         return np.array([0.0, *axis])
-    q = np.array([1.0 + dot, *cross])
+    q = np.array([1.0 + dot, *axis_sin])
     return q / np.linalg.norm(q)

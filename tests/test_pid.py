@@ -1,0 +1,113 @@
+"""The cascaded PID recovers thrown starts and flies waypoints: the autopilot's fallback."""
+
+import functools
+import math
+import os
+
+import numpy as np
+import pytest
+
+from autopilot.control.allocation import Mixer, wrench_matrix
+from autopilot.control.pid import CascadedPID, PIDGains, load_gains
+from learn.envs import HoverBatch
+from learn.task import HoverTask
+from learn.trials import run_trial, run_trials, state_of
+from sitl.faults import FaultConfig, Randomisation
+from vectorpilot.config import ConfigError, load_yaml
+from vectorpilot.messages import Setpoint, VehicleState
+
+PROCESSES = min(2, os.cpu_count() or 1)
+
+
+def test_pid_recovers_thrown_starts_in_at_least_98_of_100_trials(params):
+    """The paper's ablation start: within 1 m of (0, 0, 3), attitude and (tilt-rotor) tilts
+    within +-60 deg, |v| <= 1 m/s, |omega| <= 1 rad/s; reach 0.2 m inside 1500 steps."""
+    results = run_trials(params, HoverTask.ablation(), functools.partial(CascadedPID, params), range(100),
+                         processes=PROCESSES)
+    reached = [r for r in results if r.reached and r.final_distance_m <= 0.2]
+    failures = [(r.seed, round(r.final_distance_m, 2)) for r in results if r not in reached]
+    assert len(reached) >= 98, f"{len(reached)}/100 reached and held the goal; failures (seed, final m): {failures}"
+
+
+def test_tiltrotor_tilts_settle_to_zero_at_hover():
+    from vectorpilot.vehicle import load_vehicle
+
+    params = load_vehicle("tiltrotor")
+    result = run_trial(params, HoverTask.ablation(max_steps=800), CascadedPID(params), seed=4, record=True)
+    assert result.reached
+    np.testing.assert_allclose(result.trajectory["tilt_rad"][-1], 0.0, atol=math.radians(1.0))
+
+
+def test_pid_flies_a_sequence_of_waypoints(params):
+    waypoints = [np.array(p) for p in ((0.0, 0.0, 5.0), (2.0, 0.0, 5.0), (2.0, 2.0, 6.0), (0.0, 2.0, 5.0), (0.0, 0.0, 5.0))]
+    task = HoverTask.ablation(start_half_width_m=0.0, bound_half_width_m=3.0, goal_m=(0.0, 0.0, 5.0))
+    batch = HoverBatch(params, task, 1, FaultConfig(), Randomisation())
+    batch.seed(0, 0)
+    batch.reset_envs([0])
+    pid = CascadedPID(params)
+    reached, steps = [], 0
+    for target in waypoints:
+        setpoint = Setpoint(position_m=target)
+        for _ in range(1000):
+            state = state_of(batch)
+            if np.linalg.norm(state.position_m - target) < 0.2 and np.linalg.norm(state.velocity_mps) < 0.3:
+                reached.append(steps)
+                break
+            command = pid.update(state, setpoint, 0.01)
+            batch.vehicles.step(command.thrust_n[None], command.tilt_rate_rads[None] if params.has_tilt else None)
+            steps += 1
+    assert len(reached) == len(waypoints), f"reached {len(reached)} of {len(waypoints)} waypoints"
+    assert steps < 1500  # 15 s for 9 m of legs
+
+
+def hovering_state(params, **changes):
+    state = VehicleState(time_s=0.0, position_m=np.array([0.0, 0.0, 3.0]), velocity_mps=np.zeros(3),
+                         quaternion_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), angular_velocity_rads=np.zeros(3),
+                         tilt_rad=np.zeros(4) if params.has_tilt else np.zeros(0))
+    for key, value in changes.items():
+        setattr(state, key, np.asarray(value, dtype=float))
+    return state
+
+
+def test_pid_holds_hover_with_hover_thrust(params):
+    pid = CascadedPID(params)
+    command = pid.update(hovering_state(params), Setpoint(position_m=np.array([0.0, 0.0, 3.0])), 0.01)
+    np.testing.assert_allclose(command.thrust_n, params.hover_thrust_n, rtol=1e-9)
+    if params.has_tilt:
+        np.testing.assert_allclose(command.tilt_rate_rads, 0.0, atol=1e-12)
+
+
+def test_pid_is_a_pure_function_of_its_inputs_after_reset(params):
+    pid = CascadedPID(params)
+    state = hovering_state(params, position_m=[0.3, -0.2, 2.5], angular_velocity_rads=[0.5, -0.2, 0.1])
+    setpoint = Setpoint(position_m=np.array([0.0, 0.0, 3.0]))
+    first = [pid.update(state, setpoint, 0.01).thrust_n for _ in range(5)]
+    pid.reset()
+    again = [pid.update(state, setpoint, 0.01).thrust_n for _ in range(5)]
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first[0], first[4])  # the integrators did act
+
+
+def test_mixer_respects_rotor_limits_and_keeps_attitude_first(params):
+    mixer = Mixer(params)
+    tilt = np.zeros(4)
+    thrust = mixer.allocate(40.0, np.array([1.5, 0.0, 0.0]), tilt)  # more than the rotors can do
+    assert np.all((thrust >= params.thrust_min_n) & (thrust <= params.thrust_max_n))
+    wrench = wrench_matrix(params, tilt) @ thrust
+    assert wrench[3] == pytest.approx(1.5, rel=0.05)  # roll torque delivered, collective gave way
+    assert wrench[2] < 40.0
+
+
+def test_mixer_is_exact_when_nothing_saturates(params):
+    mixer = Mixer(params)
+    tilt = np.array([0.2, -0.1, 0.3, 0.0]) if params.has_tilt else np.zeros(4)
+    thrust = mixer.allocate(16.0, np.array([0.1, -0.2, 0.05]), tilt)
+    np.testing.assert_allclose(wrench_matrix(params, tilt)[2:] @ thrust, [16.0, 0.1, -0.2, 0.05], atol=1e-9)
+
+
+def test_gains_load_from_yaml_and_reject_bad_fields(tmp_path):
+    assert isinstance(load_gains("tiltrotor"), PIDGains)
+    path = tmp_path / "gains.yaml"
+    path.write_text("rate_p: [1, 2]\n")
+    with pytest.raises(ConfigError, match="rate_p: expected 3 values"):
+        load_yaml(PIDGains, path)
