@@ -1,0 +1,22 @@
+# What trains best per wall-clock second on 2 CPU cores (calibrated on this machine):
+# 100 Hz control, a 1 s horizon (gamma 0.99), a learned log-std from 0.5, big minibatches.
+total_steps: 1500000
+num_envs: 64
+num_steps: 128
+learning_rate: 0.0003
+anneal_lr: true
+adam_betas: [0.9, 0.999]
+gamma: 0.99
+gae_lambda: 0.95
+update_epochs: 5
+minibatch_size: 4096
+clip_coef: 0.2
+vf_coef: 0.5
+ent_coef: 0.0
+max_grad_norm: 0.5
+sigma: learned
+init_sigma: 0.5
+reward_scale: 0.1
+control_substeps: 1
+so3_episodes: 500
+checkpoint_every: 50

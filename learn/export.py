@@ -1,0 +1,33 @@
+"""Policy files: the trained actor written as `.npz` for `autopilot.control.policy`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from torch import nn
+
+from autopilot.control.policy import NumpyActor
+
+
+def actor_arrays(actor: nn.Module) -> dict[str, np.ndarray]:
+    arrays = {k: v.detach().cpu().double().numpy() for k, v in actor.state_dict().items() if k != "obs_scale"}
+    arrays["obs_scale"] = actor.obs_scale.detach().cpu().double().numpy()
+    arrays["architecture"] = np.array("tiltrotor" if actor.act_dim == 8 else "quadcopter")
+    return arrays
+
+
+def export_policy(actor: nn.Module, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **actor_arrays(actor))
+    tmp.replace(path)
+    return path
+
+
+def numpy_actor(actor: nn.Module) -> NumpyActor:
+    arrays = actor_arrays(actor)
+    architecture = str(arrays.pop("architecture"))
+    scale = arrays.pop("obs_scale")
+    return NumpyActor(architecture, arrays, scale)

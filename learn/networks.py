@@ -1,0 +1,109 @@
+"""Actor and critic networks of Fig. 2 of the paper, tanh everywhere.
+
+| network           | layers (widths)                                                     |
+|-------------------|---------------------------------------------------------------------|
+| quadcopter actor  | 18 -> A1 (64) -> A2 (64) -> 4, tanh output = Gaussian mean           |
+| tilt-rotor actor  | base 18 -> A1 (64) -> A2 (64); tilt errors 4 -> T1 (32);              |
+|                   | [A2, T1] -> M1 (64) -> 8, tanh output                               |
+| critic            | 18 or 22 -> C1 (64) -> C2 (64) -> 1                                  |
+
+Inputs are divided by fixed scales (`OBS_SCALE`) inside the network, so the numbers a
+policy was trained on travel with its weights and need no running statistics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from torch import nn
+
+from vectorpilot.observation import BASE_DIM, E_OMEGA, E_P, E_TILT, E_V, ROTATION, TILT_DIM
+
+HIDDEN = 64
+TILT_HIDDEN = 32
+
+
+def observation_scale(dim: int) -> np.ndarray:
+    """Typical magnitude of each observation entry: metres, 2 m/s, 1, 5 rad/s, 1 rad."""
+    scale = np.ones(dim)
+    scale[E_P] = 1.0
+    scale[E_V] = 2.0
+    scale[ROTATION] = 1.0
+    scale[E_OMEGA] = 5.0
+    if dim == TILT_DIM:
+        scale[E_TILT] = 1.0
+    return scale
+
+
+def xavier_small(layer: nn.Linear) -> nn.Linear:
+    """Xavier-uniform weights clipped to [-0.1, 0.1] and zero biases (Sec. 3.5 of the paper)."""
+    nn.init.xavier_uniform_(layer.weight)
+    with torch.no_grad():
+        layer.weight.clamp_(-0.1, 0.1)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+class _Scaled(nn.Module):
+    def __init__(self, dim: int):
+        super().__init__()
+        self.register_buffer("obs_scale", torch.as_tensor(observation_scale(dim), dtype=torch.float32))
+
+
+class QuadActor(_Scaled):
+    """18 -> A1 -> A2 -> 4: the quadcopter policy's mean action."""
+
+    obs_dim, act_dim = BASE_DIM, 4
+
+    def __init__(self, hidden: int = HIDDEN):
+        super().__init__(BASE_DIM)
+        self.a1 = xavier_small(nn.Linear(BASE_DIM, hidden))
+        self.a2 = xavier_small(nn.Linear(hidden, hidden))
+        self.out = xavier_small(nn.Linear(hidden, 4))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = obs / self.obs_scale
+        return torch.tanh(self.out(torch.tanh(self.a2(torch.tanh(self.a1(x))))))
+
+
+class TiltActor(_Scaled):
+    """A1, A2 on the 18-D base observation, T1 on the 4 tilt errors, M1 joining them -> 8."""
+
+    obs_dim, act_dim = TILT_DIM, 8
+
+    def __init__(self, hidden: int = HIDDEN, tilt_hidden: int = TILT_HIDDEN):
+        super().__init__(TILT_DIM)
+        self.a1 = xavier_small(nn.Linear(BASE_DIM, hidden))
+        self.a2 = xavier_small(nn.Linear(hidden, hidden))
+        self.t1 = xavier_small(nn.Linear(TILT_DIM - BASE_DIM, tilt_hidden))
+        self.m1 = xavier_small(nn.Linear(hidden + tilt_hidden, hidden))
+        self.out = xavier_small(nn.Linear(hidden, 8))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = obs / self.obs_scale
+        base = torch.tanh(self.a2(torch.tanh(self.a1(x[..., :BASE_DIM]))))
+        tilt = torch.tanh(self.t1(x[..., BASE_DIM:]))
+        return torch.tanh(self.out(torch.tanh(self.m1(torch.cat([base, tilt], dim=-1)))))
+
+
+class Critic(_Scaled):
+    """obs -> C1 -> C2 -> 1: the state value."""
+
+    def __init__(self, obs_dim: int, hidden: int = HIDDEN):
+        super().__init__(obs_dim)
+        self.obs_dim = obs_dim
+        self.c1 = xavier_small(nn.Linear(obs_dim, hidden))
+        self.c2 = xavier_small(nn.Linear(hidden, hidden))
+        self.out = nn.Linear(hidden, 1)
+        nn.init.normal_(self.out.weight, std=1.0 / math.sqrt(hidden))
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = obs / self.obs_scale
+        return self.out(torch.tanh(self.c2(torch.tanh(self.c1(x))))).squeeze(-1)
+
+
+def make_actor(has_tilt: bool) -> nn.Module:
+    return TiltActor() if has_tilt else QuadActor()

@@ -1,0 +1,245 @@
+"""PPO with a diagonal Gaussian policy, in one readable file (CleanRL's ppo_continuous_action
+is the model). Symbols follow the paper and PPO: gamma, gae_lambda, clip_coef, vf_coef.
+
+The policy's mean is the actor's tanh output; its standard deviation is state-independent,
+either constant (the paper: sigma^2 = 1) or a learned log-std per action. Rollouts come
+from `learn.envs.HoverVecEnv`; truncated episodes bootstrap from the critic's value of
+their final observation.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Callable, Literal
+
+import numpy as np
+import torch
+from torch import nn
+
+from learn.envs import HoverVecEnv
+from learn.networks import Critic, make_actor
+from learn.task import HoverTask
+from vectorpilot.config import load_yaml, param
+from vectorpilot.vehicle import VehicleParams
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """PPO settings; `paper.yaml` is Table 2, `fast.yaml` what trains fastest here."""
+
+    total_steps: int = param(2_000_000, lo=1, hi=10**10, doc="environment steps (all environments together)")
+    num_envs: int = param(64, lo=1, hi=4096, doc="vehicles stepped together")
+    num_steps: int = param(128, lo=1, hi=100_000, doc="steps per environment per rollout")
+    learning_rate: float = param(3e-4, lo=0.0, hi=1.0, doc="Adam step size at the start")
+    anneal_lr: bool = param(True, doc="decay the learning rate linearly to 0 (the paper's schedule)")
+    adam_betas: tuple[float, ...] = param((0.9, 0.999), lo=0.0, hi=1.0, length=2, doc="Adam (beta1, beta2)")
+    gamma: float = param(0.99, lo=0.0, hi=1.0, doc="discount factor")
+    gae_lambda: float = param(0.95, lo=0.0, hi=1.0, doc="GAE parameter")
+    update_epochs: int = param(10, lo=1, hi=1000, doc="passes over each rollout")
+    minibatch_size: int = param(4096, lo=1, hi=10**7, doc="samples per gradient step")
+    clip_coef: float = param(0.2, lo=0.0, hi=10.0, doc="PPO ratio clip")
+    vf_coef: float = param(0.5, lo=0.0, hi=100.0, doc="value-loss weight")
+    ent_coef: float = param(0.0, lo=0.0, hi=10.0, doc="entropy bonus weight")
+    max_grad_norm: float = param(0.5, lo=0.0, hi=1e6, doc="gradient-norm clip (0 = off)")
+    sigma: Literal["constant", "learned"] = param("learned", doc="state-independent std: fixed, or a learned log-std")
+    init_sigma: float = param(0.5, lo=1e-3, hi=10.0, doc="std at the start (constant: for the whole run)")
+    reward_scale: float = param(0.1, lo=1e-6, hi=1e6, doc="rewards are multiplied by this before learning")
+    control_substeps: int = param(1, lo=1, hi=100, doc="physics steps per action (1 = 100 Hz)")
+    so3_episodes: int = param(500, lo=0, hi=10**9, doc="episodes with SO(3) starts, counted over all environments")
+    checkpoint_every: int = param(50, lo=1, hi=10**6, doc="updates between checkpoints")
+
+
+def load_config(name_or_path: str) -> PPOConfig:
+    path = CONFIG_DIR / f"{name_or_path}.yaml" if (CONFIG_DIR / f"{name_or_path}.yaml").exists() else Path(name_or_path)
+    return load_yaml(PPOConfig, path)
+
+
+class Agent(nn.Module):
+    """Actor, critic and the policy's state-independent log-std."""
+
+    def __init__(self, has_tilt: bool, cfg: PPOConfig, actor: nn.Module | None = None, critic: nn.Module | None = None):
+        super().__init__()
+        self.actor = actor if actor is not None else make_actor(has_tilt)
+        self.critic = critic if critic is not None else Critic(self.actor.obs_dim)
+        log_std = torch.full((self.actor.act_dim,), math.log(cfg.init_sigma))
+        if cfg.sigma == "learned":
+            self.log_std = nn.Parameter(log_std)
+        else:
+            self.register_buffer("log_std", log_std)
+
+    def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
+        mean = self.actor(obs)
+        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
+
+
+@dataclasses.dataclass
+class TrainResult:
+    agent: Agent
+    global_step: int
+    seconds: float
+    metrics_csv: Path | None
+    history: list[dict]
+
+
+def save_checkpoint(path: Path, agent: Agent, optimizer: torch.optim.Optimizer, cfg: PPOConfig,
+                    vehicle: str, global_step: int, seed: int, extra: dict | None = None) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    torch.save({"agent": agent.state_dict(), "optimizer": optimizer.state_dict(), "config": dataclasses.asdict(cfg),
+                "vehicle": vehicle, "global_step": global_step, "seed": seed,
+                "frozen": [n for n, p in agent.named_parameters() if not p.requires_grad], **(extra or {})}, tmp)
+    tmp.replace(path)
+
+
+def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent | None = None,
+          out_dir: Path | None = None, resume: dict | None = None,
+          on_update: Callable[[dict], None] | None = None) -> TrainResult:
+    """Train `agent` (a fresh one if None) for `cfg.total_steps` on the hover task."""
+    torch.manual_seed(seed)
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(seed)
+    task = HoverTask(control_substeps=cfg.control_substeps, so3_episodes=math.ceil(cfg.so3_episodes / cfg.num_envs))
+    envs = HoverVecEnv(cfg.num_envs, params, task=task)
+    agent = agent if agent is not None else Agent(params.has_tilt, cfg)
+    trainable = [p for p in agent.parameters() if p.requires_grad]
+    optimizer = torch.optim.Adam(trainable, lr=cfg.learning_rate, betas=tuple(cfg.adam_betas), eps=1e-5)
+    global_step = 0
+    if resume is not None:
+        agent.load_state_dict(resume["agent"])
+        optimizer.load_state_dict(resume["optimizer"])
+        global_step = int(resume["global_step"])
+    n, t_len, dim, act_dim = cfg.num_envs, cfg.num_steps, envs.single_observation_space.shape[0], params.n_actuators
+    batch = n * t_len
+    num_updates = max(1, cfg.total_steps // batch)
+    obs_buf = torch.zeros((t_len, n, dim))
+    act_buf = torch.zeros((t_len, n, act_dim))
+    logp_buf = torch.zeros((t_len, n))
+    rew_buf = torch.zeros((t_len, n))
+    done_buf = torch.zeros((t_len, n))
+    val_buf = torch.zeros((t_len, n))
+    obs_np, _ = envs.reset(seed=seed)
+    next_obs = torch.as_tensor(obs_np, dtype=torch.float32)
+    next_done = torch.zeros(n)
+    episode_return = np.zeros(n)
+    episode_length = np.zeros(n, dtype=np.int64)
+    finished_returns: list[float] = []
+    finished_lengths: list[int] = []
+    history: list[dict] = []
+    writer = None
+    metrics_csv = None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        metrics_csv = out_dir / "metrics.csv"
+        new_file = not metrics_csv.exists() or resume is None
+        handle = metrics_csv.open("w" if new_file else "a", newline="")
+        writer = csv.DictWriter(handle, fieldnames=["update", "global_step", "seconds", "steps_per_s", "episode_reward",
+                                                    "episode_length", "learning_rate", "policy_loss", "value_loss",
+                                                    "approx_kl", "clip_fraction", "sigma_mean"])
+        if new_file:
+            writer.writeheader()
+    start_update = global_step // batch
+    start = time.perf_counter()
+    for update in range(start_update, start_update + num_updates):
+        frac = 1.0 - (update - start_update) / num_updates
+        lr = cfg.learning_rate * frac if cfg.anneal_lr else cfg.learning_rate
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        for step in range(t_len):
+            obs_buf[step] = next_obs
+            done_buf[step] = next_done
+            with torch.no_grad():
+                dist = agent.distribution(next_obs)
+                action = dist.sample()
+                logp_buf[step] = dist.log_prob(action).sum(-1)
+                val_buf[step] = agent.critic(next_obs)
+            act_buf[step] = action
+            obs_np, reward, terminated, truncated, info = envs.step(action.numpy().astype(np.float64))
+            reward = reward * cfg.reward_scale
+            if truncated.any():
+                # Bootstrap time-limit endings: the episode did not fail, it was cut.
+                final = torch.as_tensor(info["final_obs"][truncated], dtype=torch.float32)
+                with torch.no_grad():
+                    reward[truncated] += cfg.gamma * agent.critic(final).numpy()
+            rew_buf[step] = torch.as_tensor(reward, dtype=torch.float32)
+            done = terminated | truncated
+            episode_return += reward / cfg.reward_scale
+            episode_length += 1
+            for i in np.flatnonzero(done):
+                finished_returns.append(float(episode_return[i]))
+                finished_lengths.append(int(episode_length[i]))
+            episode_return[done] = 0.0
+            episode_length[done] = 0
+            next_obs = torch.as_tensor(obs_np, dtype=torch.float32)
+            next_done = torch.as_tensor(done, dtype=torch.float32)
+        global_step += batch
+        with torch.no_grad():
+            next_value = agent.critic(next_obs)
+            advantages = torch.zeros_like(rew_buf)
+            last = torch.zeros(n)
+            for step in reversed(range(t_len)):
+                if step == t_len - 1:
+                    nonterminal, value_next = 1.0 - next_done, next_value
+                else:
+                    nonterminal, value_next = 1.0 - done_buf[step + 1], val_buf[step + 1]
+                delta = rew_buf[step] + cfg.gamma * value_next * nonterminal - val_buf[step]
+                last = delta + cfg.gamma * cfg.gae_lambda * nonterminal * last
+                advantages[step] = last
+            returns = advantages + val_buf
+        b_obs, b_act = obs_buf.reshape(batch, dim), act_buf.reshape(batch, act_dim)
+        b_logp, b_adv, b_ret = logp_buf.reshape(batch), advantages.reshape(batch), returns.reshape(batch)
+        stats = {"policy_loss": 0.0, "value_loss": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0}
+        count = 0
+        mb = min(cfg.minibatch_size, batch)
+        for _epoch in range(cfg.update_epochs):
+            order = torch.as_tensor(rng.permutation(batch))
+            for begin in range(0, batch - mb + 1, mb):
+                idx = order[begin:begin + mb]
+                dist = agent.distribution(b_obs[idx])
+                logp = dist.log_prob(b_act[idx]).sum(-1)
+                log_ratio = logp - b_logp[idx]
+                ratio = log_ratio.exp()
+                adv = b_adv[idx]
+                adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                policy_loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
+                value_loss = 0.5 * ((agent.critic(b_obs[idx]) - b_ret[idx]) ** 2).mean()
+                entropy = dist.entropy().sum(-1).mean()
+                loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
+                optimizer.zero_grad()
+                loss.backward()
+                if cfg.max_grad_norm > 0:
+                    nn.utils.clip_grad_norm_(trainable, cfg.max_grad_norm)
+                optimizer.step()
+                with torch.no_grad():
+                    stats["policy_loss"] += float(policy_loss)
+                    stats["value_loss"] += float(value_loss)
+                    stats["approx_kl"] += float(((ratio - 1) - log_ratio).mean())
+                    stats["clip_fraction"] += float(((ratio - 1).abs() > cfg.clip_coef).float().mean())
+                count += 1
+        seconds = time.perf_counter() - start
+        recent_r = finished_returns[-200:]
+        recent_l = finished_lengths[-200:]
+        row = {"update": update + 1, "global_step": global_step, "seconds": round(seconds, 2),
+               "steps_per_s": round((global_step - start_update * batch) / max(seconds, 1e-9), 1),
+               "episode_reward": round(float(np.mean(recent_r)), 3) if recent_r else float("nan"),
+               "episode_length": round(float(np.mean(recent_l)), 1) if recent_l else float("nan"),
+               "learning_rate": lr, **{k: round(v / max(count, 1), 6) for k, v in stats.items()},
+               "sigma_mean": round(float(agent.log_std.detach().exp().mean()), 4)}
+        history.append(row)
+        if writer is not None:
+            writer.writerow(row)
+            handle.flush()
+            if (update + 1) % cfg.checkpoint_every == 0:
+                save_checkpoint(out_dir / "checkpoint.pt", agent, optimizer, cfg, params.kind, global_step, seed)
+        if on_update is not None:
+            on_update(row)
+    if writer is not None:
+        save_checkpoint(out_dir / "checkpoint.pt", agent, optimizer, cfg, params.kind, global_step, seed)
+        handle.close()
+    return TrainResult(agent=agent, global_step=global_step, seconds=time.perf_counter() - start,
+                       metrics_csv=metrics_csv, history=history)
