@@ -7,8 +7,10 @@
 |                   | [A2, T1] -> M1 (64) -> 8, tanh output                               |
 | critic            | 18 or 22 -> C1 (64) -> C2 (64) -> 1                                  |
 
-Inputs are divided by fixed scales (`OBS_SCALE`) inside the network, so the numbers a
-policy was trained on travel with its weights and need no running statistics.
+Inputs are divided by fixed scales (`observation_scale`) inside the network, so the
+numbers a policy was trained on travel with its weights and need no running statistics.
+Networks trained from scratch start from CleanRL's orthogonal initialisation; the layers
+that developmental transfer adds start Xavier-uniform in [-0.1, 0.1] (the paper).
 """
 
 from __future__ import annotations
@@ -46,6 +48,13 @@ def xavier_small(layer: nn.Linear) -> nn.Linear:
     return layer
 
 
+def orthogonal(layer: nn.Linear, gain: float = math.sqrt(2)) -> nn.Linear:
+    """CleanRL's initialisation for networks trained from scratch."""
+    nn.init.orthogonal_(layer.weight, gain)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
 class _Scaled(nn.Module):
     def __init__(self, dim: int):
         super().__init__()
@@ -59,9 +68,9 @@ class QuadActor(_Scaled):
 
     def __init__(self, hidden: int = HIDDEN):
         super().__init__(BASE_DIM)
-        self.a1 = xavier_small(nn.Linear(BASE_DIM, hidden))
-        self.a2 = xavier_small(nn.Linear(hidden, hidden))
-        self.out = xavier_small(nn.Linear(hidden, 4))
+        self.a1 = orthogonal(nn.Linear(BASE_DIM, hidden))
+        self.a2 = orthogonal(nn.Linear(hidden, hidden))
+        self.out = orthogonal(nn.Linear(hidden, 4), 0.01)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = obs / self.obs_scale
@@ -75,11 +84,11 @@ class TiltActor(_Scaled):
 
     def __init__(self, hidden: int = HIDDEN, tilt_hidden: int = TILT_HIDDEN):
         super().__init__(TILT_DIM)
-        self.a1 = xavier_small(nn.Linear(BASE_DIM, hidden))
-        self.a2 = xavier_small(nn.Linear(hidden, hidden))
-        self.t1 = xavier_small(nn.Linear(TILT_DIM - BASE_DIM, tilt_hidden))
-        self.m1 = xavier_small(nn.Linear(hidden + tilt_hidden, hidden))
-        self.out = xavier_small(nn.Linear(hidden, 8))
+        self.a1 = orthogonal(nn.Linear(BASE_DIM, hidden))
+        self.a2 = orthogonal(nn.Linear(hidden, hidden))
+        self.t1 = orthogonal(nn.Linear(TILT_DIM - BASE_DIM, tilt_hidden))
+        self.m1 = orthogonal(nn.Linear(hidden + tilt_hidden, hidden))
+        self.out = orthogonal(nn.Linear(hidden, 8), 0.01)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = obs / self.obs_scale
@@ -94,8 +103,8 @@ class Critic(_Scaled):
     def __init__(self, obs_dim: int, hidden: int = HIDDEN):
         super().__init__(obs_dim)
         self.obs_dim = obs_dim
-        self.c1 = xavier_small(nn.Linear(obs_dim, hidden))
-        self.c2 = xavier_small(nn.Linear(hidden, hidden))
+        self.c1 = orthogonal(nn.Linear(obs_dim, hidden))
+        self.c2 = orthogonal(nn.Linear(hidden, hidden))
         self.out = nn.Linear(hidden, 1)
         nn.init.normal_(self.out.weight, std=1.0 / math.sqrt(hidden))
         nn.init.zeros_(self.out.bias)

@@ -47,8 +47,9 @@ class PPOConfig:
     vf_coef: float = param(0.5, lo=0.0, hi=100.0, doc="value-loss weight")
     ent_coef: float = param(0.0, lo=0.0, hi=10.0, doc="entropy bonus weight")
     max_grad_norm: float = param(0.5, lo=0.0, hi=1e6, doc="gradient-norm clip (0 = off)")
-    sigma: Literal["constant", "learned"] = param("learned", doc="state-independent std: fixed, or a learned log-std")
+    sigma: Literal["constant", "learned", "scheduled"] = param("learned", doc="state-independent std: fixed, a learned log-std, or decayed from init_sigma to final_sigma")
     init_sigma: float = param(0.5, lo=1e-3, hi=10.0, doc="std at the start (constant: for the whole run)")
+    final_sigma: float = param(0.05, lo=1e-3, hi=10.0, doc="scheduled: std at the end, reached log-linearly")
     reward_scale: float = param(0.1, lo=1e-6, hi=1e6, doc="rewards are multiplied by this before learning")
     control_substeps: int = param(1, lo=1, hi=100, doc="physics steps per action (1 = 100 Hz)")
     so3_episodes: int = param(500, lo=0, hi=10**9, doc="episodes with SO(3) starts, counted over all environments")
@@ -150,6 +151,9 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
         lr = cfg.learning_rate * frac if cfg.anneal_lr else cfg.learning_rate
         for group in optimizer.param_groups:
             group["lr"] = lr
+        if cfg.sigma == "scheduled":
+            progress = (update - start_update) / max(num_updates - 1, 1)
+            agent.log_std.fill_(math.log(cfg.init_sigma) + progress * math.log(cfg.final_sigma / cfg.init_sigma))
         for step in range(t_len):
             obs_buf[step] = next_obs
             done_buf[step] = next_done

@@ -16,6 +16,9 @@ from vectorpilot.config import ConfigError
 COMMANDS = {
     "model": ("model", "print a vehicle's compiled physical parameters (read back from MuJoCo)"),
     "hover": ("hover", "fly a thrown start to the goal in-process and print a summary (and a plot)"),
+    "train": ("train", "train a policy with PPO (quadcopter, then the tilt-rotor from it)"),
+    "experiment": ("experiment", "train Developmental-NN and Conventional-NN over seeds, one process per core"),
+    "evaluate": ("evaluate", "the paper's experiments (reward curves, fault ablation, thrown starts, waypoints)"),
     "bench": ("bench", "benchmarks: `bench env` steps/s of the environments beside raw mj_step"),
 }
 

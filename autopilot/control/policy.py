@@ -16,6 +16,8 @@ from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.observation import BASE_DIM, observe
 from vectorpilot.vehicle import VehicleParams
 
+POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
+
 _LAYERS = {"quadcopter": ("a1", "a2", "out"), "tiltrotor": ("a1", "a2", "t1", "m1", "out")}
 
 
@@ -76,6 +78,11 @@ class NumpyActor:
             tilt = np.tanh(w["t1.weight"] @ x[BASE_DIM:] + w["t1.bias"])
             h = np.tanh(w["m1.weight"] @ np.concatenate([base, tilt]) + w["m1.bias"])
         return np.tanh(w["out.weight"] @ h + w["out.bias"])
+
+
+def shipped_policy(vehicle: str) -> Path:
+    """The trained policy committed with the autopilot (`autopilot/policies/<vehicle>.npz`)."""
+    return POLICY_DIR / f"{vehicle}.npz"
 
 
 class PolicyController:

@@ -18,6 +18,7 @@ vf_coef: 0.5
 ent_coef: 0.0
 max_grad_norm: 0.5
 sigma: constant
+final_sigma: 1.0
 init_sigma: 1.0
 reward_scale: 1.0
 control_substeps: 1

@@ -19,6 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=1, help="seed of the initial state (default 1)")
     parser.add_argument("--seconds", type=float, default=6.0, help="flight time in simulated seconds (default 6)")
     parser.add_argument("--faulty-servos", type=int, default=0, choices=range(5), help="tilt servos with the paper's fault")
+    parser.add_argument("--controller", choices=["pid", "policy"], default="pid", help="who flies (default pid)")
+    parser.add_argument("--policy", metavar="NPZ", help="policy file (default: the shipped one for the vehicle)")
     parser.add_argument("--plot", metavar="PNG", help="write the flight's figure here")
 
 
@@ -26,6 +28,8 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from autopilot.control.pid import CascadedPID
+    from autopilot.control.policy import NumpyActor, PolicyController, PolicyError, shipped_policy
+    from vectorpilot.config import ConfigError
     from learn.task import HoverTask
     from learn.trials import run_trial
     from vectorpilot.rotations import matrix_to_euler, quat_to_matrix
@@ -34,12 +38,20 @@ def run(args: argparse.Namespace) -> int:
     task = HoverTask.ablation()
     steps = max(1, int(round(args.seconds / (task.control_substeps * params.timestep_s))))
     task = dataclasses.replace(task, max_steps=steps)
-    result = run_trial(params, task, CascadedPID(params), args.seed, n_faulty_servos=args.faulty_servos, record=True)
+    if args.controller == "policy":
+        try:
+            controller = PolicyController(params, NumpyActor.load(args.policy or shipped_policy(params.kind)))
+        except PolicyError as exc:
+            raise ConfigError(str(exc)) from None
+        who = f"policy {args.policy or shipped_policy(params.kind).name}"
+    else:
+        controller, who = CascadedPID(params), "PID controller"
+    result = run_trial(params, task, controller, args.seed, n_faulty_servos=args.faulty_servos, record=True)
     tr = result.trajectory
     goal = np.asarray(task.goal_m)
     start_euler = np.degrees(matrix_to_euler(quat_to_matrix(tr["quaternion_wxyz"][0])))
     final_euler = np.degrees(matrix_to_euler(quat_to_matrix(tr["quaternion_wxyz"][-1])))
-    print(f"vehicle            {params.kind} (PID controller, seed {args.seed})")
+    print(f"vehicle            {params.kind} ({who}, seed {args.seed})")
     print(f"start              {np.linalg.norm(tr['position_m'][0] - goal):.2f} m from the goal, "
           f"roll {start_euler[0]:+.0f} pitch {start_euler[1]:+.0f} yaw {start_euler[2]:+.0f} deg")
     if params.has_tilt:
@@ -59,6 +71,6 @@ def run(args: argparse.Namespace) -> int:
 
         path = plot_flight(args.plot, tr["time_s"], tr["position_m"], tr["quaternion_wxyz"],
                            tr["tilt_rad"] if params.has_tilt else None, goal,
-                           f"{params.kind}: PID from a thrown start (seed {args.seed})")
+                           f"{params.kind}: {who} from a thrown start (seed {args.seed})")
         print(f"plot               {path}")
     return 0 if result.reached and result.final_distance_m <= task.success_radius_m else 1

@@ -1,0 +1,67 @@
+"""The whole developmental pipeline over seeds, fanned out over local processes.
+
+Per seed: the quadcopter stage, then the tilt-rotor from it (Developmental-NN); and,
+independently, the tilt-rotor from scratch for the same steps (Conventional-NN).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import time
+from pathlib import Path
+
+from learn.export import export_policy
+from learn.ppo import Agent, PPOConfig, train
+from learn.transfer import conventional_agent, developmental_agent
+from vectorpilot.vehicle import load_vehicle
+
+
+def run_dirs(root: Path, seed: int) -> dict[str, Path]:
+    return {"quadcopter": root / f"quadcopter-seed{seed}", "developmental": root / f"tiltrotor-dev-seed{seed}",
+            "conventional": root / f"tiltrotor-conv-seed{seed}"}
+
+
+def developmental_pipeline(cfg: PPOConfig, seed: int, root: Path) -> dict:
+    """Quadcopter stage, then the tilt-rotor stage with A1, A2 transferred and frozen."""
+    dirs = run_dirs(root, seed)
+    start = time.perf_counter()
+    quad = train(load_vehicle("quadcopter"), cfg, seed=seed, out_dir=dirs["quadcopter"])
+    export_policy(quad.agent.actor, dirs["quadcopter"] / "policy.npz")
+    quad_seconds = time.perf_counter() - start
+    dev = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=developmental_agent(quad.agent, cfg),
+                out_dir=dirs["developmental"])
+    export_policy(dev.agent.actor, dirs["developmental"] / "policy.npz")
+    return {"seed": seed, "method": "developmental", "quad_seconds": quad_seconds,
+            "tilt_seconds": time.perf_counter() - start - quad_seconds,
+            "steps": quad.global_step + dev.global_step}
+
+
+def conventional_run(cfg: PPOConfig, seed: int, root: Path) -> dict:
+    """The same tilt-rotor actor trained from scratch for the same number of steps."""
+    dirs = run_dirs(root, seed)
+    start = time.perf_counter()
+    conv = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=conventional_agent(cfg), out_dir=dirs["conventional"])
+    export_policy(conv.agent.actor, dirs["conventional"] / "policy.npz")
+    return {"seed": seed, "method": "conventional", "tilt_seconds": time.perf_counter() - start, "steps": conv.global_step}
+
+
+def _job(args):
+    kind, cfg, seed, root = args
+    return (developmental_pipeline if kind == "developmental" else conventional_run)(cfg, seed, root)
+
+
+def run_experiment(cfg: PPOConfig, seeds, root: Path, processes: int = 2, conventional: bool = True) -> list[dict]:
+    jobs = [("developmental", cfg, s, root) for s in seeds]
+    if conventional:
+        jobs += [("conventional", cfg, s, root) for s in seeds]
+    if processes <= 1:
+        return [_job(j) for j in jobs]
+    with multiprocessing.get_context("spawn").Pool(processes) as pool:
+        return pool.map(_job, jobs, chunksize=1)
+
+
+def agent_from_checkpoint(checkpoint: dict, cfg: PPOConfig) -> Agent:
+    agent = Agent(checkpoint["vehicle"] == "tiltrotor", dataclasses.replace(cfg))
+    agent.load_state_dict(checkpoint["agent"])
+    return agent

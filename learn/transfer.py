@@ -1,0 +1,39 @@
+"""Developmental transfer (Sec. 3.5 of the paper): from a trained quadcopter agent to the
+tilt-rotor's, and the Conventional-NN baseline that starts from scratch.
+
+- Actor: A1 and A2 copied from the quadcopter actor and frozen; T1, M1 and the output
+  layer Xavier-initialised in [-0.1, 0.1].
+- Critic: C2 and the output layer copied from the quadcopter critic; C1 re-initialised
+  for 22 inputs; the whole critic keeps training.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from learn.networks import Critic, QuadActor, TiltActor, xavier_small
+from learn.ppo import Agent, PPOConfig
+from vectorpilot.observation import TILT_DIM
+
+
+def developmental_agent(quad: Agent, cfg: PPOConfig) -> Agent:
+    if not isinstance(quad.actor, QuadActor):
+        raise ValueError("developmental transfer starts from a quadcopter agent")
+    actor = TiltActor(hidden=quad.actor.a1.out_features)
+    critic = Critic(TILT_DIM, hidden=quad.critic.c1.out_features)
+    for layer in (actor.t1, actor.m1, actor.out, critic.c1):
+        xavier_small(layer)
+    with torch.no_grad():
+        actor.a1.load_state_dict(quad.actor.a1.state_dict())
+        actor.a2.load_state_dict(quad.actor.a2.state_dict())
+        critic.c2.load_state_dict(quad.critic.c2.state_dict())
+        critic.out.load_state_dict(quad.critic.out.state_dict())
+    for layer in (actor.a1, actor.a2):
+        for p in layer.parameters():
+            p.requires_grad_(False)
+    return Agent(True, cfg, actor=actor, critic=critic)
+
+
+def conventional_agent(cfg: PPOConfig) -> Agent:
+    """The same tilt-rotor networks, every layer initialised and trained from scratch."""
+    return Agent(True, cfg)

@@ -1,0 +1,169 @@
+"""PPO, the paper's networks, developmental transfer and the numpy runtime actor."""
+
+import csv
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from autopilot.control.policy import NumpyActor, PolicyController, PolicyError
+from learn.export import export_policy, numpy_actor
+from learn.networks import QuadActor, TiltActor
+from learn.ppo import Agent, load_config, train
+from learn.transfer import conventional_agent, developmental_agent
+from vectorpilot.vehicle import load_vehicle
+
+TINY = dict(total_steps=2 * 8 * 32, num_envs=8, num_steps=32, minibatch_size=64, update_epochs=2)
+
+
+def tiny_config(**changes):
+    return dataclasses.replace(load_config("fast"), **{**TINY, **changes})
+
+
+def test_paper_configuration_is_table_2():
+    cfg = load_config("paper")
+    assert (cfg.learning_rate, cfg.gamma, cfg.gae_lambda, cfg.clip_coef, cfg.update_epochs, cfg.minibatch_size,
+            cfg.vf_coef, cfg.sigma, cfg.init_sigma, cfg.total_steps, cfg.anneal_lr, cfg.adam_betas) == \
+        (5e-5, 0.95, 0.95, 0.2, 10, 32, 0.5, "constant", 1.0, 2_000_000, True, (0.9, 0.999))
+
+
+def test_training_is_deterministic_for_a_seed(params):
+    def weights():
+        result = train(params, tiny_config(), seed=3)
+        return torch.cat([p.detach().flatten() for p in result.agent.parameters()])
+    torch.testing.assert_close(weights(), weights(), rtol=0, atol=0)
+
+
+def test_a_short_training_raises_the_reward():
+    """About 15 s: the quadcopter's mean episode reward rises as it learns to stay up."""
+    cfg = dataclasses.replace(load_config("fast"), total_steps=400_000, learning_rate=1e-3,
+                              minibatch_size=2048, update_epochs=10)
+    history = train(load_vehicle("quadcopter"), cfg, seed=0).history
+    first = np.mean([row["episode_reward"] for row in history[:5]])
+    last = np.mean([row["episode_reward"] for row in history[-5:]])
+    assert last > 1.2 * first, f"episode reward {first:.0f} -> {last:.0f}"
+
+
+def trained_quad():
+    return train(load_vehicle("quadcopter"), tiny_config(), seed=1).agent
+
+
+def test_developmental_transfer_copies_and_freezes_a1_a2_and_copies_the_critic():
+    cfg = tiny_config()
+    quad = trained_quad()
+    dev = developmental_agent(quad, cfg)
+    for layer in ("a1", "a2"):
+        for name, p in getattr(dev.actor, layer).named_parameters():
+            torch.testing.assert_close(p, getattr(quad.actor, layer).get_parameter(name))
+            assert not p.requires_grad
+    for layer in ("c2", "out"):
+        for name, p in getattr(dev.critic, layer).named_parameters():
+            torch.testing.assert_close(p, getattr(quad.critic, layer).get_parameter(name))
+            assert p.requires_grad
+    assert dev.critic.c1.in_features == 22
+    for layer in (dev.actor.t1, dev.actor.m1, dev.actor.out, dev.critic.c1):
+        assert layer.weight.abs().max() <= 0.1
+        assert layer.weight.requires_grad
+
+
+def test_frozen_layers_get_no_gradient_and_do_not_change_in_training():
+    cfg = tiny_config()
+    dev = developmental_agent(trained_quad(), cfg)
+    before = {k: v.clone() for k, v in dev.state_dict().items()}
+    loss = dev.actor(torch.randn(16, 22)).sum() + dev.critic(torch.randn(16, 22)).sum()
+    loss.backward()
+    assert dev.actor.a1.weight.grad is None and dev.actor.a2.weight.grad is None
+    assert dev.actor.m1.weight.grad is not None
+    dev.zero_grad(set_to_none=True)
+    trained = train(load_vehicle("tiltrotor"), cfg, seed=2, agent=dev).agent
+    after = trained.state_dict()
+    for key in ("actor.a1.weight", "actor.a1.bias", "actor.a2.weight", "actor.a2.bias"):
+        torch.testing.assert_close(after[key], before[key], rtol=0, atol=0)
+    for key in ("actor.m1.weight", "critic.c2.weight", "critic.c1.weight"):
+        assert not torch.equal(after[key], before[key]), f"{key} should keep training"
+
+
+def test_conventional_agent_trains_every_layer():
+    agent = conventional_agent(tiny_config())
+    assert all(p.requires_grad for p in agent.parameters())
+    assert isinstance(agent.actor, TiltActor)
+
+
+def test_constant_sigma_stays_constant():
+    cfg = tiny_config(sigma="constant", init_sigma=1.0)
+    agent = train(load_vehicle("quadcopter"), cfg, seed=0).agent
+    torch.testing.assert_close(agent.log_std.exp(), torch.ones(4))
+
+
+@pytest.mark.parametrize("actor_cls", [QuadActor, TiltActor])
+def test_numpy_actor_matches_torch_within_1e_5(actor_cls, tmp_path):
+    torch.manual_seed(0)
+    actor = actor_cls()
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.normal_(0.0, 0.3)
+    path = export_policy(actor, tmp_path / "policy.npz")
+    runtime = NumpyActor.load(path)
+    obs = np.random.default_rng(0).normal(size=(100, actor.obs_dim))
+    with torch.no_grad():
+        expected = actor(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
+    got = np.array([runtime(o) for o in obs])
+    np.testing.assert_allclose(got, expected, atol=1e-5)
+    np.testing.assert_array_equal(got[0], numpy_actor(actor)(obs[0]))
+
+
+def test_policy_controller_rejects_a_policy_for_the_other_vehicle(tmp_path):
+    path = export_policy(QuadActor(), tmp_path / "quad.npz")
+    with pytest.raises(PolicyError, match="drives 4 actuators, the tiltrotor has 8"):
+        PolicyController(load_vehicle("tiltrotor"), NumpyActor.load(path))
+
+
+@pytest.mark.parametrize("content, message", [(b"not a zip", "not a policy file"), (None, "no such policy file")])
+def test_bad_policy_files_are_rejected_with_one_line(tmp_path, content, message):
+    path = tmp_path / "policy.npz"
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(PolicyError, match=message) as info:
+        NumpyActor.load(path)
+    assert "\n" not in str(info.value)
+
+
+def test_policy_with_non_finite_weights_is_rejected(tmp_path):
+    actor = QuadActor()
+    with torch.no_grad():
+        actor.a1.weight[0, 0] = float("nan")
+    with pytest.raises(PolicyError, match="non-finite"):
+        NumpyActor.load(export_policy(actor, tmp_path / "nan.npz"))
+
+
+def test_train_command_writes_checkpoint_metrics_and_policy_then_resumes(tmp_path):
+    out = tmp_path / "run"
+    base = [sys.executable, "-m", "vectorpilot", "train", "--vehicle", "quadcopter", "--steps", "16384",
+            "--seed", "0", "--out", str(out), "--no-progress"]
+    first = subprocess.run(base, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    assert "steps/s" in first.stdout
+    assert (out / "checkpoint.pt").exists() and (out / "policy.npz").exists()
+    NumpyActor.load(out / "policy.npz")
+    again = subprocess.run(base + ["--resume", str(out / "checkpoint.pt")], capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert [int(r["global_step"]) for r in rows] == [8192, 16384, 24576, 32768]
+
+
+def test_developmental_training_from_the_command_line(tmp_path):
+    quad_out, tilt_out = tmp_path / "quad", tmp_path / "tilt"
+    common = [sys.executable, "-m", "vectorpilot", "train", "--steps", "8192", "--no-progress"]
+    assert subprocess.run(common + ["--vehicle", "quadcopter", "--out", str(quad_out)], capture_output=True,
+                          timeout=300).returncode == 0
+    tilt = subprocess.run(common + ["--vehicle", "tiltrotor", "--from-quadcopter", str(quad_out / "checkpoint.pt"),
+                                    "--out", str(tilt_out)], capture_output=True, text=True, timeout=300)
+    assert tilt.returncode == 0, tilt.stderr
+    checkpoint = torch.load(tilt_out / "checkpoint.pt", weights_only=False)
+    assert set(checkpoint["frozen"]) == {"actor.a1.weight", "actor.a1.bias", "actor.a2.weight", "actor.a2.bias"}
+    wrong = subprocess.run(common + ["--vehicle", "tiltrotor", "--from-quadcopter", str(tilt_out / "checkpoint.pt")],
+                           capture_output=True, text=True, timeout=300)
+    assert wrong.returncode == 2 and "a tiltrotor checkpoint, expected quadcopter" in wrong.stderr

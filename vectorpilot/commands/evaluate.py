@@ -1,0 +1,121 @@
+"""`vectorpilot evaluate`: the paper's experiments from trained runs, into `results/`.
+
+(a) reward curves of Developmental-NN and Conventional-NN over seeds (Fig. 3) and the
+steps each needs to reach 90% of its final reward; (b) the fault ablation (Table 3) for
+the two policies and the PID; (c) ten thrown starts flown by the developmental policy
+(Fig. 4, 5a-c); (d) waypoints flown by the policy and by the PID (Fig. 5d).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+PAPER_ABLATION = {"Conventional-NN (paper)": {1: 80, 2: 66, 3: 31, 4: 19},
+                  "Developmental-NN (paper)": {1: 92, 2: 82, 3: 49, 4: 24}}
+WAYPOINTS = [(0.0, 0.0, 3.0), (3.0, 0.0, 3.0), (3.0, 3.0, 4.0), (0.0, 3.0, 4.0), (0.0, 0.0, 3.0)]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder of `vectorpilot experiment` runs")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--policy-seed", type=int, default=0, help="seed whose policies fly (b)-(d)")
+    parser.add_argument("--trials", type=int, default=100, help="trials per ablation column (default 100)")
+    parser.add_argument("--processes", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("results"))
+
+
+def run(args: argparse.Namespace) -> int:
+    import functools
+
+    import numpy as np
+
+    from autopilot.control.pid import CascadedPID
+    from autopilot.control.policy import NumpyActor, PolicyController
+    from learn.evaluate import fault_ablation, fly_waypoints, reward_curves, steps_to_fraction, write_ablation
+    from learn.experiment import run_dirs
+    from learn.task import HoverTask
+    from learn.trials import run_trial
+    from vectorpilot.plotting import plot_flight
+    from vectorpilot.vehicle import load_vehicle
+
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    tilt = load_vehicle("tiltrotor")
+    summary: dict = {"command": " ".join(["vectorpilot", *sys.argv[1:]]), "commit": _commit()}
+    dirs = {s: run_dirs(args.runs, s) for s in args.seeds}
+    curves = {"Developmental-NN": [dirs[s]["developmental"] for s in args.seeds if (dirs[s]["developmental"] / "metrics.csv").exists()],
+              "Conventional-NN": [dirs[s]["conventional"] for s in args.seeds if (dirs[s]["conventional"] / "metrics.csv").exists()]}
+    curves = {k: v for k, v in curves.items() if v}
+    if curves:
+        reward_curves(curves, out)
+        speed = {}
+        for method, paths in curves.items():
+            steps = [steps_to_fraction(p / "metrics.csv") for p in paths]
+            speed[method] = {"mean": statistics.mean(steps), "std": statistics.pstdev(steps), "seeds": len(steps)}
+            print(f"(a) {method}: 90% of final reward after {speed[method]['mean']:,.0f} +- {speed[method]['std']:,.0f} steps "
+                  f"({len(steps)} seeds)")
+        summary["steps_to_90_percent"] = speed
+    chosen = dirs[args.policy_seed] if args.policy_seed in dirs else run_dirs(args.runs, args.policy_seed)
+    controllers = {"PID": functools.partial(CascadedPID, tilt)}
+    for name, key in (("Developmental-NN", "developmental"), ("Conventional-NN", "conventional")):
+        path = chosen[key] / "policy.npz"
+        if path.exists():
+            controllers[name] = functools.partial(PolicyController, tilt, NumpyActor.load(path))
+    table = fault_ablation(tilt, controllers, trials=args.trials, processes=args.processes)
+    write_ablation(table, args.trials, out, PAPER_ABLATION)
+    summary["ablation"] = table
+    for name, row in table.items():
+        print(f"(b) {name:<17} " + "  ".join(f"{c} faulty: {n}/{args.trials}" for c, n in row.items()))
+    flyer = "Developmental-NN" if "Developmental-NN" in controllers else "PID"
+    starts = []
+    for seed in range(10):
+        result = run_trial(tilt, HoverTask.ablation(max_steps=600), controllers[flyer](), 200 + seed, record=True)
+        starts.append(result)
+        tr = result.trajectory
+        plot_flight(out / f"thrown_start_{seed}.png", tr["time_s"], tr["position_m"], tr["quaternion_wxyz"],
+                    tr["tilt_rad"], np.array([0.0, 0.0, 3.0]), f"{flyer}, thrown start {seed}")
+    summary["thrown_starts_reached"] = sum(r.reached for r in starts)
+    print(f"(c) {flyer}: {summary['thrown_starts_reached']}/10 thrown starts reached the goal")
+    flights = {name: fly_waypoints(tilt, controllers[name](), WAYPOINTS) for name in (flyer, "PID")}
+    _plot_waypoints(flights, out / "waypoints.png")
+    summary["waypoints"] = {name: {"reached": len(f["reached_steps"]), "of": len(WAYPOINTS),
+                                   "seconds": float(f["reached_steps"][-1] * tilt.timestep_s) if len(f["reached_steps"]) else None}
+                            for name, f in flights.items()}
+    for name, f in summary["waypoints"].items():
+        print(f"(d) {name}: {f['reached']}/{f['of']} waypoints" + (f" in {f['seconds']:.1f} s" if f["seconds"] else ""))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    print(f"results in {out}/")
+    return 0
+
+
+def _plot_waypoints(flights: dict, path: Path) -> None:
+    import matplotlib
+    import numpy as np
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    for k, (name, f) in enumerate(flights.items()):
+        ax.plot(*f["position_m"].T, color=f"C{k}", label=name)
+    ax.scatter(*np.asarray(WAYPOINTS).T, color="k", marker="x", s=60, label="waypoints")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
