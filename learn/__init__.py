@@ -1,4 +1,4 @@
-"""Learning: Gymnasium environments over the sitl physics, and (later) PPO and transfer.
+"""Learning: Gymnasium environments over the sitl physics, PPO, developmental transfer, evaluation.
 
 The one place where `sitl` and the autopilot's shared definitions meet. Importing this
 package registers the environment ids.

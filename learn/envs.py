@@ -14,8 +14,6 @@ Termination: outside the bound cube or a non-finite state. Truncation: `max_step
 
 from __future__ import annotations
 
-import dataclasses
-
 import gymnasium
 import numpy as np
 from gymnasium.utils import seeding
@@ -163,15 +161,7 @@ class HoverVecEnv(gymnasium.vector.VectorEnv):
         return self.core.obs.copy(), reward, terminated, truncated, info
 
 
-def make_env(vehicle: str = "tiltrotor", **kwargs) -> HoverEnv:
-    return HoverEnv(vehicle, **kwargs)
-
-
 def register_envs() -> None:
     for vehicle, env_id in ENV_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(env_id, entry_point="learn.envs:HoverEnv", kwargs={"vehicle": vehicle})
-
-
-def task_with(task: HoverTask, **changes) -> HoverTask:
-    return dataclasses.replace(task, **changes)

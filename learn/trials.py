@@ -87,7 +87,7 @@ def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, se
             if stop_when_reached:
                 break
     trajectory = {k: np.array(v) for k, v in log.items()} if record else None
-    return TrialResult(seed=seed, reached=reached_at is not None and not (left and reached_at is None),
+    return TrialResult(seed=seed, reached=reached_at is not None,
                        steps_to_reach=reached_at, left_bounds=left,
                        final_distance_m=float(distance_to_goal(obs)[0]), faulty_servos=broken, trajectory=trajectory)
 

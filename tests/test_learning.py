@@ -167,3 +167,15 @@ def test_developmental_training_from_the_command_line(tmp_path):
     wrong = subprocess.run(common + ["--vehicle", "tiltrotor", "--from-quadcopter", str(tilt_out / "checkpoint.pt")],
                            capture_output=True, text=True, timeout=300)
     assert wrong.returncode == 2 and "a tiltrotor checkpoint, expected quadcopter" in wrong.stderr
+
+
+@pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
+def test_shipped_policies_load_and_fly_a_thrown_start(vehicle):
+    from autopilot.control.policy import shipped_policy
+    from learn.task import HoverTask
+    from learn.trials import run_trial
+
+    params = load_vehicle(vehicle)
+    controller = PolicyController(params, NumpyActor.load(shipped_policy(vehicle)))
+    result = run_trial(params, HoverTask(so3_episodes=0, max_steps=600), controller, seed=1)
+    assert result.reached and result.final_distance_m < 0.2
