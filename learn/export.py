@@ -11,8 +11,7 @@ from autopilot.control.policy import NumpyActor
 
 
 def actor_arrays(actor: nn.Module) -> dict[str, np.ndarray]:
-    arrays = {k: v.detach().cpu().double().numpy() for k, v in actor.state_dict().items() if k != "obs_scale"}
-    arrays["obs_scale"] = actor.obs_scale.detach().cpu().double().numpy()
+    arrays = {k: v.detach().cpu().double().numpy() for k, v in actor.state_dict().items()}
     arrays["architecture"] = np.array("tiltrotor" if actor.act_dim == 8 else "quadcopter")
     return arrays
 
@@ -29,5 +28,5 @@ def export_policy(actor: nn.Module, path: str | Path) -> Path:
 def numpy_actor(actor: nn.Module) -> NumpyActor:
     arrays = actor_arrays(actor)
     architecture = str(arrays.pop("architecture"))
-    scale = arrays.pop("obs_scale")
-    return NumpyActor(architecture, arrays, scale)
+    scale, mean = arrays.pop("obs_scale"), arrays.pop("obs_mean")
+    return NumpyActor(architecture, arrays, scale, mean)

@@ -7,8 +7,9 @@
 |                   | [A2, T1] -> M1 (64) -> 8, tanh output                               |
 | critic            | 18 or 22 -> C1 (64) -> C2 (64) -> 1                                  |
 
-Inputs are divided by fixed scales (`observation_scale`) inside the network, so the
-numbers a policy was trained on travel with its weights and need no running statistics.
+Inputs are normalised inside the network by buffers (fixed scales from
+`observation_scale`, or running statistics), so a policy's normalisation travels with
+its weights.
 Networks trained from scratch start from CleanRL's orthogonal initialisation; the layers
 that developmental transfer adds start Xavier-uniform in [-0.1, 0.1] (the paper).
 """
@@ -56,9 +57,16 @@ def orthogonal(layer: nn.Linear, gain: float = math.sqrt(2)) -> nn.Linear:
 
 
 class _Scaled(nn.Module):
+    """Inputs enter as (obs - obs_mean) / obs_scale: fixed scales, or running statistics
+    when PPO normalises observations; either way they are buffers saved with the weights."""
+
     def __init__(self, dim: int):
         super().__init__()
+        self.register_buffer("obs_mean", torch.zeros(dim))
         self.register_buffer("obs_scale", torch.as_tensor(observation_scale(dim), dtype=torch.float32))
+
+    def normalise(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.obs_mean) / self.obs_scale
 
 
 class QuadActor(_Scaled):
@@ -73,7 +81,7 @@ class QuadActor(_Scaled):
         self.out = orthogonal(nn.Linear(hidden, 4), 0.01)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x = obs / self.obs_scale
+        x = self.normalise(obs)
         return torch.tanh(self.out(torch.tanh(self.a2(torch.tanh(self.a1(x))))))
 
 
@@ -91,7 +99,7 @@ class TiltActor(_Scaled):
         self.out = orthogonal(nn.Linear(hidden, 8), 0.01)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x = obs / self.obs_scale
+        x = self.normalise(obs)
         base = torch.tanh(self.a2(torch.tanh(self.a1(x[..., :BASE_DIM]))))
         tilt = torch.tanh(self.t1(x[..., BASE_DIM:]))
         return torch.tanh(self.out(torch.tanh(self.m1(torch.cat([base, tilt], dim=-1)))))
@@ -110,7 +118,7 @@ class Critic(_Scaled):
         nn.init.zeros_(self.out.bias)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x = obs / self.obs_scale
+        x = self.normalise(obs)
         return self.out(torch.tanh(self.c2(torch.tanh(self.c1(x))))).squeeze(-1)
 
 

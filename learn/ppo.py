@@ -24,6 +24,7 @@ from learn.envs import HoverVecEnv
 from learn.networks import Critic, make_actor
 from learn.task import HoverTask
 from vectorpilot.config import load_yaml, param
+from vectorpilot.observation import BASE_DIM
 from vectorpilot.vehicle import VehicleParams
 
 CONFIG_DIR = Path(__file__).parent / "configs"
@@ -50,6 +51,7 @@ class PPOConfig:
     sigma: Literal["constant", "learned", "scheduled"] = param("learned", doc="state-independent std: fixed, a learned log-std, or decayed from init_sigma to final_sigma")
     init_sigma: float = param(0.5, lo=1e-3, hi=10.0, doc="std at the start (constant: for the whole run)")
     final_sigma: float = param(0.05, lo=1e-3, hi=10.0, doc="scheduled: std at the end, reached log-linearly")
+    normalize_obs: bool = param(False, doc="normalise observations by running mean and std (kept with the weights)")
     reward_scale: float = param(0.1, lo=1e-6, hi=1e6, doc="rewards are multiplied by this before learning")
     control_substeps: int = param(1, lo=1, hi=100, doc="physics steps per action (1 = 100 Hz)")
     so3_episodes: int = param(500, lo=0, hi=10**9, doc="episodes with SO(3) starts, counted over all environments")
@@ -59,6 +61,27 @@ class PPOConfig:
 def load_config(name_or_path: str) -> PPOConfig:
     path = CONFIG_DIR / f"{name_or_path}.yaml" if (CONFIG_DIR / f"{name_or_path}.yaml").exists() else Path(name_or_path)
     return load_yaml(PPOConfig, path)
+
+
+class RunningStats:
+    """Mean and variance of every observation seen (Chan's parallel update)."""
+
+    def __init__(self, dim: int):
+        self.count, self.mean, self.m2 = 0, np.zeros(dim), np.zeros(dim)
+
+    def update(self, batch: np.ndarray) -> None:
+        n = len(batch)
+        mean, m2 = batch.mean(axis=0), ((batch - batch.mean(axis=0)) ** 2).sum(axis=0)
+        delta, total = mean - self.mean, self.count + n
+        self.mean = self.mean + delta * n / total
+        self.m2 = self.m2 + m2 + delta ** 2 * self.count * n / total
+        self.count = total
+
+    def apply(self, net: nn.Module, keep_first: int) -> None:
+        std = np.sqrt(self.m2 / max(self.count, 1) + 1e-8)
+        with torch.no_grad():
+            net.obs_mean[keep_first:] = torch.as_tensor(self.mean[keep_first:], dtype=torch.float32)
+            net.obs_scale[keep_first:] = torch.as_tensor(np.maximum(std[keep_first:], 1e-3), dtype=torch.float32)
 
 
 class Agent(nn.Module):
@@ -145,6 +168,9 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
         if new_file:
             writer.writeheader()
     start_update = global_step // batch
+    # Transferred, frozen layers keep the input normalisation they were trained with.
+    frozen_dims = BASE_DIM if not agent.actor.a1.weight.requires_grad else 0
+    stats = RunningStats(dim)
     start = time.perf_counter()
     for update in range(start_update, start_update + num_updates):
         frac = 1.0 - (update - start_update) / num_updates
@@ -196,8 +222,10 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
                 advantages[step] = last
             returns = advantages + val_buf
         b_obs, b_act = obs_buf.reshape(batch, dim), act_buf.reshape(batch, act_dim)
+        if cfg.normalize_obs:
+            stats.update(b_obs.double().numpy())
         b_logp, b_adv, b_ret = logp_buf.reshape(batch), advantages.reshape(batch), returns.reshape(batch)
-        stats = {"policy_loss": 0.0, "value_loss": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0}
+        losses = {"policy_loss": 0.0, "value_loss": 0.0, "approx_kl": 0.0, "clip_fraction": 0.0}
         count = 0
         mb = min(cfg.minibatch_size, batch)
         for _epoch in range(cfg.update_epochs):
@@ -220,11 +248,15 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
                     nn.utils.clip_grad_norm_(trainable, cfg.max_grad_norm)
                 optimizer.step()
                 with torch.no_grad():
-                    stats["policy_loss"] += float(policy_loss)
-                    stats["value_loss"] += float(value_loss)
-                    stats["approx_kl"] += float(((ratio - 1) - log_ratio).mean())
-                    stats["clip_fraction"] += float(((ratio - 1).abs() > cfg.clip_coef).float().mean())
+                    losses["policy_loss"] += float(policy_loss)
+                    losses["value_loss"] += float(value_loss)
+                    losses["approx_kl"] += float(((ratio - 1) - log_ratio).mean())
+                    losses["clip_fraction"] += float(((ratio - 1).abs() > cfg.clip_coef).float().mean())
                 count += 1
+        if cfg.normalize_obs:
+            # New statistics apply from the next rollout, so each update's log-probabilities stay consistent.
+            stats.apply(agent.actor, frozen_dims)
+            stats.apply(agent.critic, 0)
         seconds = time.perf_counter() - start
         recent_r = finished_returns[-200:]
         recent_l = finished_lengths[-200:]
@@ -232,7 +264,7 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
                "steps_per_s": round((global_step - start_update * batch) / max(seconds, 1e-9), 1),
                "episode_reward": round(float(np.mean(recent_r)), 3) if recent_r else float("nan"),
                "episode_length": round(float(np.mean(recent_l)), 1) if recent_l else float("nan"),
-               "learning_rate": lr, **{k: round(v / max(count, 1), 6) for k, v in stats.items()},
+               "learning_rate": lr, **{k: round(v / max(count, 1), 6) for k, v in losses.items()},
                "sigma_mean": round(float(agent.log_std.detach().exp().mean()), 4)}
         history.append(row)
         if writer is not None:

@@ -13,7 +13,7 @@ import torch
 
 from learn.networks import Critic, QuadActor, TiltActor, xavier_small
 from learn.ppo import Agent, PPOConfig
-from vectorpilot.observation import TILT_DIM
+from vectorpilot.observation import BASE_DIM, TILT_DIM
 
 
 def developmental_agent(quad: Agent, cfg: PPOConfig) -> Agent:
@@ -26,6 +26,9 @@ def developmental_agent(quad: Agent, cfg: PPOConfig) -> Agent:
     with torch.no_grad():
         actor.a1.load_state_dict(quad.actor.a1.state_dict())
         actor.a2.load_state_dict(quad.actor.a2.state_dict())
+        for net, source in ((actor, quad.actor), (critic, quad.critic)):
+            net.obs_mean[:BASE_DIM] = source.obs_mean
+            net.obs_scale[:BASE_DIM] = source.obs_scale
         critic.c2.load_state_dict(quad.critic.c2.state_dict())
         critic.out.load_state_dict(quad.critic.out.state_dict())
     for layer in (actor.a1, actor.a2):

@@ -105,6 +105,8 @@ def test_numpy_actor_matches_torch_within_1e_5(actor_cls, tmp_path):
     with torch.no_grad():
         for p in actor.parameters():
             p.normal_(0.0, 0.3)
+        actor.obs_mean.normal_(0.0, 0.5)
+        actor.obs_scale.uniform_(0.5, 2.0)
     path = export_policy(actor, tmp_path / "policy.npz")
     runtime = NumpyActor.load(path)
     obs = np.random.default_rng(0).normal(size=(100, actor.obs_dim))
@@ -179,3 +181,16 @@ def test_shipped_policies_load_and_fly_a_thrown_start(vehicle):
     controller = PolicyController(params, NumpyActor.load(shipped_policy(vehicle)))
     result = run_trial(params, HoverTask(so3_episodes=0, max_steps=600), controller, seed=1)
     assert result.reached and result.final_distance_m < 0.2
+
+
+def test_observation_normalisation_learns_statistics_and_keeps_frozen_inputs():
+    cfg = tiny_config(normalize_obs=True)
+    quad = train(load_vehicle("quadcopter"), cfg, seed=0).agent
+    assert quad.actor.obs_mean.abs().sum() > 0  # running statistics replaced the fixed scales
+    torch.testing.assert_close(quad.actor.obs_mean, quad.critic.obs_mean)
+    dev = developmental_agent(quad, cfg)
+    before = dev.actor.obs_mean[:18].clone(), dev.actor.obs_scale[:18].clone()
+    trained = train(load_vehicle("tiltrotor"), cfg, seed=0, agent=dev).agent
+    torch.testing.assert_close(trained.actor.obs_mean[:18], before[0], rtol=0, atol=0)
+    torch.testing.assert_close(trained.actor.obs_scale[:18], before[1], rtol=0, atol=0)
+    assert trained.actor.obs_mean[18:].abs().sum() > 0  # the tilt inputs' statistics are learned

@@ -1,7 +1,8 @@
 """The learned policy at run time: the actor's mean in numpy (no torch), as a controller.
 
 A policy file is an `.npz` written by `learn.export`: the actor's weights as float64
-arrays plus `architecture` ('quadcopter' or 'tiltrotor') and `obs_scale`. numpy at
+arrays plus `architecture` ('quadcopter' or 'tiltrotor'), `obs_mean` and `obs_scale`
+(the policy sees (obs - obs_mean) / obs_scale). numpy at
 batch 1 is several times faster than eager torch, and the autopilot needs no torch.
 """
 
@@ -28,7 +29,8 @@ class PolicyError(ValueError):
 class NumpyActor:
     """The deterministic actor mean(obs) in float64 numpy."""
 
-    def __init__(self, architecture: str, weights: dict[str, np.ndarray], obs_scale: np.ndarray):
+    def __init__(self, architecture: str, weights: dict[str, np.ndarray], obs_scale: np.ndarray,
+                 obs_mean: np.ndarray | None = None):
         if architecture not in _LAYERS:
             raise PolicyError(f"unknown policy architecture {architecture!r}")
         missing = [f"{layer}.{kind}" for layer in _LAYERS[architecture] for kind in ("weight", "bias")
@@ -40,10 +42,14 @@ class NumpyActor:
                 raise PolicyError(f"policy weight {name} has non-finite values")
         self.architecture = architecture
         self.inv_scale = 1.0 / np.asarray(obs_scale, dtype=np.float64)
+        self.mean = np.zeros_like(self.inv_scale) if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
         self._w = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in weights.items()}
         self.obs_dim = self._w["a1.weight"].shape[1] + (self._w["t1.weight"].shape[1] if "t1.weight" in self._w else 0)
-        if self.inv_scale.shape != (self.obs_dim,):
-            raise PolicyError(f"obs_scale has {self.inv_scale.size} entries, the network takes {self.obs_dim}")
+        if self.inv_scale.shape != (self.obs_dim,) or self.mean.shape != (self.obs_dim,):
+            raise PolicyError(f"obs_scale/obs_mean have {self.inv_scale.size}/{self.mean.size} entries, "
+                              f"the network takes {self.obs_dim}")
+        if not (np.all(np.isfinite(self.inv_scale)) and np.all(np.isfinite(self.mean))):
+            raise PolicyError("obs_scale/obs_mean have non-finite values")
         self.act_dim = self._w["out.weight"].shape[0]
 
     @classmethod
@@ -61,14 +67,15 @@ class NumpyActor:
             obs_scale = arrays.pop("obs_scale")
         except KeyError as exc:
             raise PolicyError(f"{path}: not a policy file (no {exc.args[0]})") from None
+        obs_mean = arrays.pop("obs_mean", None)
         try:
-            return cls(architecture, arrays, obs_scale)
+            return cls(architecture, arrays, obs_scale, obs_mean)
         except PolicyError as exc:
             raise PolicyError(f"{path}: {exc}") from None
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         w = self._w
-        x = np.asarray(obs, dtype=np.float64) * self.inv_scale
+        x = (np.asarray(obs, dtype=np.float64) - self.mean) * self.inv_scale
         if self.architecture == "quadcopter":
             h = np.tanh(w["a1.weight"] @ x + w["a1.bias"])
             h = np.tanh(w["a2.weight"] @ h + w["a2.bias"])
