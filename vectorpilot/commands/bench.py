@@ -1,4 +1,5 @@
-"""`vectorpilot bench env`: environment steps per second beside raw `mujoco.mj_step`.
+"""`vectorpilot bench env`: environment steps per second beside raw `mujoco.mj_step`;
+`vectorpilot bench inference`: the actor's batch-1 latency in numpy beside eager torch.
 
 Each repeat measures, back to back on the same compiled model (contacts and sensors
 off, as the learning task has them): raw `mj_step` in a tight loop with random commands,
@@ -19,7 +20,7 @@ from vectorpilot.vehicle import VEHICLES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("what", choices=["env"], help="what to measure")
+    parser.add_argument("what", choices=["env", "inference"], help="what to measure")
     parser.add_argument("--repeats", type=int, default=5, help="measurements per figure; the median is printed")
     parser.add_argument("--seconds", type=float, default=1.0, help="length of each measurement")
     parser.add_argument("--num-envs", type=int, default=64, help="vehicles in the vectorised environment")
@@ -78,8 +79,42 @@ def measure_env(vehicle: str, num_envs: int, seconds: float) -> dict[str, float]
             "vector": _rate(vec_step, seconds, num_envs)}
 
 
+def measure_inference(vehicle: str, calls: int = 20000) -> dict[str, np.ndarray]:
+    """Per-call latency (s) of the shipped actor at batch 1: numpy (the autopilot's) and eager torch."""
+    import torch
+
+    from autopilot.control.policy import NumpyActor, shipped_policy
+    from learn.networks import make_actor
+
+    runtime = NumpyActor.load(shipped_policy(vehicle))
+    actor = make_actor(vehicle == "tiltrotor")
+    with np.load(shipped_policy(vehicle)) as data:
+        state = {k: torch.as_tensor(data[k], dtype=torch.float32) for k in actor.state_dict() if k in data.files}
+    actor.load_state_dict(state, strict=False)
+    torch.set_num_threads(1)
+    obs = np.random.default_rng(0).normal(size=(calls, runtime.obs_dim))
+    out = {}
+    for name, fn in (("numpy", runtime), ("torch", lambda o: actor(torch.as_tensor(o, dtype=torch.float32)).numpy())):
+        times = np.empty(calls)
+        with torch.inference_mode():
+            for i in range(calls):
+                start = time.perf_counter()
+                fn(obs[i])
+                times[i] = time.perf_counter() - start
+        out[name] = times[calls // 10:]
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     vehicles = args.vehicle or list(VEHICLES)
+    if args.what == "inference":
+        print("actor inference at batch 1 (shipped policies), microseconds")
+        print(f"{'vehicle':<12} {'runtime':<8} {'p50':>7} {'p99':>7} {'max':>8}")
+        for vehicle in vehicles:
+            for name, times in measure_inference(vehicle).items():
+                us = times * 1e6
+                print(f"{vehicle:<12} {name:<8} {np.percentile(us, 50):>7.1f} {np.percentile(us, 99):>7.1f} {us.max():>8.1f}")
+        return 0
     print(f"environment steps/s, median of {args.repeats} x {args.seconds:g} s, observation and reward included; "
           f"vectorised N = {args.num_envs}")
     print(f"{'vehicle':<12} {'raw mj_step':>12} {'single env':>12} {'vector env':>12} {'vector/raw':>11} {'single/raw':>11}")

@@ -47,6 +47,10 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     tilt = load_vehicle("tiltrotor")
     summary: dict = {"command": " ".join(["vectorpilot", *sys.argv[1:]]), "commit": _commit()}
+    experiment = args.runs / "experiment.json"
+    if experiment.exists():
+        recorded = json.loads(experiment.read_text())
+        summary["training"] = {"config": recorded.get("config"), "settings": recorded.get("settings")}
     dirs = {s: run_dirs(args.runs, s) for s in args.seeds}
     curves = {"Developmental-NN": [dirs[s]["developmental"] for s in args.seeds if (dirs[s]["developmental"] / "metrics.csv").exists()],
               "Conventional-NN": [dirs[s]["conventional"] for s in args.seeds if (dirs[s]["conventional"] / "metrics.csv").exists()]}
