@@ -1,0 +1,51 @@
+"""Frame conversions at the MAVLink boundary: ENU/FLU inside, NED/FRD outside."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vectorpilot.frames import (GeodeticOrigin, enu_to_ned, flu_to_frd, ned_to_enu, quat_enu_flu_to_ned_frd,
+                                quat_ned_frd_to_enu_flu)
+from vectorpilot.rotations import euler_to_quat, matrix_to_euler, quat_to_matrix, uniform_quaternion
+
+
+def test_world_vectors_swap_north_east_and_flip_up():
+    np.testing.assert_array_equal(enu_to_ned([1.0, 2.0, 3.0]), [2.0, 1.0, -3.0])
+    np.testing.assert_array_equal(ned_to_enu(enu_to_ned([1.0, 2.0, 3.0])), [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(flu_to_frd([1.0, 2.0, 3.0]), [1.0, -2.0, -3.0])
+
+
+def test_facing_east_level_is_heading_90_degrees_in_ned():
+    q_ned = quat_enu_flu_to_ned_frd(np.array([1.0, 0.0, 0.0, 0.0]))
+    roll, pitch, yaw = matrix_to_euler(quat_to_matrix(q_ned))
+    assert (roll, pitch) == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert yaw == pytest.approx(math.pi / 2)
+
+
+def test_attitude_conversion_maps_body_vectors_consistently():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = uniform_quaternion(rng.random(3))
+        v_body = rng.normal(size=3)
+        world_enu = quat_to_matrix(q) @ v_body
+        world_ned = quat_to_matrix(quat_enu_flu_to_ned_frd(q)) @ flu_to_frd(v_body)
+        np.testing.assert_allclose(world_ned, enu_to_ned(world_enu), atol=1e-12)
+        back = quat_ned_frd_to_enu_flu(quat_enu_flu_to_ned_frd(q))
+        np.testing.assert_allclose(back * np.sign(back[0]), q * np.sign(q[0]), atol=1e-12)
+
+
+def test_nose_up_pitch_keeps_its_sign():
+    q = euler_to_quat([0.0, -0.3, 0.0])  # FLU: negative pitch about +y (left) raises the nose
+    _, pitch_ned, _ = matrix_to_euler(quat_to_matrix(quat_enu_flu_to_ned_frd(q)))
+    assert pitch_ned == pytest.approx(0.3)  # FRD: positive pitch is nose up
+
+
+def test_geodetic_round_trip_within_a_millimetre():
+    home = GeodeticOrigin()
+    local = np.array([120.0, -45.0, 30.0])
+    lat, lon, alt = home.to_geodetic(local)
+    assert alt == pytest.approx(518.0)
+    np.testing.assert_allclose(home.to_local(lat, lon, alt), local, atol=1e-3)
+    lat_north, _, _ = home.to_geodetic([0.0, 111.32, 0.0])
+    assert lat_north - home.latitude_deg == pytest.approx(0.001, rel=1e-3)

@@ -1,0 +1,72 @@
+"""The one place where the internal frames meet MAVLink's.
+
+Inside: world ENU (x east, y north, z up; MuJoCo's world) and body FLU (x forward, y left,
+z up). MAVLink: local NED (x north, y east, z down) and body FRD (x forward, y right,
+z down); global positions as latitude, longitude (degrees) and altitude (m, above mean sea
+level) around a home point. Everything that crosses the MAVLink boundary goes through
+these functions; nothing else converts frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from vectorpilot.rotations import quat_multiply
+
+# NED <- ENU is a half turn about (1, 1, 0)/sqrt(2); FLU <- FRD a half turn about x.
+_Q_NED_ENU = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])
+_Q_FLU_FRD = np.array([0.0, 1.0, 0.0, 0.0])
+EARTH_RADIUS_M = 6_378_137.0
+
+
+def enu_to_ned(v: np.ndarray) -> np.ndarray:
+    """World vector(s) ENU -> NED (the map is its own inverse)."""
+    v = np.asarray(v, dtype=np.float64)
+    return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
+
+
+ned_to_enu = enu_to_ned
+
+
+def flu_to_frd(v: np.ndarray) -> np.ndarray:
+    """Body vector(s) FLU -> FRD (its own inverse too)."""
+    v = np.asarray(v, dtype=np.float64)
+    return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
+
+
+frd_to_flu = flu_to_frd
+
+
+def quat_enu_flu_to_ned_frd(q: np.ndarray) -> np.ndarray:
+    """Attitude body(FLU)->world(ENU) as the MAVLink attitude body(FRD)->world(NED), (w, x, y, z)."""
+    out = quat_multiply(quat_multiply(_Q_NED_ENU, q), _Q_FLU_FRD)
+    return out * np.where(out[..., :1] < 0, -1.0, 1.0)
+
+
+def quat_ned_frd_to_enu_flu(q: np.ndarray) -> np.ndarray:
+    """The inverse of `quat_enu_flu_to_ned_frd` (both fixed rotations are half turns)."""
+    out = quat_multiply(quat_multiply(_Q_NED_ENU, q), _Q_FLU_FRD)
+    return out * np.where(out[..., :1] < 0, -1.0, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class GeodeticOrigin:
+    """Home point of the local frame; positions within a few km use a local tangent plane."""
+
+    latitude_deg: float = 47.397742  # PX4 SITL's default home, Zurich
+    longitude_deg: float = 8.545594
+    altitude_m: float = 488.0
+
+    def to_geodetic(self, position_enu_m: np.ndarray) -> tuple[float, float, float]:
+        east, north, up = (float(x) for x in position_enu_m)
+        lat = self.latitude_deg + math.degrees(north / EARTH_RADIUS_M)
+        lon = self.longitude_deg + math.degrees(east / (EARTH_RADIUS_M * math.cos(math.radians(self.latitude_deg))))
+        return lat, lon, self.altitude_m + up
+
+    def to_local(self, latitude_deg: float, longitude_deg: float, altitude_m: float) -> np.ndarray:
+        north = math.radians(latitude_deg - self.latitude_deg) * EARTH_RADIUS_M
+        east = math.radians(longitude_deg - self.longitude_deg) * EARTH_RADIUS_M * math.cos(math.radians(self.latitude_deg))
+        return np.array([east, north, altitude_m - self.altitude_m])
