@@ -1,7 +1,7 @@
-"""`python -m autopilot`: the autopilot's entry point (today: fly the hover task in-process)."""
+"""`python -m autopilot`: the autopilot process (`vectorpilot autopilot`)."""
 
 import sys
 
 from vectorpilot.cli import main
 
-sys.exit(main(prog_command="hover"))
+sys.exit(main(prog_command="autopilot"))

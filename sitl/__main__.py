@@ -1,7 +1,7 @@
-"""`python -m sitl`: the simulator's entry point (today: inspect the compiled vehicle model)."""
+"""`python -m sitl`: the simulator process (`vectorpilot sitl`)."""
 
 import sys
 
 from vectorpilot.cli import main
 
-sys.exit(main(prog_command="model"))
+sys.exit(main(prog_command="sitl"))

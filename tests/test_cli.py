@@ -27,17 +27,17 @@ def test_hover_exit_code_reports_a_failed_flight():
     assert "reached            no" in result.stdout
 
 
-def test_python_m_sitl_prints_the_compiled_model():
-    result = run([sys.executable, "-m", "sitl", "--vehicle", "tiltrotor"])
+def test_model_prints_the_compiled_vehicle():
+    result = run([*VECTORPILOT, "model", "--vehicle", "tiltrotor"])
     assert result.returncode == 0, result.stderr
     assert "total mass           1.5000 kg" in result.stdout
     assert "tilt range           -1.0472 to +1.0472 rad" in result.stdout
 
 
-def test_python_m_autopilot_flies_the_hover_task():
-    result = run([sys.executable, "-m", "autopilot", "--vehicle", "quadcopter", "--seconds", "3"])
+def test_hover_flies_the_shipped_policy():
+    result = run([*VECTORPILOT, "hover", "--vehicle", "quadcopter", "--controller", "policy", "--seconds", "4"])
     assert result.returncode == 0, result.stderr
-    assert "quadcopter (PID controller" in result.stdout
+    assert "quadcopter (policy quadcopter.npz" in result.stdout
 
 
 def test_bench_env_prints_rates_beside_raw_mj_step():

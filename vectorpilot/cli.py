@@ -14,6 +14,8 @@ from vectorpilot.config import ConfigError
 
 # name -> (module under vectorpilot.commands, one-line help)
 COMMANDS = {
+    "sitl": ("sitl", "the simulator process: one vehicle on the UDP sim link, lockstep by default"),
+    "autopilot": ("autopilot", "the autopilot process: flies the vehicle served by `vectorpilot sitl`"),
     "model": ("model", "print a vehicle's compiled physical parameters (read back from MuJoCo)"),
     "hover": ("hover", "fly a thrown start to the goal in-process and print a summary (and a plot)"),
     "train": ("train", "train a policy with PPO (quadcopter, then the tilt-rotor from it)"),

@@ -1,0 +1,70 @@
+"""The autopilot's end of the sim link: UDP I/O only, no control."""
+
+from __future__ import annotations
+
+import socket
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from vectorpilot.messages import ActuatorCommand
+from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame, SensorFrameAssembler, SimLinkError, encode_command, new_mavlink
+from vectorpilot.vehicle import VehicleParams
+
+AUTOPILOT_SYSTEM_ID = 1
+AUTOPILOT_COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
+
+
+class SimClient:
+    """Receives sensor frames from the simulator and sends actuator commands back."""
+
+    def __init__(self, params: VehicleParams, sim_host: str = SIM_HOST, sim_port: int = SIM_PORT):
+        self.params = params
+        self.sim = (sim_host, sim_port)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.mav = new_mavlink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID)
+        self.rx = new_mavlink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID)
+        self.frames = SensorFrameAssembler(params.has_tilt)
+        self.rejected = 0
+        self.last_time_usec = -1
+
+    def hello(self) -> None:
+        """Tell the simulator where we are (it answers the first peer that talks to it)."""
+        heartbeat = self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0,
+                                              mavlink.MAV_STATE_STANDBY)
+        self.sock.sendto(heartbeat.pack(self.mav), self.sim)
+
+    def connect(self, timeout_s: float, retry_s: float = 0.5) -> SensorFrame | None:
+        """Say hello every `retry_s` until the first frame arrives (the simulator may start later)."""
+        waited = 0.0
+        while waited < timeout_s:
+            self.hello()
+            frame = self.receive_frame(retry_s)
+            if frame is not None:
+                return frame
+            waited += retry_s
+        return None
+
+    def receive_frame(self, timeout_s: float) -> SensorFrame | None:
+        """The next complete frame newer than the last one, or None after `timeout_s`."""
+        self.sock.settimeout(timeout_s)
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except socket.timeout:
+                return None
+            for msg in self.rx.parse_buffer(data) or []:
+                try:
+                    frame = self.frames.add(msg)
+                except SimLinkError:
+                    self.rejected += 1
+                    continue
+                if frame is not None and frame.time_usec > self.last_time_usec:
+                    self.last_time_usec = frame.time_usec
+                    return frame
+
+    def send(self, time_usec: int, command: ActuatorCommand, armed: bool = True) -> None:
+        self.sock.sendto(encode_command(self.mav, time_usec, command, self.params, armed), self.sim)
+
+    def close(self) -> None:
+        self.sock.close()
