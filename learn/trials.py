@@ -42,12 +42,7 @@ def faulty_servos_for(seed: int, count: int) -> tuple[str, ...]:
 
 
 def state_of(batch: HoverBatch, i: int = 0) -> VehicleState:
-    v = batch.vehicles
-    return VehicleState(time_s=float(v.time_s[i]), position_m=v.position_m[i].copy(),
-                        velocity_mps=v.velocity_mps[i].copy(), quaternion_wxyz=v.quaternion_wxyz[i].copy(),
-                        angular_velocity_rads=v.angular_velocity_rads[i].copy(),
-                        tilt_rad=v.tilt_rad[i].copy() if batch.params.has_tilt else np.zeros(0),
-                        rotor_thrust_n=v.rotor_thrust_n[i].copy())
+    return batch.vehicles.state(i)
 
 
 def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, seed: int, *,

@@ -15,6 +15,7 @@ import numpy as np
 
 from sitl.faults import FaultConfig, Randomisation
 from sitl.model import build_model
+from vectorpilot.messages import NO_TILT, VehicleState
 from vectorpilot.vehicle import ROTORS, VehicleParams
 
 # Named slices of qpos / qvel (free joint first, then the four tilt hinges).
@@ -97,6 +98,14 @@ class VehicleBatch:
     @property
     def rotor_thrust_n(self) -> np.ndarray:
         return self.act
+
+    def state(self, i: int) -> VehicleState:
+        """Vehicle i's state as the typed message (copies, safe to keep)."""
+        return VehicleState(time_s=float(self.time_s[i]), position_m=self.position_m[i].copy(),
+                            velocity_mps=self.velocity_mps[i].copy(), quaternion_wxyz=self.quaternion_wxyz[i].copy(),
+                            angular_velocity_rads=self.angular_velocity_rads[i].copy(),
+                            tilt_rad=self.tilt_rad[i].copy() if self.params.has_tilt else NO_TILT,
+                            rotor_thrust_n=self.rotor_thrust_n[i].copy())
 
     # -- control --------------------------------------------------------------------
     def reset(self, i: int, *, position_m=(0.0, 0.0, 1.0), quaternion_wxyz=(1.0, 0.0, 0.0, 0.0),

@@ -22,7 +22,6 @@ import numpy as np
 
 from sitl.faults import FaultConfig
 from sitl.physics import VehicleBatch
-from vectorpilot.messages import VehicleState
 from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame, SimLinkError, decode_command, encode_sensor_frame, new_mavlink
 from vectorpilot.vehicle import VehicleParams
 
@@ -67,12 +66,9 @@ class SimServer:
         self._tilt_rate = np.zeros((1, 4)) if params.has_tilt else None
 
     def frame(self) -> SensorFrame:
-        v, d = self.vehicle, self.data
-        state = VehicleState(time_s=self.time_usec * 1e-6, position_m=v.position_m[0].copy(),
-                             velocity_mps=v.velocity_mps[0].copy(), quaternion_wxyz=v.quaternion_wxyz[0].copy(),
-                             angular_velocity_rads=v.angular_velocity_rads[0].copy(),
-                             tilt_rad=v.tilt_rad[0].copy() if self.params.has_tilt else np.zeros(0),
-                             rotor_thrust_n=v.rotor_thrust_n[0].copy())
+        d = self.data
+        state = self.vehicle.state(0)
+        state.time_s = self.time_usec * 1e-6
         return SensorFrame(time_usec=self.time_usec, state=state,
                            specific_force_mps2=d.sensordata[self._accel:self._accel + 3].copy(),
                            angular_rate_rads=d.sensordata[self._gyro:self._gyro + 3].copy())

@@ -27,15 +27,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from autopilot.control.pid import CascadedPID
-    from autopilot.control.policy import NumpyActor, PolicyController, shipped_policy
+    from autopilot.control import make_controller
     from autopilot.simclient import SimClient
     from vectorpilot.messages import Setpoint
     from vectorpilot.vehicle import load_vehicle
 
     params = load_vehicle(args.vehicle)
-    controller = (PolicyController(params, NumpyActor.load(shipped_policy(params.kind))) if args.controller == "policy"
-                  else CascadedPID(params))
+    controller = make_controller(params, args.controller)
     setpoint = Setpoint(position_m=np.asarray(args.hover, dtype=float))
     client = SimClient(params, args.sim_host, args.sim_port)
     frame, ticks, last = None, 0, None

@@ -8,6 +8,7 @@ brings the tilt-rotor from a thrown-like state (the paper's ablation start: with
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
@@ -27,8 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from autopilot.control.pid import CascadedPID
-    from autopilot.control.policy import NumpyActor, PolicyController, PolicyError, shipped_policy
+    from autopilot.control import make_controller
+    from autopilot.control.policy import PolicyError, shipped_policy
     from vectorpilot.config import ConfigError
     from learn.task import HoverTask
     from learn.trials import run_trial
@@ -38,14 +39,12 @@ def run(args: argparse.Namespace) -> int:
     task = HoverTask.ablation()
     steps = max(1, int(round(args.seconds / (task.control_substeps * params.timestep_s))))
     task = dataclasses.replace(task, max_steps=steps)
-    if args.controller == "policy":
-        try:
-            controller = PolicyController(params, NumpyActor.load(args.policy or shipped_policy(params.kind)))
-        except PolicyError as exc:
-            raise ConfigError(str(exc)) from None
-        who = f"policy {args.policy or shipped_policy(params.kind).name}"
-    else:
-        controller, who = CascadedPID(params), "PID controller"
+    try:
+        controller = make_controller(params, args.controller, args.policy)
+    except PolicyError as exc:
+        raise ConfigError(str(exc)) from None
+    who = (f"policy {Path(args.policy).name if args.policy else shipped_policy(params.kind).name}"
+           if args.controller == "policy" else "PID controller")
     result = run_trial(params, task, controller, args.seed, n_faulty_servos=args.faulty_servos, record=True)
     tr = result.trajectory
     goal = np.asarray(task.goal_m)
