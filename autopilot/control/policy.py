@@ -8,6 +8,7 @@ batch 1 is several times faster than eager torch, and the autopilot needs no tor
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -55,6 +56,8 @@ class NumpyActor:
     @classmethod
     def load(cls, path: str | Path) -> "NumpyActor":
         path = Path(path)
+        if path.exists() and not zipfile.is_zipfile(path):
+            raise PolicyError(f"{path}: not a policy file (not an .npz archive)")
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
