@@ -1,0 +1,102 @@
+"""The simulator's side of the lockstep protocol: lost answers, stale answers, real time."""
+
+import threading
+import time
+
+import numpy as np
+
+from autopilot.control.pid import CascadedPID
+from autopilot.simclient import SimClient
+from sitl.server import SimServer
+from vectorpilot.messages import Setpoint
+from vectorpilot.simlink import encode_command
+from vectorpilot.vehicle import load_vehicle
+
+
+def serve(server, seconds):
+    thread = threading.Thread(target=server.run, args=(seconds,), daemon=True)
+    thread.start()
+    return thread
+
+
+def test_a_frame_whose_answer_is_lost_is_sent_again_and_the_flight_goes_on():
+    params = load_vehicle("quadcopter")
+    server = SimServer(params, port=0, resend_s=0.05)
+    thread = serve(server, 0.5)
+    client = SimClient(params, *server.address)
+    pid, setpoint = CascadedPID(params), Setpoint(position_m=np.array([0.0, 0.0, 1.0]))
+    frame, ignored = client.connect(10.0), False
+    while frame is not None:
+        command = pid.update(frame.state, setpoint, 0.01)
+        if frame.time_usec == 200_000 and not ignored:
+            ignored = True  # this answer is "lost": wait for the simulator to send the frame again
+            client.last_time_usec = frame.time_usec - 1
+        else:
+            client.send(frame.time_usec, command)
+        frame = client.receive_frame(1.0)
+    thread.join(5)
+    assert server.counters.resends >= 1
+    assert server.counters.commands_applied == 50  # every frame was answered once in the end
+    server.close()
+
+
+def test_stale_and_duplicate_answers_are_dropped_and_counted():
+    params = load_vehicle("quadcopter")
+    server = SimServer(params, port=0)
+    thread = serve(server, 0.1)
+    client = SimClient(params, *server.address)
+    pid, setpoint = CascadedPID(params), Setpoint(position_m=np.array([0.0, 0.0, 1.0]))
+    frame = client.connect(10.0)
+    while frame is not None:
+        command = pid.update(frame.state, setpoint, 0.01)
+        if frame.time_usec > 0:
+            client.send(frame.time_usec - 10_000, command)  # an answer to the previous frame, again
+        client.send(frame.time_usec, command)
+        frame = client.receive_frame(1.0)
+    thread.join(5)
+    assert server.counters.commands_applied == 10
+    assert server.counters.stale_dropped == 9
+    server.close()
+
+
+def test_real_time_mode_keeps_the_wall_clock_and_flies_on_the_last_command():
+    params = load_vehicle("quadcopter")
+    server = SimServer(params, port=0, lockstep=False, speed=4.0)
+    thread = serve(server, 1.0)
+    client = SimClient(params, *server.address)
+    hover = CascadedPID(params)
+    start = time.monotonic()
+    frame = client.connect(10.0)
+    answered = 0
+    while frame is not None:
+        if frame.time_usec % 20_000 == 0:  # answer every other frame: the rest fly on the last command
+            client.send(frame.time_usec, hover.update(frame.state, Setpoint(position_m=np.array([0.0, 0.0, 1.0])), 0.02))
+            answered += 1
+        frame = client.receive_frame(0.5)
+    thread.join(5)
+    wall = time.monotonic() - start - 0.5
+    assert server.counters.frames_sent == 100
+    assert 0.2 <= wall <= 1.0  # 1 s of simulation at 4x: about 0.25 s
+    # Each answer was applied, or came after its frame had passed and was counted stale.
+    assert server.counters.commands_applied + server.counters.stale_dropped == answered
+    assert server.counters.commands_applied >= answered // 2
+    assert server.frame().state.position_m[2] > 0.3  # it took off on half the commands
+    server.close()
+
+
+def test_a_hostile_datagram_does_not_stop_the_simulator():
+    params = load_vehicle("quadcopter")
+    server = SimServer(params, port=0)
+    thread = serve(server, 0.05)
+    client = SimClient(params, *server.address)
+    frame = client.connect(10.0)
+    client.sock.sendto(b"\xfd\xff\x00\x00garbage" * 20, client.sim)
+    nan = encode_command(client.mav, frame.time_usec, CascadedPID(params).update(
+        frame.state, Setpoint(position_m=np.zeros(3)), 0.01), params, True)
+    client.sock.sendto(nan, client.sim)
+    while frame is not None:
+        client.send(frame.time_usec, CascadedPID(params).update(frame.state, Setpoint(position_m=np.array([0, 0, 1.0])), 0.01))
+        frame = client.receive_frame(1.0)
+    thread.join(5)
+    assert server.counters.commands_applied == 5
+    server.close()
