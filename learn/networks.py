@@ -122,5 +122,5 @@ class Critic(_Scaled):
         return self.out(torch.tanh(self.c2(torch.tanh(self.c1(x))))).squeeze(-1)
 
 
-def make_actor(has_tilt: bool) -> nn.Module:
-    return TiltActor() if has_tilt else QuadActor()
+def make_actor(has_tilt: bool, hidden: int = HIDDEN) -> nn.Module:
+    return TiltActor(hidden=hidden) if has_tilt else QuadActor(hidden=hidden)

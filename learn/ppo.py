@@ -55,6 +55,8 @@ class PPOConfig:
     reward_scale: float = param(0.1, lo=1e-6, hi=1e6, doc="rewards are multiplied by this before learning")
     control_substeps: int = param(1, lo=1, hi=100, doc="physics steps per action (1 = 100 Hz)")
     so3_episodes: int = param(500, lo=0, hi=10**9, doc="episodes with SO(3) starts, counted over all environments")
+    goal_bonus: float = param(0.0, lo=0.0, hi=1e6, doc="HoverTask.goal_bonus during training (0 = the paper's reward)")
+    hidden: int = param(64, lo=4, hi=4096, doc="width of A1, A2, C1, C2 and M1")
     checkpoint_every: int = param(50, lo=1, hi=10**6, doc="updates between checkpoints")
 
 
@@ -89,8 +91,8 @@ class Agent(nn.Module):
 
     def __init__(self, has_tilt: bool, cfg: PPOConfig, actor: nn.Module | None = None, critic: nn.Module | None = None):
         super().__init__()
-        self.actor = actor if actor is not None else make_actor(has_tilt)
-        self.critic = critic if critic is not None else Critic(self.actor.obs_dim)
+        self.actor = actor if actor is not None else make_actor(has_tilt, cfg.hidden)
+        self.critic = critic if critic is not None else Critic(self.actor.obs_dim, cfg.hidden)
         log_std = torch.full((self.actor.act_dim,), math.log(cfg.init_sigma))
         if cfg.sigma == "learned":
             self.log_std = nn.Parameter(log_std)
@@ -128,7 +130,8 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
     torch.manual_seed(seed)
     torch.set_num_threads(1)
     rng = np.random.default_rng(seed)
-    task = HoverTask(control_substeps=cfg.control_substeps, so3_episodes=math.ceil(cfg.so3_episodes / cfg.num_envs))
+    task = HoverTask(control_substeps=cfg.control_substeps, so3_episodes=math.ceil(cfg.so3_episodes / cfg.num_envs),
+                     goal_bonus=cfg.goal_bonus)
     envs = HoverVecEnv(cfg.num_envs, params, task=task)
     agent = agent if agent is not None else Agent(params.has_tilt, cfg)
     trainable = [p for p in agent.parameters() if p.requires_grad]

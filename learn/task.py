@@ -42,6 +42,8 @@ class HoverTask:
     alpha_phi: float = param(0.1, lo=0.0, hi=1e6, doc="weight of |roll|")
     alpha_theta: float = param(0.1, lo=0.0, hi=1e6, doc="weight of |pitch|")
     alpha_tilt: float = param(0.5, lo=0.0, hi=1e6, doc="weight of |e_tilt| (tilt-rotor, Eq. 4)")
+    goal_bonus: float = param(0.0, lo=0.0, hi=1e6, doc="not in the paper (0): bonus per step within goal_bonus_radius_m, as the released code's +15")
+    goal_bonus_radius_m: float = param(0.0866, unit="m", lo=0.0, hi=100.0, doc="radius of the goal bonus (released code: |(0.05, 0.05, 0.05)|)")
 
     def __post_init__(self) -> None:
         if self.start_half_width_m >= self.bound_half_width_m:
@@ -99,6 +101,8 @@ def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray) -> dict[s
     }
     if has_tilt:
         terms["tilt"] = -task.alpha_tilt * _norm(obs[..., E_TILT])
+    if task.goal_bonus:
+        terms["goal_bonus"] = np.where(_norm(obs[..., E_P]) < task.goal_bonus_radius_m, task.goal_bonus, 0.0)
     return terms
 
 

@@ -172,3 +172,14 @@ def test_one_observation_builder_serves_batches_and_single_states():
     batch = build_observation(pos, vel, quat, omega, tilt, goal)
     for i in range(5):
         np.testing.assert_array_equal(batch[i], build_observation(pos[i], vel[i], quat[i], omega[i], tilt[i], goal))
+
+
+def test_goal_bonus_is_off_by_default_and_paid_only_near_the_goal():
+    from learn.task import reward_terms
+
+    obs = np.zeros((2, 18))
+    obs[:, ROTATION] = np.eye(3).flatten()
+    obs[1, 0] = 0.5  # half a metre off
+    assert "goal_bonus" not in reward_terms(HoverTask(), obs, np.zeros((2, 4)))
+    terms = reward_terms(HoverTask(goal_bonus=15.0), obs, np.zeros((2, 4)))
+    np.testing.assert_array_equal(terms["goal_bonus"], [15.0, 0.0])

@@ -22,4 +22,5 @@ final_sigma: 0.1
 reward_scale: 0.1
 control_substeps: 1
 so3_episodes: 500
+hidden: 64
 checkpoint_every: 50

@@ -23,4 +23,5 @@ init_sigma: 1.0
 reward_scale: 1.0
 control_substeps: 1
 so3_episodes: 500
+hidden: 64
 checkpoint_every: 50
