@@ -13,17 +13,17 @@ from vectorpilot.simlink import encode_command
 from vectorpilot.vehicle import load_vehicle
 
 
-def serve(server, seconds):
+def serve(seconds, **server_options):
+    """A quadcopter simulator serving `seconds` in a thread, and a client for it."""
+    params = load_vehicle("quadcopter")
+    server = SimServer(params, port=0, **server_options)
     thread = threading.Thread(target=server.run, args=(seconds,), daemon=True)
     thread.start()
-    return thread
+    return params, server, thread, SimClient(params, *server.address)
 
 
 def test_a_frame_whose_answer_is_lost_is_sent_again_and_the_flight_goes_on():
-    params = load_vehicle("quadcopter")
-    server = SimServer(params, port=0, resend_s=0.05)
-    thread = serve(server, 0.5)
-    client = SimClient(params, *server.address)
+    params, server, thread, client = serve(0.5, resend_s=0.05)
     pid, setpoint = CascadedPID(params), Setpoint(position_m=np.array([0.0, 0.0, 1.0]))
     frame, ignored = client.connect(10.0), False
     while frame is not None:
@@ -41,10 +41,7 @@ def test_a_frame_whose_answer_is_lost_is_sent_again_and_the_flight_goes_on():
 
 
 def test_stale_and_duplicate_answers_are_dropped_and_counted():
-    params = load_vehicle("quadcopter")
-    server = SimServer(params, port=0)
-    thread = serve(server, 0.1)
-    client = SimClient(params, *server.address)
+    params, server, thread, client = serve(0.1)
     pid, setpoint = CascadedPID(params), Setpoint(position_m=np.array([0.0, 0.0, 1.0]))
     frame = client.connect(10.0)
     while frame is not None:
@@ -60,10 +57,7 @@ def test_stale_and_duplicate_answers_are_dropped_and_counted():
 
 
 def test_real_time_mode_keeps_the_wall_clock_and_flies_on_the_last_command():
-    params = load_vehicle("quadcopter")
-    server = SimServer(params, port=0, lockstep=False, speed=4.0)
-    thread = serve(server, 1.0)
-    client = SimClient(params, *server.address)
+    params, server, thread, client = serve(1.0, lockstep=False, speed=4.0)
     hover = CascadedPID(params)
     start = time.monotonic()
     frame = client.connect(10.0)
@@ -85,10 +79,7 @@ def test_real_time_mode_keeps_the_wall_clock_and_flies_on_the_last_command():
 
 
 def test_a_hostile_datagram_does_not_stop_the_simulator():
-    params = load_vehicle("quadcopter")
-    server = SimServer(params, port=0)
-    thread = serve(server, 0.05)
-    client = SimClient(params, *server.address)
+    params, server, thread, client = serve(0.05)
     frame = client.connect(10.0)
     client.sock.sendto(b"\xfd\xff\x00\x00garbage" * 20, client.sim)
     nan = encode_command(client.mav, frame.time_usec, CascadedPID(params).update(
