@@ -12,7 +12,7 @@ import numpy as np
 from autopilot.control.carrot import carrot
 from learn.envs import HoverBatch
 from learn.task import HoverTask
-from learn.trials import run_trials, state_of
+from learn.trials import run_trials
 from sitl.faults import FaultConfig, Randomisation
 from vectorpilot.messages import Setpoint
 from vectorpilot.vehicle import VehicleParams
@@ -109,7 +109,7 @@ def fly_waypoints(params: VehicleParams, controller, waypoints, *, seed: int = 0
     controller.reset()
     path, reached, index = [], [], 0
     for step in range(max_steps):
-        state = state_of(batch)
+        state = batch.vehicles.state(0)
         path.append(state.position_m)
         target = np.asarray(waypoints[index], dtype=float)
         if np.linalg.norm(state.position_m - target) <= radius_m:

@@ -6,13 +6,12 @@ independently, the tilt-rotor from scratch for the same steps (Conventional-NN).
 
 from __future__ import annotations
 
-import dataclasses
 import multiprocessing
 import time
 from pathlib import Path
 
 from learn.export import export_policy
-from learn.ppo import Agent, PPOConfig, train
+from learn.ppo import PPOConfig, train
 from learn.transfer import conventional_agent, developmental_agent
 from vectorpilot.vehicle import load_vehicle
 
@@ -60,8 +59,3 @@ def run_experiment(cfg: PPOConfig, seeds, root: Path, processes: int = 2, conven
     with multiprocessing.get_context("spawn").Pool(processes) as pool:
         return pool.map(_job, jobs, chunksize=1)
 
-
-def agent_from_checkpoint(checkpoint: dict, cfg: PPOConfig) -> Agent:
-    agent = Agent(checkpoint["vehicle"] == "tiltrotor", dataclasses.replace(cfg))
-    agent.load_state_dict(checkpoint["agent"])
-    return agent

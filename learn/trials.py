@@ -41,10 +41,6 @@ def faulty_servos_for(seed: int, count: int) -> tuple[str, ...]:
     return tuple(ROTORS[i] for i in sorted(rng.choice(4, size=count, replace=False)))
 
 
-def state_of(batch: HoverBatch, i: int = 0) -> VehicleState:
-    return batch.vehicles.state(i)
-
-
 def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, seed: int, *,
               n_faulty_servos: int = 0, faults: FaultConfig | None = None, record: bool = False,
               stop_when_reached: bool = False) -> TrialResult:
@@ -62,7 +58,7 @@ def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, se
     log = {k: [] for k in ("time_s", "position_m", "quaternion_wxyz", "tilt_rad", "thrust_n", "tilt_rate_rads")}
     reached_at, left = None, False
     for step in range(task.max_steps):
-        state = state_of(batch)
+        state = batch.vehicles.state(0)
         command = controller.update(state, setpoint, dt)
         if record:
             log["time_s"].append(state.time_s)

@@ -10,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
 from vectorpilot.vehicle import ROTORS, VehicleParams
 
@@ -73,7 +72,3 @@ def build_model(params: VehicleParams, *, contacts: bool = True, sensors: bool =
         model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     return model
 
-
-def rotor_positions_m(model: mujoco.MjModel) -> np.ndarray:
-    """(4, 3) rotor positions in the body frame, in rotor order, read from the compiled model."""
-    return np.array([model.body(f"rotor_{r}").pos for r in ROTORS])

@@ -12,7 +12,7 @@ import torch
 from autopilot.control.policy import NumpyActor, PolicyController, PolicyError
 from learn.export import export_policy, numpy_actor
 from learn.networks import QuadActor, TiltActor
-from learn.ppo import Agent, load_config, train
+from learn.ppo import load_config, train
 from learn.transfer import conventional_agent, developmental_agent
 from vectorpilot.vehicle import load_vehicle
 

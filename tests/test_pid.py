@@ -11,7 +11,7 @@ from autopilot.control.allocation import Mixer, wrench_matrix
 from autopilot.control.pid import CascadedPID, PIDGains, load_gains
 from learn.envs import HoverBatch
 from learn.task import HoverTask
-from learn.trials import run_trial, run_trials, state_of
+from learn.trials import run_trial, run_trials
 from sitl.faults import FaultConfig, Randomisation
 from vectorpilot.config import ConfigError, load_yaml
 from vectorpilot.messages import Setpoint, VehicleState
@@ -49,7 +49,7 @@ def test_pid_flies_a_sequence_of_waypoints(params):
     for target in waypoints:
         setpoint = Setpoint(position_m=target)
         for _ in range(1000):
-            state = state_of(batch)
+            state = batch.vehicles.state(0)
             if np.linalg.norm(state.position_m - target) < 0.2 and np.linalg.norm(state.velocity_mps) < 0.3:
                 reached.append(steps)
                 break

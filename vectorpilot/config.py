@@ -126,11 +126,3 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
         raise ConfigError(f"{path}: not valid YAML{at}: {getattr(exc, 'problem', exc)}") from None
     return from_mapping(cls, mapping, str(path))
 
-
-def describe(cls: type) -> list[tuple[str, Any, str, str]]:
-    """(name, default, unit, doc) for each parameter, for help texts and READMEs."""
-    rows = []
-    for f in dataclasses.fields(cls):
-        default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
-        rows.append((f.name, default, f.metadata.get("unit", ""), f.metadata.get("doc", "")))
-    return rows
