@@ -12,6 +12,7 @@ from vectorpilot.vehicle import VehicleParams
 
 AUTOPILOT_SYSTEM_ID = 1
 AUTOPILOT_COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
+RESET_BACKWARDS_USEC = 500_000
 
 
 class SimClient:
@@ -26,6 +27,8 @@ class SimClient:
         self.rx = new_mavlink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID)
         self.frames = SensorFrameAssembler(params.has_tilt)
         self.rejected = 0
+        self.duplicates = 0
+        self.resets = 0
         self.last_time_usec = -1
 
     def hello(self) -> None:
@@ -53,15 +56,43 @@ class SimClient:
                 data, _ = self.sock.recvfrom(65535)
             except socket.timeout:
                 return None
-            for msg in self.rx.parse_buffer(data) or []:
-                try:
-                    frame = self.frames.add(msg)
-                except SimLinkError:
-                    self.rejected += 1
-                    continue
-                if frame is not None and frame.time_usec > self.last_time_usec:
-                    self.last_time_usec = frame.time_usec
-                    return frame
+            frame = self._parse(data)
+            if frame is not None:
+                return frame
+
+    def poll_frame(self) -> SensorFrame | None:
+        """The newest complete frame already waiting on the socket, without blocking."""
+        self.sock.setblocking(False)
+        newest = None
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return newest
+            frame = self._parse(data)
+            if frame is not None:
+                newest = frame
+
+    def _parse(self, data: bytes) -> SensorFrame | None:
+        frame = None
+        for msg in self.rx.parse_buffer(data) or []:
+            try:
+                complete = self.frames.add(msg)
+            except SimLinkError:
+                self.rejected += 1
+                continue
+            if complete is None:
+                continue
+            if complete.time_usec < self.last_time_usec - RESET_BACKWARDS_USEC or \
+                    (complete.time_usec == 0 and self.last_time_usec > 0):
+                self.resets += 1  # time went backwards: the simulator restarted
+                self.last_time_usec = -1
+            if complete.time_usec > self.last_time_usec:
+                self.last_time_usec = complete.time_usec
+                frame = complete
+            else:
+                self.duplicates += 1
+        return frame
 
     def send(self, time_usec: int, command: ActuatorCommand, armed: bool = True) -> None:
         self.sock.sendto(encode_command(self.mav, time_usec, command, self.params, armed), self.sim)

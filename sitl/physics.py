@@ -71,6 +71,8 @@ class VehicleBatch:
         self.held_tilt_rate = np.zeros((n, 4))
         self.wind_n = np.tile(np.asarray(faults.wind_mean_n, dtype=float), (n, 1))
         self._gust_n = np.zeros((n, 3))
+        self.push_n = np.zeros((n, 3))  # an external force set by the caller (a scripted gust), world frame
+        self._pushed = False
         for i in range(n):
             self.reset(i)
 
@@ -174,15 +176,16 @@ class VehicleBatch:
             ctrl[:, 4:8] = np.minimum(np.maximum(self.held_tilt_rate, lower), upper)
         if not np.all(np.isfinite(ctrl)):
             raise ValueError("actuator commands must be finite")
-        wind = self.faults.has_wind
-        if wind:
+        if self.faults.has_wind:
             self._update_wind(substeps * p.timestep_s)
+        wind = self.faults.has_wind or bool(self.push_n.any()) or self._pushed
+        self._pushed = bool(self.push_n.any())  # one more step after a push ends clears the force
         step = mujoco.mj_step
         qpos, qvel, act = self.qpos, self.qvel, self.act
         for i, (m, d, (c, q, v, a, f)) in enumerate(zip(self.models, self.datas, self._views)):
             c[:] = ctrl[i]
             if wind:
-                f[:3] = self.wind_n[i]
+                f[:3] = self.wind_n[i] + self.push_n[i]
             for _ in range(substeps):
                 step(m, d)
             qpos[i] = q

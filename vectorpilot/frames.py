@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from vectorpilot.rotations import quat_multiply
+from vectorpilot.rotations import matrix_to_euler, quat_multiply, quat_to_matrix
 
 # NED <- ENU is a half turn about (1, 1, 0)/sqrt(2); FLU <- FRD a half turn about x.
 _Q_NED_ENU = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])
@@ -70,3 +70,8 @@ class GeodeticOrigin:
         north = math.radians(latitude_deg - self.latitude_deg) * EARTH_RADIUS_M
         east = math.radians(longitude_deg - self.longitude_deg) * EARTH_RADIUS_M * math.cos(math.radians(self.latitude_deg))
         return np.array([east, north, altitude_m - self.altitude_m])
+
+
+def euler_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
+    """Internal attitude -> MAVLink's roll, pitch, yaw (rad; yaw 0 = north, clockwise positive)."""
+    return matrix_to_euler(quat_to_matrix(quat_enu_flu_to_ned_frd(q_enu_flu)))

@@ -103,9 +103,17 @@ class PolicyController:
             raise PolicyError(f"policy drives {actor.act_dim} actuators, the {params.kind} has {params.n_actuators}")
         self.params = params
         self.actor = actor
+        self.inject_non_finite = False  # failure injection (the SYS_FAIL_POLICY parameter): output NaN
+        self.last_observation = np.zeros(actor.obs_dim)
+        self.last_action = np.zeros(actor.act_dim)
 
     def reset(self) -> None:
         """The policy is memoryless."""
 
     def update(self, state: VehicleState, setpoint: Setpoint, dt: float) -> ActuatorCommand:
-        return command_from_action(self.actor(observe(state, setpoint)), self.params)
+        self.last_observation = observe(state, setpoint)
+        self.last_action = self.actor(self.last_observation)
+        if self.inject_non_finite:
+            self.last_action = np.full(self.actor.act_dim, np.nan)
+            return ActuatorCommand(thrust_n=np.full(4, np.nan), tilt_rate_rads=np.full(self.params.n_actuators - 4, np.nan))
+        return command_from_action(self.last_action, self.params)

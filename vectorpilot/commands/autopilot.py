@@ -1,13 +1,13 @@
-"""`vectorpilot autopilot` (also `python -m autopilot`): the autopilot process on the sim link.
+"""`vectorpilot autopilot` (also `python -m autopilot`): the autopilot process.
 
-For now it holds one position with the PID or the shipped policy, one control tick per
-simulator frame, and prints where the vehicle ended. (Missions, MAVLink ground link,
-supervisor and logs come with the processes issue.)
+It flies the vehicle served by `vectorpilot sitl` and talks MAVLink to ground tools; with
+`--hover X Y Z` it arms itself and holds that point (no ground tool needed).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 
 import numpy as np
 
@@ -15,42 +15,80 @@ from vectorpilot.simlink import SIM_HOST, SIM_PORT
 from vectorpilot.vehicle import VEHICLES
 
 
+def _endpoint(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    try:
+        return host or "127.0.0.1", int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not HOST:PORT") from None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from autopilot.gcs_link import API_PORT, GCS_BIND_PORT, GCS_PORT
+
     parser.add_argument("--vehicle", default="tiltrotor", help=f"{' or '.join(VEHICLES)}, or a vehicle YAML file")
-    parser.add_argument("--controller", choices=["pid", "policy"], default="pid")
-    parser.add_argument("--hover", type=float, nargs=3, default=[0.0, 0.0, 2.0], metavar=("X", "Y", "Z"),
-                        help="position to hold, metres, x east, y north, z up (default 0 0 2)")
+    parser.add_argument("--controller", choices=["policy", "pid"], default="policy",
+                        help="policy: the RL actor with PID fallback (default); pid: the PID alone")
+    parser.add_argument("--policy", help="policy .npz (default: the shipped policy of the vehicle)")
     parser.add_argument("--sim-host", default=SIM_HOST)
     parser.add_argument("--sim-port", type=int, default=SIM_PORT)
-    parser.add_argument("--timeout", type=float, default=2.0, help="seconds without a frame that end the flight "
+    parser.add_argument("--gcs-bind", type=_endpoint, default=("127.0.0.1", GCS_BIND_PORT), metavar="HOST:PORT",
+                        help=f"the ground link's own address (default 127.0.0.1:{GCS_BIND_PORT})")
+    parser.add_argument("--gcs-target", type=_endpoint, action="append", metavar="HOST:PORT",
+                        help=f"where telemetry goes before a ground tool talks to us (default 127.0.0.1:{GCS_PORT} "
+                        f"and 127.0.0.1:{API_PORT}); repeatable")
+    parser.add_argument("--state-dir", default="out/autopilot", help="the stored mission and parameters (default out/autopilot)")
+    parser.add_argument("--log", help="MCAP flight log to write (default: none)")
+    parser.add_argument("--realtime", action="store_true", help="the simulator runs in real time: enforce the policy's deadline")
+    parser.add_argument("--hover", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                        help="arm at once and hold this point, metres, x east, y north, z up")
+    parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    parser.add_argument("--timeout", type=float, default=5.0, help="wall seconds without a frame that end the flight "
                         "(the first frame is awaited for 30 s)")
 
 
 def run(args: argparse.Namespace) -> int:
-    from autopilot.control import make_controller
-    from autopilot.simclient import SimClient
-    from vectorpilot.messages import Setpoint
+    from autopilot.loop import Autopilot, AutopilotOptions
     from vectorpilot.vehicle import load_vehicle
 
     params = load_vehicle(args.vehicle)
-    controller = make_controller(params, args.controller)
-    setpoint = Setpoint(position_m=np.asarray(args.hover, dtype=float))
-    client = SimClient(params, args.sim_host, args.sim_port)
-    frame, ticks, last = None, 0, None
+    options = AutopilotOptions(controller=args.controller, policy_path=args.policy, sim_host=args.sim_host,
+                               sim_port=args.sim_port, gcs_bind=args.gcs_bind, gcs_targets=args.gcs_target,
+                               state_dir=args.state_dir, log_path=args.log, realtime=args.realtime,
+                               frame_timeout_s=args.timeout)
+    pilot = Autopilot(params, options)
+    signal.signal(signal.SIGTERM, _interrupt)  # a clean stop: the log gets its index
+    print(f"autopilot: {params.kind}, {options.controller}; sim link udp {args.sim_host}:{args.sim_port}; ground link udp "
+          f"{pilot.gcs.address[0]}:{pilot.gcs.address[1]} -> {', '.join(f'{h}:{p}' for h, p in pilot.gcs.destinations())}",
+          flush=True)
+    for severity, text in pilot.messages:
+        print(f"autopilot: {text}", flush=True)
+    if args.hover:
+        pilot.scripted_hover = np.asarray(args.hover, dtype=float)
+    code = 0
     try:
-        while True:
-            frame = client.receive_frame(args.timeout) if ticks else client.connect(30.0)
-            if frame is None:
-                break
-            last = frame
-            client.send(frame.time_usec, controller.update(frame.state, setpoint, params.timestep_s))
-            ticks += 1
+        code = pilot.run(stop_after_s=args.duration)
+    except KeyboardInterrupt:
+        code = 130
     finally:
-        client.close()
-    if last is None:
-        print("autopilot: no frames from the simulator")
-        return 1
-    error = float(np.linalg.norm(last.state.position_m - setpoint.position_m))
-    print(f"autopilot: {ticks} ticks to t = {last.time_usec / 1e6:.2f} s; final position "
-          f"{' '.join(repr(float(v)) for v in last.state.position_m)}; {error * 100:.1f} cm from the setpoint")
-    return 0
+        pilot.close()
+    print(summary(pilot, np.asarray(args.hover, dtype=float) if args.hover else None), flush=True)
+    return code
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def summary(pilot, hover: np.ndarray | None) -> str:
+    if pilot.frame is None:
+        return "autopilot: no frames from the simulator"
+    s = pilot.frame.state
+    counts = ", ".join(f"{name} {n}" for name, n in pilot.ticks_by_controller.items() if n)
+    text = (f"autopilot: {pilot.ticks} ticks to t = {s.time_s:.2f} s ({counts}); {pilot.supervisor.switches} controller "
+            f"switches; final position {' '.join(repr(float(v)) for v in s.position_m)}")
+    if hover is not None:
+        text += f"; {float(np.linalg.norm(s.position_m - hover)) * 100:.1f} cm from the setpoint"
+    if pilot.log:
+        text += f"; log {pilot.log.path}"
+    return text

@@ -1,0 +1,120 @@
+"""The flight log: one MCAP file per flight, every tick, chunked and zstd-compressed.
+
+Channels (JSON messages with JSON-schema schemas):
+  /tick               vectorpilot.Tick: simulator state, sensors, estimate, setpoint,
+                      observation, action, actuator command, controller and reason, mode,
+                      mission progress (one per control tick)
+  /pose               foxglove.PoseInFrame in frame "world" (ENU, as Foxglove's 3D panel expects)
+  /tf                 foxglove.FrameTransform world -> base_link
+  /events             foxglove.Log: controller switches, mode changes, mission events, warnings
+  /mavlink/in, /out   vectorpilot.Mavlink: every ground-link message, type and fields
+Log times are simulation time in nanoseconds. Chunks are small and the file is flushed as
+each one is written, so a crash loses at most the last chunk; `close()` writes the index.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+CHUNK_BYTES = 256 * 1024
+
+_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
+SCHEMAS = {
+    "foxglove.PoseInFrame": {"type": "object", "properties": {
+        "timestamp": _TIME, "frame_id": {"type": "string"},
+        "pose": {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}}},
+    "foxglove.FrameTransform": {"type": "object", "properties": {
+        "timestamp": _TIME, "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
+        "translation": _VEC3, "rotation": _QUAT}},
+    "foxglove.Log": {"type": "object", "properties": {
+        "timestamp": _TIME, "level": {"type": "integer"}, "message": {"type": "string"}, "name": {"type": "string"},
+        "file": {"type": "string"}, "line": {"type": "integer"}}},
+    "vectorpilot.Tick": {"type": "object", "description": "one control tick; vectors in the internal ENU/FLU frames",
+                         "properties": {"time_s": {"type": "number"}, "controller": {"type": "string"},
+                                        "reason": {"type": "string"}, "mode": {"type": "string"}}},
+    "vectorpilot.Mavlink": {"type": "object", "properties": {"type": {"type": "string"}, "fields": {"type": "object"}}},
+}
+TOPICS = {"/tick": "vectorpilot.Tick", "/pose": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
+          "/events": "foxglove.Log", "/mavlink/in": "vectorpilot.Mavlink", "/mavlink/out": "vectorpilot.Mavlink"}
+INFO, WARNING, ERROR = 2, 3, 4
+
+
+def _stamp(time_ns: int) -> dict:
+    return {"sec": time_ns // 1_000_000_000, "nsec": time_ns % 1_000_000_000}
+
+
+def _jsonable(value):
+    """MAVLink fields as JSON: bytes and arrays as lists, non-finite floats as strings."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, (bytes, bytearray)):
+        return list(value)
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+class FlightLog:
+    def __init__(self, path: str | Path, metadata: dict[str, str]):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "wb")
+        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="vectorpilot")
+        self._writer.add_metadata("flight", {k: str(v) for k, v in metadata.items()})
+        schema_ids = {name: self._writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
+                      for name, schema in SCHEMAS.items()}
+        self._channels = {topic: self._writer.register_channel(topic, "json", schema_ids[schema])
+                          for topic, schema in TOPICS.items()}
+        self._written_since_flush = 0
+        self.time_ns = 0
+        self.closed = False
+
+    def _add(self, topic: str, message: dict) -> None:
+        data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+        self._writer.add_message(self._channels[topic], self.time_ns, data, self.time_ns)
+        self._written_since_flush += len(data)
+        if self._written_since_flush > CHUNK_BYTES:
+            self._file.flush()
+            self._written_since_flush = 0
+
+    def tick(self, time_s: float, record: dict, position_m, quaternion_wxyz) -> None:
+        self.time_ns = int(round(time_s * 1e9))
+        self._add("/tick", record)
+        stamp = _stamp(self.time_ns)
+        x, y, z = (float(v) for v in position_m)
+        w, qx, qy, qz = (float(v) for v in quaternion_wxyz)
+        self._add("/pose", {"timestamp": stamp, "frame_id": "world", "pose": {
+            "position": {"x": x, "y": y, "z": z}, "orientation": {"x": qx, "y": qy, "z": qz, "w": w}}})
+        self._add("/tf", {"timestamp": stamp, "parent_frame_id": "world", "child_frame_id": "base_link",
+                          "translation": {"x": x, "y": y, "z": z}, "rotation": {"x": qx, "y": qy, "z": qz, "w": w}})
+
+    def event(self, message: str, level: int = INFO, name: str = "autopilot") -> None:
+        self._add("/events", {"timestamp": _stamp(self.time_ns), "level": level, "message": message, "name": name,
+                              "file": "", "line": 0})
+
+    def mavlink(self, direction: str, msg) -> None:
+        kind = msg.get_type()
+        fields = {name: _jsonable(getattr(msg, name)) for name in msg.get_fieldnames()}
+        self._add(f"/mavlink/{direction}", {"type": kind, "fields": fields})
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self._writer.finish()
+            self._file.close()
+
+
+def read_messages(path: str | Path, topics: list[str] | None = None):
+    """(topic, log time ns, message dict) for every message of `topics`, in log-time order."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as handle:
+        for _schema, channel, message in make_reader(handle).iter_messages(topics=topics):
+            yield channel.topic, message.log_time, json.loads(message.data)

@@ -1,0 +1,412 @@
+"""The autopilot: a fixed-rate loop driven by simulator frames, with the ground link beside it.
+
+Each sensor frame is one control tick (100 Hz, the policy's training rate; in lockstep the
+simulator's clock drives it, so a run is deterministic). The tick runs the task table:
+
+    task          period        what
+    estimator     every tick    state estimate (the simulator's state: the paper's assumption)
+    navigator     every tick    flight mode and mission -> setpoint (the carrot)
+    supervisor    every tick    RL actor or PID -> actuator command, with the reason
+    log           every tick    MCAP record
+    telemetry     per message   HEARTBEAT 1 Hz, ATTITUDE 10 Hz, ... (SET_MESSAGE_INTERVAL changes them)
+
+Between frames the loop serves the ground link: commands, parameters, the mission
+protocol's messages and its timeouts, and a wall-clock heartbeat so ground tools stay
+connected while the simulator is slow or stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import select
+import time
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.commands import CommandHandler
+from autopilot.control.pid import CascadedPID
+from autopilot.control.policy import PolicyController, PolicyError, NumpyActor, shipped_policy
+from autopilot.flight_log import ERROR, INFO, WARNING, FlightLog
+from autopilot.gcs_link import GCS_BIND_PORT, GcsLink
+from autopilot.mission_protocol import MissionProtocol
+from autopilot.mission_store import MissionStore, StoreError
+from autopilot.navigator import Navigator, NavigatorSettings
+from autopilot.parameters import ParameterError, ParameterTable
+from autopilot.simclient import AUTOPILOT_COMPONENT_ID, AUTOPILOT_SYSTEM_ID, SimClient
+from autopilot.supervisor import POLICY, Envelope, Supervisor
+from autopilot.telemetry import STREAMS, VehicleStatus
+from vectorpilot.frames import GeodeticOrigin
+from vectorpilot.messages import ActuatorCommand, Setpoint
+from vectorpilot.mission import check_item
+from vectorpilot.modes import FlightMode
+from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame
+from vectorpilot.vehicle import VehicleParams
+
+STATUSTEXT_CHARS = 50
+MISSION_TIMEOUT_POLL_S = 0.05
+
+
+@dataclasses.dataclass
+class AutopilotOptions:
+    controller: str = "policy"               # "policy" (RL actor with PID fallback) or "pid"
+    policy_path: str | None = None           # default: the shipped policy of the vehicle
+    sim_host: str = SIM_HOST
+    sim_port: int = SIM_PORT
+    gcs_bind: tuple[str, int] = ("127.0.0.1", GCS_BIND_PORT)
+    gcs_targets: list[tuple[str, int]] | None = None
+    state_dir: str = "out/autopilot"         # the stored mission and parameters
+    log_path: str | None = None              # MCAP flight log (None: no log)
+    realtime: bool = False                   # enforce the policy's compute deadline
+    frame_timeout_s: float = 5.0             # wall seconds without a frame that end the flight
+    first_frame_timeout_s: float = 30.0
+    battery_capacity_ah: float = 2.2
+    hover_current_a: float = 12.0
+
+
+class Autopilot:
+    """Owns the controllers, navigator, ground link and log; `run()` is the process's life."""
+
+    def __init__(self, params: VehicleParams, options: AutopilotOptions | None = None):
+        self.params = params
+        self.options = opts = options or AutopilotOptions()
+        self.origin = GeodeticOrigin()
+        self.messages: list[tuple[int, str]] = []    # statustexts waiting to be sent
+        self.events: list[str] = []                  # everything said, for the summary
+        self.pid = CascadedPID(params)
+        self.policy = self._load_policy(opts)
+        self.supervisor = Supervisor(self.policy, self.pid, Envelope(), clock=time.perf_counter if opts.realtime else None)
+        self.navigator = Navigator(NavigatorSettings(), self.origin)
+        self.log = FlightLog(opts.log_path, {"vehicle": params.kind, "controller": opts.controller,
+                                             "policy": str(opts.policy_path or "shipped")}) if opts.log_path else None
+        self.gcs = GcsLink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID, opts.gcs_bind, opts.gcs_targets,
+                           on_traffic=self.log.mavlink if self.log else None)
+        self.mav = self.gcs.mav
+        self.store = MissionStore(opts.state_dir)
+        self.parameters = ParameterTable(opts.state_dir)
+        self._register_parameters()
+        for warning in self.parameters.load():
+            self.say(warning, mavlink.MAV_SEVERITY_WARNING)
+        try:
+            self.navigator.items = self.store.load()
+        except StoreError as exc:
+            self.say(f"{exc}; starting with no mission", mavlink.MAV_SEVERITY_WARNING)
+        self.mission = MissionProtocol(self.mav, lambda: self.navigator.items, lambda: self.navigator.current,
+                                       lambda item: check_item(item, self.origin), self._accept_mission)
+        self.commands = CommandHandler(self)
+        self.sim = SimClient(params, opts.sim_host, opts.sim_port)
+        self.intervals = {msg_id: interval for msg_id, (_, interval) in STREAMS.items()}
+        self._next_due = {msg_id: 0.0 for msg_id in STREAMS}
+        self.armed = False
+        self.scripted_hover: np.ndarray | None = None  # arm at the first frame and hold this point
+        self.frame: SensorFrame | None = None
+        self.setpoint: Setpoint | None = None
+        self.controller, self.reason = "idle", ""
+        self.ticks = 0
+        self.ticks_by_controller = {"policy": 0, "pid": 0, "idle": 0}
+        self.tracking_error_sum = 0.0
+        self.tracking_error_max = 0.0
+        self.used_ah = 0.0
+        self.current_a = 0.0
+        self.reached: list[int] = []
+        self._last_heartbeat_wall = 0.0
+        self._last_mission_poll = 0.0
+
+    # -- set-up ----------------------------------------------------------------------
+    def _load_policy(self, opts: AutopilotOptions) -> PolicyController | None:
+        if opts.controller == "pid":
+            return None
+        try:
+            return PolicyController(self.params, NumpyActor.load(opts.policy_path or shipped_policy(self.params.kind)))
+        except PolicyError as exc:
+            self.say(f"policy not loaded, PID flies: {exc}", mavlink.MAV_SEVERITY_ERROR)
+            return None
+
+    def _register_parameters(self) -> None:
+        table, nav, env = self.parameters, lambda: self.navigator.settings, lambda: self.supervisor.envelope
+        table.add_field("MIS_TAKEOFF_ALT", nav, "takeoff_altitude_m", 0.5, 50.0, "takeoff altitude above home, m")
+        table.add_field("NAV_ACC_RAD", nav, "acceptance_radius_m", 0.05, 10.0, "waypoint acceptance radius, m")
+        table.add_field("NAV_MC_ALT_RAD", nav, "altitude_acceptance_m", 0.05, 10.0, "altitude acceptance, m")
+        table.add_field("MPC_XY_CRUISE", nav, "cruise_speed_mps", 0.1, 10.0, "mission speed, m/s")
+        table.add_field("MPC_TKO_SPEED", nav, "climb_speed_mps", 0.1, 5.0, "takeoff climb speed, m/s")
+        table.add_field("MPC_LAND_SPEED", nav, "land_speed_mps", 0.1, 3.0, "landing descent speed, m/s")
+        table.add_field("RTL_RETURN_ALT", nav, "rtl_altitude_m", 0.5, 100.0, "return altitude above home, m")
+        table.add_field("NAV_CARROT_LEAD", nav, "carrot_lead_m", 0.1, 1.5, "how far the setpoint may lead the vehicle, m")
+        table.add_field("SUP_ENV_POS", env, "position_error_m", 0.1, 10.0, "policy envelope: position error, m")
+        table.add_field("SUP_ENV_SPEED", env, "speed_mps", 0.1, 20.0, "policy envelope: speed, m/s")
+        table.add_field("SUP_ENV_TILT", env, "tilt_deg", 5.0, 180.0, "policy envelope: tilt from vertical, deg")
+        table.add_field("SUP_ENV_RATE", env, "rate_rads", 0.1, 50.0, "policy envelope: body rate, rad/s")
+        table.add_field("SUP_MIN_HGT", env, "min_height_m", 0.0, 5.0, "policy envelope: height above home, m")
+        table.add_field("SUP_HANDBACK_S", env, "handback_s", 0.0, 30.0, "time inside the tight envelope before the policy flies again, s")
+        table.add("SUP_DEADLINE_MS", lambda: self.supervisor.deadline_s * 1e3,
+                  lambda v: setattr(self.supervisor, "deadline_s", v / 1e3), 0.1, 10.0, "policy compute deadline (real time), ms")
+        table.add("SUP_FORCE_PID", lambda: float(self.supervisor.operator_pid),
+                  lambda v: setattr(self.supervisor, "operator_pid", bool(v)), 0, 1, "operator request: 1 = PID flies", integer=True)
+        table.add("SYS_FAIL_POLICY", lambda: float(bool(self.policy and self.policy.inject_non_finite)),
+                  self._inject_policy_failure, 0, 1, "failure injection: 1 = the policy outputs NaN", integer=True)
+        gains = lambda: self.pid.gains  # noqa: E731
+        replace = lambda new: setattr(self.pid, "gains", new)  # noqa: E731
+        for name, field, axes in (("PID_POS_P", "position_p", "XYZ"), ("PID_VEL_P", "velocity_p", "XYZ"),
+                                  ("PID_VEL_I", "velocity_i", "XYZ"), ("PID_ATT_P", "attitude_p", "RPY"),
+                                  ("PID_RATE_P", "rate_p", "RPY"), ("PID_RATE_I", "rate_i", "RPY"),
+                                  ("PID_RATE_D", "rate_d", "RPY"), ("PID_RATE_MAX", "max_rate_rads", "RPY")):
+            spec = dataclasses.fields(self.pid.gains)
+            meta = next(f for f in spec if f.name == field).metadata
+            for index, axis in enumerate(axes):
+                table.add_field(f"{name}_{axis}", gains, field, meta.get("lo", 0.0), meta.get("hi", 1e3),
+                                f"PID {field} ({axis})", index=index, replace=replace)
+        for name, field in (("PID_VXY_MAX", "max_speed_xy_mps"), ("PID_VZ_MAX", "max_speed_z_mps"),
+                            ("PID_TILT_MAX", "max_tilt_rad"), ("PID_SERVO_P", "tilt_p")):
+            meta = next(f for f in dataclasses.fields(self.pid.gains) if f.name == field).metadata
+            table.add_field(name, gains, field, meta.get("lo", 0.0), meta.get("hi", 1e3), f"PID {field}", replace=replace)
+        table.add("BAT_CAPACITY", lambda: self.options.battery_capacity_ah * 1000,
+                  lambda v: setattr(self.options, "battery_capacity_ah", v / 1000), 100, 100000, "battery capacity, mAh")
+
+    def _inject_policy_failure(self, value: float) -> None:
+        if self.policy is None:
+            raise ParameterError("no policy is loaded")
+        self.policy.inject_non_finite = bool(value)
+
+    # -- messages to the operator ------------------------------------------------------
+    def say(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
+        """A STATUSTEXT for the ground tools, and an event in the log."""
+        self.messages.append((severity, text))
+        self.events.append(text)
+        if getattr(self, "log", None):
+            level = ERROR if severity <= mavlink.MAV_SEVERITY_ERROR else WARNING if severity <= mavlink.MAV_SEVERITY_WARNING else INFO
+            self.log.event(text, level)
+
+    def _flush_statustext(self) -> None:
+        for severity, text in self.messages:
+            chunks = [text[i:i + STATUSTEXT_CHARS] for i in range(0, len(text), STATUSTEXT_CHARS)] or [""]
+            ident = (hash(text) & 0x7FFF) + 1 if len(chunks) > 1 else 0
+            for index, chunk in enumerate(chunks):
+                self.gcs.send(self.mav.statustext_encode(severity, chunk.encode(), ident, index))
+        self.messages.clear()
+
+    # -- operator actions (commands and the mission protocol call these) -----------------
+    def _accept_mission(self, items) -> str | None:
+        try:
+            self.store.save(items)
+        except OSError as exc:
+            return f"could not store the mission ({exc})"
+        self.navigator.set_mission(items)
+        self.reached.clear()
+        self.say(f"mission accepted: {len(items)} items" if items else "mission cleared")
+        return None
+
+    def preflight_problem(self) -> str | None:
+        """Why arming would be refused now, or None."""
+        if self.frame is None:
+            return "no data from the simulator"
+        s = self.frame.state
+        if not self.navigator.landed:
+            return "not landed"
+        if float(np.linalg.norm(s.velocity_mps)) > 0.5:
+            return "vehicle is moving"
+        w, x, y, _ = s.quaternion_wxyz
+        if 1.0 - 2.0 * (x * x + y * y) < 0.866:
+            return "vehicle is tilted more than 30 deg"
+        return None
+
+    def arm(self, armed: bool) -> None:
+        if armed == self.armed:
+            return
+        self.armed = armed
+        self.navigator.arm(armed, self.frame.state)
+        self.pid.reset()
+        self.say("armed" if armed else "disarmed")
+
+    def set_mode(self, mode: FlightMode) -> str | None:
+        problem = self.navigator.set_mode(mode, self.frame.state) if self.frame else "no data from the simulator"
+        if problem is None:
+            self.say(f"mode {mode.name}")
+        return problem
+
+    # -- the tick ------------------------------------------------------------------------
+    def tick(self, frame: SensorFrame) -> ActuatorCommand:
+        dt = self.params.timestep_s if self.frame is None else max(1e-4, frame.state.time_s - self.frame.state.time_s)
+        self.frame = frame
+        state = frame.state  # estimator: the simulator's state
+        if self.scripted_hover is not None and not self.armed and self.ticks == 0:
+            self.arm(True)
+            self.navigator.goto(self.scripted_hover)
+        guidance = self.navigator.update(state, dt)
+        self.setpoint = guidance.setpoint
+        if self.armed and guidance.setpoint is not None:
+            decision = self.supervisor.update(state, guidance.setpoint, dt, self.navigator.home_m[2])
+            command, self.controller, self.reason = decision.command, decision.controller, decision.reason
+            if decision.switched or self.ticks_by_controller[decision.controller] == 0:
+                self.say(f"{decision.controller.upper()} flies" + (f": {decision.reason}" if decision.reason else ""),
+                         mavlink.MAV_SEVERITY_WARNING if decision.controller != POLICY and self.policy else mavlink.MAV_SEVERITY_INFO)
+            error = float(np.linalg.norm(state.position_m - guidance.setpoint.position_m))
+            self.tracking_error_sum += error
+            self.tracking_error_max = max(self.tracking_error_max, error)
+        else:
+            command = ActuatorCommand(thrust_n=np.zeros(4), tilt_rate_rads=np.zeros(self.params.n_actuators - 4))
+            self.controller, self.reason = "idle", "disarmed" if not self.armed else "on the ground"
+        self.ticks_by_controller[self.controller] += 1
+        self._battery(command, dt)
+        self._mission_events(guidance)
+        if guidance.landed_now:
+            self.say("landed")
+            if self.armed:
+                self.arm(False)
+        self.ticks += 1
+        if self.log:
+            self._log_tick(frame, command)
+        self._telemetry(state.time_s)
+        return command
+
+    def _mission_events(self, guidance) -> None:
+        for seq in guidance.reached:
+            self.reached.append(seq)
+            self.gcs.send(self.mav.mission_item_reached_encode(seq))
+            self.say(f"reached item {seq}")
+        if guidance.current_changed or guidance.reached:
+            self.gcs.send(self._mission_current())
+        if guidance.finished:
+            self.say("mission finished")
+        if guidance.mode_changed_to is not None:
+            self.say(f"mode {guidance.mode_changed_to.name}")
+
+    def _battery(self, command: ActuatorCommand, dt: float) -> None:
+        """A simple energy model: current grows as thrust^1.5 (momentum theory) from the hover current."""
+        if self.armed:
+            share = float(np.sum(command.thrust_n)) / self.params.hover_thrust_n / 4
+            self.current_a = 0.5 + self.options.hover_current_a * max(share, 0.0) ** 1.5
+        else:
+            self.current_a = 0.0
+        self.used_ah += self.current_a * dt / 3600.0
+
+    def _mission_state(self) -> int:
+        nav = self.navigator
+        if not nav.items:
+            return mavlink.MISSION_STATE_NO_MISSION
+        if nav.finished:
+            return mavlink.MISSION_STATE_COMPLETE
+        if nav.mode is FlightMode.MISSION:
+            return mavlink.MISSION_STATE_ACTIVE
+        return mavlink.MISSION_STATE_PAUSED if nav.current > 0 else mavlink.MISSION_STATE_NOT_STARTED
+
+    def _mission_current(self):
+        return self.mav.mission_current_encode(self.navigator.current, len(self.navigator.items), self._mission_state(), 0)
+
+    def status(self) -> VehicleStatus:
+        state = self.frame.state
+        remaining = max(0.0, 1.0 - self.used_ah / self.options.battery_capacity_ah)
+        throttle = float(np.mean(state.rotor_thrust_n)) / self.params.thrust_max_n
+        return VehicleStatus(state=state, armed=self.armed, mode=self.navigator.mode, landed=self.navigator.landed,
+                             home_m=self.navigator.home_m, origin=self.origin, mission_seq=self.navigator.current,
+                             mission_total=len(self.navigator.items), mission_state=self._mission_state(),
+                             armable=not self.armed and self.preflight_problem() is None, throttle=throttle,
+                             battery_v=14.0 + 2.8 * remaining, battery_a=self.current_a, battery_remaining=remaining)
+
+    def _telemetry(self, time_s: float) -> None:
+        due = [m for m, t in self._next_due.items() if time_s >= t and self.intervals[m] > 0]
+        if not due:
+            return
+        status = self.status()
+        for msg_id in due:
+            if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                self._last_heartbeat_wall = time.monotonic()
+            self.gcs.send(STREAMS[msg_id][0](self.mav, status))
+            self._next_due[msg_id] = time_s + self.intervals[msg_id]
+
+    def _log_tick(self, frame: SensorFrame, command: ActuatorCommand) -> None:
+        s, sp, nav = frame.state, self.setpoint, self.navigator
+        policy = self.policy
+        record = {
+            "time_s": s.time_s, "time_usec": frame.time_usec,
+            "state": {"position_m": s.position_m.tolist(), "velocity_mps": s.velocity_mps.tolist(),
+                      "quaternion_wxyz": s.quaternion_wxyz.tolist(), "angular_velocity_rads": s.angular_velocity_rads.tolist(),
+                      "tilt_rad": s.tilt_rad.tolist(), "rotor_thrust_n": s.rotor_thrust_n.tolist()},
+            "sensors": {"specific_force_mps2": frame.specific_force_mps2.tolist(), "angular_rate_rads": frame.angular_rate_rads.tolist()},
+            "estimate": "state",
+            "setpoint": None if sp is None else {"position_m": sp.position_m.tolist(), "yaw_rad": sp.yaw_rad},
+            "observation": policy.last_observation.tolist() if policy and self.controller == POLICY else None,
+            "action": _finite_list(policy.last_action) if policy and self.controller == POLICY else None,
+            "command": {"thrust_n": _finite_list(command.thrust_n), "tilt_rate_rads": _finite_list(command.tilt_rate_rads)},
+            "controller": self.controller, "reason": self.reason, "armed": self.armed, "mode": nav.mode.name,
+            "landed": nav.landed,
+            "mission": {"current": nav.current, "total": len(nav.items), "finished": nav.finished, "reached": len(self.reached)},
+        }
+        self.log.tick(s.time_s, record, s.position_m, s.quaternion_wxyz)
+
+    # -- the ground link ---------------------------------------------------------------
+    def serve_ground(self, now: float) -> None:
+        for msg, sender in self.gcs.receive(now):
+            target = getattr(msg, "target_system", 0)
+            if target not in (0, AUTOPILOT_SYSTEM_ID):
+                continue
+            peer = (sender, msg.get_srcSystem(), msg.get_srcComponent())
+            kind = msg.get_type()
+            if kind.startswith("MISSION_") and kind != "MISSION_CURRENT":
+                for reply, address in self.mission.handle(msg, peer, now):
+                    self.gcs.send(reply, address)
+                if kind == "MISSION_SET_CURRENT" and self.navigator.set_current(msg.seq) is None:
+                    self.gcs.send(self._mission_current())
+            else:
+                self.commands.handle(msg, peer)
+        if now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
+            self._last_mission_poll = now
+            for reply, address in self.mission.poll(now):
+                self.gcs.send(reply, address)
+        for note in self.mission.notes:
+            self.say(note, mavlink.MAV_SEVERITY_WARNING)
+        self.mission.notes.clear()
+        if self.frame is not None and now - self._last_heartbeat_wall > 1.0:
+            self._last_heartbeat_wall = now
+            self.gcs.send(STREAMS[mavlink.MAVLINK_MSG_ID_HEARTBEAT][0](self.mav, self.status()))
+        self._flush_statustext()
+
+    # -- the process ---------------------------------------------------------------------
+    def run(self, stop_after_s: float | None = None) -> int:
+        """Fly until the simulator stops sending frames (or `stop_after_s` of simulated time)."""
+        start = time.monotonic()
+        last_frame_wall = start
+        sockets = [self.sim.sock, self.gcs.sock]
+        while True:
+            now = time.monotonic()
+            if self.frame is None:
+                if now - start > self.options.first_frame_timeout_s:
+                    self.say("no frames from the simulator", mavlink.MAV_SEVERITY_ERROR)
+                    return 1
+                if now - self._last_heartbeat_wall > 0.5:
+                    self.sim.hello()
+                    self._last_heartbeat_wall = now
+            elif now - last_frame_wall > self.options.frame_timeout_s:
+                return 0
+            readable, _, _ = select.select(sockets, [], [], 0.05)
+            if self.gcs.sock in readable or now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
+                self.serve_ground(time.monotonic())
+            if self.sim.sock in readable:
+                frame = self.sim.poll_frame()
+                if frame is not None:
+                    if self.sim.resets and self.frame is not None and frame.time_usec <= self.frame.time_usec:
+                        self._simulator_reset()
+                    last_frame_wall = time.monotonic()
+                    command = self.tick(frame)
+                    self.sim.send(frame.time_usec, command, self.armed)
+                    self._flush_statustext()
+                    if stop_after_s is not None and frame.state.time_s >= stop_after_s:
+                        return 0
+
+    def _simulator_reset(self) -> None:
+        self.say("simulator time went backwards: treating it as a restart", mavlink.MAV_SEVERITY_WARNING)
+        self.arm(False)
+        self.frame = None
+        self.navigator.landed = True
+        self._next_due = {msg_id: 0.0 for msg_id in STREAMS}
+
+    def close(self) -> None:
+        self._flush_statustext()
+        self.sim.close()
+        self.gcs.close()
+        if self.log:
+            self.log.close()
+
+
+def _finite_list(values) -> list:
+    return [v if np.isfinite(v) else None for v in np.asarray(values, dtype=float).tolist()]

@@ -1,0 +1,116 @@
+"""The supervisor: which controller flies this tick, and why (DESIGN.md, "Fallback to PID").
+
+The RL actor flies while it can be trusted; the PID takes over in the same tick when
+there is no policy, the policy's output is not finite, the state is outside the envelope
+the policy was trained on, the policy missed its compute deadline, or the operator asks.
+It hands back only after the state has stayed inside a tighter envelope for
+`handback_s` (hysteresis), so a vehicle near the edge does not chatter between the two.
+
+Pure apart from the clock it is given (for the deadline; lockstep runs pass none, since
+there the simulator waits for the autopilot and no deadline can be missed).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import numpy as np
+
+from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
+
+POLICY, PID = "policy", "pid"
+
+
+@dataclasses.dataclass
+class Envelope:
+    """The states the policy was trained on (learn.task's start distribution and bound cube), with margins."""
+
+    position_error_m: float = 1.5        # the training cube's half width
+    speed_mps: float = 3.0               # training starts at <= 1 m/s; flights reach ~2
+    tilt_deg: float = 75.0               # body z from vertical; starts at up to 60 deg roll/pitch
+    rate_rads: float = 6.0
+    min_height_m: float = 0.3            # training had no ground: the PID does touchdown and lift-off
+    handback_fraction: float = 0.6       # handing back needs this fraction of every limit
+    handback_s: float = 1.0
+
+    def violation(self, state: VehicleState, setpoint: Setpoint, ground_m: float, fraction: float = 1.0) -> str | None:
+        error = float(np.max(np.abs(setpoint.position_m - state.position_m)))
+        if error > self.position_error_m * fraction:
+            return f"position error {error:.2f} m beyond {self.position_error_m * fraction:.2f} m"
+        speed = float(np.linalg.norm(state.velocity_mps))
+        if speed > self.speed_mps * fraction:
+            return f"speed {speed:.2f} m/s beyond {self.speed_mps * fraction:.2f} m/s"
+        w, x, y, _ = state.quaternion_wxyz
+        up = 1.0 - 2.0 * (x * x + y * y)  # body z . world z
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, up))))
+        if tilt > self.tilt_deg * fraction:
+            return f"tilt {tilt:.0f} deg beyond {self.tilt_deg * fraction:.0f} deg"
+        rate = float(np.linalg.norm(state.angular_velocity_rads))
+        if rate > self.rate_rads * fraction:
+            return f"body rate {rate:.1f} rad/s beyond {self.rate_rads * fraction:.1f} rad/s"
+        height = min(state.position_m[2], setpoint.position_m[2]) - ground_m
+        if height < self.min_height_m / fraction:
+            return f"height {height:.2f} m below {self.min_height_m / fraction:.2f} m (no ground in training)"
+        return None
+
+
+@dataclasses.dataclass
+class Decision:
+    command: ActuatorCommand
+    controller: str
+    reason: str            # why this controller flies ("" when the policy flies normally)
+    switched: bool         # the controller changed this tick
+
+
+class Supervisor:
+    """Runs the policy or the PID each tick and says which and why."""
+
+    def __init__(self, policy, pid, envelope: Envelope | None = None, deadline_s: float = 0.005,
+                 clock: Callable[[], float] | None = None):
+        self.policy, self.pid = policy, pid
+        self.envelope = envelope or Envelope()
+        self.deadline_s = deadline_s
+        self.clock = clock
+        self.operator_pid = False
+        self.active = PID
+        self.reason = "starting" if policy is not None else "no policy loaded"
+        self._clear_s = 0.0
+        self.switches = 0
+
+    def update(self, state: VehicleState, setpoint: Setpoint, dt: float, ground_m: float) -> Decision:
+        was = self.active
+        reason = self._distrust(state, setpoint, ground_m)
+        if reason is None and was == PID:
+            tight = self.envelope.violation(state, setpoint, ground_m, self.envelope.handback_fraction)
+            self._clear_s = 0.0 if tight else self._clear_s + dt
+            if self._clear_s < self.envelope.handback_s:
+                reason = self.reason  # the PID keeps flying, for the reason it took over, until the hysteresis passes
+        command = None
+        if reason is None:
+            started = self.clock() if self.clock else 0.0
+            command = self.policy.update(state, setpoint, dt)
+            elapsed = self.clock() - started if self.clock else 0.0
+            if not (np.all(np.isfinite(command.thrust_n)) and np.all(np.isfinite(command.tilt_rate_rads))):
+                reason, command = "policy output not finite", None
+            elif elapsed > self.deadline_s:
+                reason, command = f"policy missed its deadline ({elapsed * 1e3:.1f} ms > {self.deadline_s * 1e3:.1f} ms)", None
+        if command is None:
+            if was != PID:
+                self.pid.reset()
+                self._clear_s = 0.0
+            command = self.pid.update(state, setpoint, dt)
+            self.active, self.reason = PID, reason
+        else:
+            self.active, self.reason = POLICY, ""
+        switched = self.active != was
+        self.switches += switched
+        return Decision(command, self.active, self.reason, switched)
+
+    def _distrust(self, state: VehicleState, setpoint: Setpoint, ground_m: float) -> str | None:
+        if self.policy is None:
+            return "no policy loaded"
+        if self.operator_pid:
+            return "operator request"
+        return self.envelope.violation(state, setpoint, ground_m)
