@@ -1,11 +1,11 @@
 """The flight log: one MCAP file per flight, every tick, chunked and zstd-compressed.
 
-Channels (JSON messages with JSON-schema schemas):
+Channels (JSON messages with JSON-schema schemas; NaN is written as null):
   /tick               vectorpilot.Tick: simulator state, sensors, estimate, setpoint,
                       observation, action, actuator command, controller and reason, mode,
                       mission progress (one per control tick)
-  /pose               foxglove.PoseInFrame in frame "world" (ENU, as Foxglove's 3D panel expects)
-  /tf                 foxglove.FrameTransform world -> base_link
+  /pose               foxglove.PoseInFrame in frame "world" (ENU, as Foxglove's 3D panel expects), 25 Hz
+  /tf                 foxglove.FrameTransform world -> base_link, 25 Hz (the full-rate pose is in /tick)
   /events             foxglove.Log: controller switches, mode changes, mission events, warnings
   /mavlink/in, /out   vectorpilot.Mavlink: every ground-link message, type and fields
 Log times are simulation time in nanoseconds. Chunks are small and the file is flushed as
@@ -15,12 +15,13 @@ each one is written, so a crash loses at most the last chunk; `close()` writes t
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
+import orjson
 from mcap.writer import CompressionType, Writer
 
 CHUNK_BYTES = 256 * 1024
+POSE_PERIOD_NS = 40_000_000  # 25 Hz is smooth in Foxglove's 3D panel and saves two thirds of the encoding
 
 _VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
 _QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
@@ -49,15 +50,11 @@ def _stamp(time_ns: int) -> dict:
     return {"sec": time_ns // 1_000_000_000, "nsec": time_ns % 1_000_000_000}
 
 
-def _jsonable(value):
-    """MAVLink fields as JSON: bytes and arrays as lists, non-finite floats as strings."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
+def _bytes_as_list(value):
+    """orjson's fallback: MAVLink char and uint8 arrays arrive as bytes."""
     if isinstance(value, (bytes, bytearray)):
         return list(value)
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    return value
+    raise TypeError(f"cannot log a {type(value).__name__}")
 
 
 class FlightLog:
@@ -73,11 +70,13 @@ class FlightLog:
         self._channels = {topic: self._writer.register_channel(topic, "json", schema_ids[schema])
                           for topic, schema in TOPICS.items()}
         self._written_since_flush = 0
+        self._next_pose_ns = 0
         self.time_ns = 0
         self.closed = False
 
     def _add(self, topic: str, message: dict) -> None:
-        data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+        # orjson writes numpy arrays directly and NaN as null, ten times faster than json (this runs every tick)
+        data = orjson.dumps(message, default=_bytes_as_list, option=orjson.OPT_SERIALIZE_NUMPY)
         self._writer.add_message(self._channels[topic], self.time_ns, data, self.time_ns)
         self._written_since_flush += len(data)
         if self._written_since_flush > CHUNK_BYTES:
@@ -87,6 +86,9 @@ class FlightLog:
     def tick(self, time_s: float, record: dict, position_m, quaternion_wxyz) -> None:
         self.time_ns = int(round(time_s * 1e9))
         self._add("/tick", record)
+        if self.time_ns < self._next_pose_ns:
+            return
+        self._next_pose_ns = self.time_ns + POSE_PERIOD_NS
         stamp = _stamp(self.time_ns)
         x, y, z = (float(v) for v in position_m)
         w, qx, qy, qz = (float(v) for v in quaternion_wxyz)
@@ -101,7 +103,7 @@ class FlightLog:
 
     def mavlink(self, direction: str, msg) -> None:
         kind = msg.get_type()
-        fields = {name: _jsonable(getattr(msg, name)) for name in msg.get_fieldnames()}
+        fields = {name: getattr(msg, name) for name in msg.get_fieldnames()}
         self._add(f"/mavlink/{direction}", {"type": kind, "fields": fields})
 
     def close(self) -> None:

@@ -112,6 +112,12 @@ class Autopilot:
         self.reached: list[int] = []
         self._last_heartbeat_wall = 0.0
         self._last_mission_poll = 0.0
+        self._last_command: ActuatorCommand | None = None
+        self._guidance = None
+        self._switched = False
+        self._dt = params.timestep_s
+        self.first_frame_wall: float | None = None
+        self.last_frame_wall: float | None = None
 
     # -- set-up ----------------------------------------------------------------------
     def _load_policy(self, opts: AutopilotOptions) -> PolicyController | None:
@@ -237,27 +243,36 @@ class Autopilot:
         if self.armed and guidance.setpoint is not None:
             decision = self.supervisor.update(state, guidance.setpoint, dt, self.navigator.home_m[2])
             command, self.controller, self.reason = decision.command, decision.controller, decision.reason
-            if decision.switched or self.ticks_by_controller[decision.controller] == 0:
-                self.say(f"{decision.controller.upper()} flies" + (f": {decision.reason}" if decision.reason else ""),
-                         mavlink.MAV_SEVERITY_WARNING if decision.controller != POLICY and self.policy else mavlink.MAV_SEVERITY_INFO)
-            error = float(np.linalg.norm(state.position_m - guidance.setpoint.position_m))
-            self.tracking_error_sum += error
-            self.tracking_error_max = max(self.tracking_error_max, error)
+            self._switched = decision.switched or self.ticks_by_controller[decision.controller] == 0
         else:
             command = ActuatorCommand(thrust_n=np.zeros(4), tilt_rate_rads=np.zeros(self.params.n_actuators - 4))
             self.controller, self.reason = "idle", "disarmed" if not self.armed else "on the ground"
+        if guidance.landed_now and self.armed:
+            self.arm(False)
+        self.ticks += 1
+        self._last_command, self._guidance, self._dt = command, guidance, dt
+        return command
+
+    def after_tick(self) -> None:
+        """The tick's bookkeeping, run after its command went out, while the simulator steps."""
+        guidance, command = self._guidance, self._last_command
+        if self.controller != "idle":
+            if self._switched:
+                self._switched = False
+                self.say(f"{self.controller.upper()} flies" + (f": {self.reason}" if self.reason else ""),
+                         mavlink.MAV_SEVERITY_WARNING if self.controller != POLICY and self.policy else mavlink.MAV_SEVERITY_INFO)
+            error = float(np.linalg.norm(self.frame.state.position_m - guidance.setpoint.position_m))
+            self.tracking_error_sum += error
+            self.tracking_error_max = max(self.tracking_error_max, error)
         self.ticks_by_controller[self.controller] += 1
-        self._battery(command, dt)
+        self._battery(command, self._dt)
         self._mission_events(guidance)
         if guidance.landed_now:
             self.say("landed")
-            if self.armed:
-                self.arm(False)
-        self.ticks += 1
         if self.log:
-            self._log_tick(frame, command)
-        self._telemetry(state.time_s)
-        return command
+            self._log_tick(self.frame, self._last_command)
+        self._telemetry(self.frame.state.time_s)
+        self._flush_statustext()
 
     def _mission_events(self, guidance) -> None:
         for seq in guidance.reached:
@@ -316,18 +331,18 @@ class Autopilot:
 
     def _log_tick(self, frame: SensorFrame, command: ActuatorCommand) -> None:
         s, sp, nav = frame.state, self.setpoint, self.navigator
-        policy = self.policy
+        flying_policy = self.policy is not None and self.controller == POLICY
         record = {
             "time_s": s.time_s, "time_usec": frame.time_usec,
-            "state": {"position_m": s.position_m.tolist(), "velocity_mps": s.velocity_mps.tolist(),
-                      "quaternion_wxyz": s.quaternion_wxyz.tolist(), "angular_velocity_rads": s.angular_velocity_rads.tolist(),
-                      "tilt_rad": s.tilt_rad.tolist(), "rotor_thrust_n": s.rotor_thrust_n.tolist()},
-            "sensors": {"specific_force_mps2": frame.specific_force_mps2.tolist(), "angular_rate_rads": frame.angular_rate_rads.tolist()},
+            "state": {"position_m": s.position_m, "velocity_mps": s.velocity_mps, "quaternion_wxyz": s.quaternion_wxyz,
+                      "angular_velocity_rads": s.angular_velocity_rads, "tilt_rad": s.tilt_rad,
+                      "rotor_thrust_n": s.rotor_thrust_n},
+            "sensors": {"specific_force_mps2": frame.specific_force_mps2, "angular_rate_rads": frame.angular_rate_rads},
             "estimate": "state",
-            "setpoint": None if sp is None else {"position_m": sp.position_m.tolist(), "yaw_rad": sp.yaw_rad},
-            "observation": policy.last_observation.tolist() if policy and self.controller == POLICY else None,
-            "action": _finite_list(policy.last_action) if policy and self.controller == POLICY else None,
-            "command": {"thrust_n": _finite_list(command.thrust_n), "tilt_rate_rads": _finite_list(command.tilt_rate_rads)},
+            "setpoint": None if sp is None else {"position_m": sp.position_m, "yaw_rad": sp.yaw_rad},
+            "observation": self.policy.last_observation if flying_policy else None,
+            "action": self.policy.last_action if flying_policy else None,
+            "command": {"thrust_n": command.thrust_n, "tilt_rate_rads": command.tilt_rate_rads},
             "controller": self.controller, "reason": self.reason, "armed": self.armed, "mode": nav.mode.name,
             "landed": nav.landed,
             "mission": {"current": nav.current, "total": len(nav.items), "finished": nav.finished, "reached": len(self.reached)},
@@ -387,9 +402,12 @@ class Autopilot:
                     if self.sim.resets and self.frame is not None and frame.time_usec <= self.frame.time_usec:
                         self._simulator_reset()
                     last_frame_wall = time.monotonic()
+                    if self.first_frame_wall is None:
+                        self.first_frame_wall = last_frame_wall
+                    self.last_frame_wall = last_frame_wall
                     command = self.tick(frame)
                     self.sim.send(frame.time_usec, command, self.armed)
-                    self._flush_statustext()
+                    self.after_tick()
                     if stop_after_s is not None and frame.state.time_s >= stop_after_s:
                         return 0
 
@@ -407,6 +425,3 @@ class Autopilot:
         if self.log:
             self.log.close()
 
-
-def _finite_list(values) -> list:
-    return [v if np.isfinite(v) else None for v in np.asarray(values, dtype=float).tolist()]

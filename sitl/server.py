@@ -76,8 +76,8 @@ class SimServer:
     def _send_frame(self) -> None:
         if self.peer is None:
             return
-        for packet in encode_sensor_frame(self.mav, self.frame()):
-            self.sock.sendto(packet, self.peer)
+        # the frame's three messages in one datagram: one send, one wake-up of the autopilot
+        self.sock.sendto(b"".join(encode_sensor_frame(self.mav, self.frame())), self.peer)
         self.counters.frames_sent += 1
 
     def _step(self) -> None:

@@ -49,3 +49,15 @@ def test_geodetic_round_trip_within_a_millimetre():
     np.testing.assert_allclose(home.to_local(lat, lon, alt), local, atol=1e-3)
     lat_north, _, _ = home.to_geodetic([0.0, 111.32, 0.0])
     assert lat_north - home.latitude_deg == pytest.approx(0.001, rel=1e-3)
+
+
+def test_single_vector_conversions_equal_the_batched_ones():
+    from vectorpilot.frames import enu_to_ned, flu_to_frd, quat_enu_flu_to_ned_frd, quat_ned_frd_to_enu_flu
+    from vectorpilot.rotations import uniform_quaternion
+
+    rng = np.random.default_rng(3)
+    quats = uniform_quaternion(rng.random((50, 3)))
+    vectors = rng.normal(size=(50, 3))
+    for convert, batch in ((quat_enu_flu_to_ned_frd, quats), (quat_ned_frd_to_enu_flu, quats),
+                           (enu_to_ned, vectors), (flu_to_frd, vectors)):
+        np.testing.assert_allclose(np.stack([convert(row) for row in batch]), convert(batch), atol=1e-12)

@@ -22,9 +22,14 @@ _Q_FLU_FRD = np.array([0.0, 1.0, 0.0, 0.0])
 EARTH_RADIUS_M = 6_378_137.0
 
 
+_SQRT_HALF = math.sqrt(0.5)
+
+
 def enu_to_ned(v: np.ndarray) -> np.ndarray:
     """World vector(s) ENU -> NED (the map is its own inverse)."""
     v = np.asarray(v, dtype=np.float64)
+    if v.ndim == 1:  # the autopilot's case: one vector per call, where np.stack costs more than the math
+        return np.array((v[1], v[0], -v[2]))
     return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
 
 
@@ -34,6 +39,8 @@ ned_to_enu = enu_to_ned
 def flu_to_frd(v: np.ndarray) -> np.ndarray:
     """Body vector(s) FLU -> FRD (its own inverse too)."""
     v = np.asarray(v, dtype=np.float64)
+    if v.ndim == 1:
+        return np.array((v[0], -v[1], -v[2]))
     return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
 
 
@@ -42,14 +49,18 @@ frd_to_flu = flu_to_frd
 
 def quat_enu_flu_to_ned_frd(q: np.ndarray) -> np.ndarray:
     """Attitude body(FLU)->world(ENU) as the MAVLink attitude body(FRD)->world(NED), (w, x, y, z)."""
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim == 1:  # q_NED_ENU * q * q_FLU_FRD written out
+        w, x, y, z = (float(c) for c in q)
+        sign = _SQRT_HALF if w + z > 0 else -_SQRT_HALF
+        return np.array((sign * (w + z), sign * (x + y), sign * (x - y), sign * (w - z)))
     out = quat_multiply(quat_multiply(_Q_NED_ENU, q), _Q_FLU_FRD)
     return out * np.where(out[..., :1] < 0, -1.0, 1.0)
 
 
 def quat_ned_frd_to_enu_flu(q: np.ndarray) -> np.ndarray:
     """The inverse of `quat_enu_flu_to_ned_frd` (both fixed rotations are half turns)."""
-    out = quat_multiply(quat_multiply(_Q_NED_ENU, q), _Q_FLU_FRD)
-    return out * np.where(out[..., :1] < 0, -1.0, 1.0)
+    return quat_enu_flu_to_ned_frd(q)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,6 +18,7 @@ Internal values are ENU/FLU (`vectorpilot.frames` converts at this boundary only
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -103,25 +104,36 @@ def _finite(values, what: str) -> np.ndarray:
     return array
 
 
+_FRAME_FIELDS = ("ODOMETRY position", "ODOMETRY velocity", "ODOMETRY rates", "ODOMETRY.q",
+                 "ACTUATOR_OUTPUT_STATUS.actuator", "HIL_SENSOR acc", "HIL_SENSOR gyro")
+_FRAME_SLICES = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 13), slice(13, 21), slice(21, 24), slice(24, 27))
+
+
 def _frame(parts: dict, has_tilt: bool) -> SensorFrame:
     sensor, odo, outputs = parts["HIL_SENSOR"], parts["ODOMETRY"], parts["ACTUATOR_OUTPUT_STATUS"]
-    quat = _finite(odo.q, "ODOMETRY.q")
-    norm = np.linalg.norm(quat)
+    # one array and one finiteness check for the whole frame (this runs at every tick)
+    values = np.array((odo.x, odo.y, odo.z, odo.vx, odo.vy, odo.vz, odo.rollspeed, odo.pitchspeed, odo.yawspeed,
+                       *odo.q, *outputs.actuator[:8], sensor.xacc, sensor.yacc, sensor.zacc,
+                       sensor.xgyro, sensor.ygyro, sensor.zgyro), dtype=np.float64)
+    if not np.isfinite(values).all():
+        bad = next(name for name, part in zip(_FRAME_FIELDS, _FRAME_SLICES) if not np.isfinite(values[part]).all())
+        raise SimLinkError(f"{bad} has non-finite values")
+    quat = values[9:13]
+    norm = math.sqrt(float(quat @ quat))
     if not 0.9 < norm < 1.1:
         raise SimLinkError(f"ODOMETRY.q is not a unit quaternion (norm {norm:.3f})")
-    actuators = _finite(outputs.actuator[:8], "ACTUATOR_OUTPUT_STATUS.actuator")
+    actuators = values[13:21]
     state = VehicleState(
         time_s=int(odo.time_usec) * 1e-6,
-        position_m=ned_to_enu(_finite([odo.x, odo.y, odo.z], "ODOMETRY position")),
-        velocity_mps=ned_to_enu(_finite([odo.vx, odo.vy, odo.vz], "ODOMETRY velocity")),
+        position_m=ned_to_enu(values[0:3]),
+        velocity_mps=ned_to_enu(values[3:6]),
         quaternion_wxyz=quat_ned_frd_to_enu_flu(quat / norm),
-        angular_velocity_rads=frd_to_flu(_finite([odo.rollspeed, odo.pitchspeed, odo.yawspeed], "ODOMETRY rates")),
+        angular_velocity_rads=frd_to_flu(values[6:9]),
         tilt_rad=actuators[4:8].copy() if has_tilt else NO_TILT,
         rotor_thrust_n=actuators[0:4].copy(),
     )
-    return SensorFrame(time_usec=int(odo.time_usec), state=state,
-                       specific_force_mps2=frd_to_flu(_finite([sensor.xacc, sensor.yacc, sensor.zacc], "HIL_SENSOR acc")),
-                       angular_rate_rads=frd_to_flu(_finite([sensor.xgyro, sensor.ygyro, sensor.zgyro], "HIL_SENSOR gyro")))
+    return SensorFrame(time_usec=int(odo.time_usec), state=state, specific_force_mps2=frd_to_flu(values[21:24]),
+                       angular_rate_rads=frd_to_flu(values[24:27]))
 
 
 def encode_command(mav: mavlink.MAVLink, time_usec: int, command: ActuatorCommand, params: VehicleParams,

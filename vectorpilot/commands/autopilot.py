@@ -87,6 +87,9 @@ def summary(pilot, hover: np.ndarray | None) -> str:
     counts = ", ".join(f"{name} {n}" for name, n in pilot.ticks_by_controller.items() if n)
     text = (f"autopilot: {pilot.ticks} ticks to t = {s.time_s:.2f} s ({counts}); {pilot.supervisor.switches} controller "
             f"switches; final position {' '.join(repr(float(v)) for v in s.position_m)}")
+    if pilot.first_frame_wall is not None and pilot.ticks > 1:
+        wall = pilot.last_frame_wall - pilot.first_frame_wall
+        text += f"; {wall:.2f} s wall from the first frame to the last ({(pilot.ticks - 1) / max(wall, 1e-9):.0f} ticks/s)"
     if hover is not None:
         text += f"; {float(np.linalg.norm(s.position_m - hover)) * 100:.1f} cm from the setpoint"
     if pilot.log:
