@@ -11,12 +11,13 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet torch==2.13.0
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet --no-deps MAVProxy==1.8.75
 	touch $(STAMP)
 
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/vectorpilot hover --vehicle tiltrotor --seed 1 --plot out/demo_hover.png
+	$(BIN)/vectorpilot fly missions/paper_tour.plan --vehicle tiltrotor --out out/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

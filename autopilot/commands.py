@@ -64,7 +64,11 @@ class CommandHandler:
             self.ap.say("not ready: no data from the simulator yet", mavlink.MAV_SEVERITY_WARNING)
             result = TEMPORARILY_REJECTED
         else:
-            result = handler(params)
+            try:
+                result = handler(params)
+            except (ValueError, OverflowError) as exc:  # a parameter no handler foresaw: refuse, keep flying
+                self.ap.say(f"{msg.get_type()} {msg.command}: {exc}", mavlink.MAV_SEVERITY_WARNING)
+                result = FAILED
         self.ap.gcs.send(self.ap.mav.command_ack_encode(msg.command, result, 0, 0, peer[1], peer[2]), peer[0])
 
     def _send(self, encoder) -> int:
@@ -75,8 +79,8 @@ class CommandHandler:
 
     def _arm_disarm(self, p) -> int:
         ap = self.ap
-        force = int(p[1]) == FORCE_ARM_MAGIC
-        if p[0] == 1:
+        force = _whole(p[1]) == FORCE_ARM_MAGIC
+        if _whole(p[0], -1) == 1:
             if ap.armed:
                 return ACCEPTED
             problem = ap.preflight_problem()
@@ -85,7 +89,7 @@ class CommandHandler:
                 return DENIED
             ap.arm(True)
             return ACCEPTED
-        if p[0] == 0:
+        if _whole(p[0], -1) == 0:
             if not ap.armed:
                 return ACCEPTED
             if not ap.navigator.landed and not force:
@@ -119,12 +123,12 @@ class CommandHandler:
         return ACCEPTED
 
     def _do_set_mode(self, p) -> int:
-        if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        if not _whole(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             self.ap.say("DO_SET_MODE needs custom modes (PX4 main/sub mode in param2/3)", mavlink.MAV_SEVERITY_WARNING)
             return DENIED
-        mode = FlightMode.from_px4(int(p[1]), int(p[2]))
+        mode = FlightMode.from_px4(_whole(p[1]), _whole(p[2]))
         if mode is None:
-            self.ap.say(f"mode {int(p[1])}/{int(p[2])} is not one this autopilot flies "
+            self.ap.say(f"mode {_whole(p[1])}/{_whole(p[2])} is not one this autopilot flies "
                         f"({', '.join(m.name for m in FlightMode)})", mavlink.MAV_SEVERITY_WARNING)
             return DENIED
         if mode is FlightMode.MISSION and self.ap.navigator.mode is FlightMode.MISSION:
@@ -132,7 +136,7 @@ class CommandHandler:
         return self._mode(mode)
 
     def _mission_start(self, p) -> int:
-        first = int(p[0]) if math.isfinite(p[0]) else 0
+        first = _whole(p[0])
         if first and self.ap.navigator.set_current(first) is not None:
             return DENIED
         if self.ap.navigator.mode is FlightMode.MISSION and not self.ap.navigator.finished:
@@ -140,7 +144,7 @@ class CommandHandler:
         return self._mode(FlightMode.MISSION)
 
     def _set_current(self, p) -> int:
-        problem = self.ap.navigator.set_current(int(p[0]))
+        problem = self.ap.navigator.set_current(_whole(p[0], -1))
         if problem:
             self.ap.say(f"set current denied: {problem}", mavlink.MAV_SEVERITY_WARNING)
             return DENIED
@@ -148,7 +152,9 @@ class CommandHandler:
         return ACCEPTED
 
     def _set_interval(self, p) -> int:
-        msg_id, interval_us = int(p[0]), p[1]
+        msg_id, interval_us = _whole(p[0], -1), p[1]
+        if not math.isfinite(interval_us):
+            return DENIED
         if msg_id not in STREAMS:
             return UNSUPPORTED
         if interval_us == 0:
@@ -161,7 +167,7 @@ class CommandHandler:
         return ACCEPTED
 
     def _request_message(self, p) -> int:
-        encoder = ON_REQUEST.get(int(p[0]))
+        encoder = ON_REQUEST.get(_whole(p[0], -1))
         if encoder is None:
             return UNSUPPORTED
         return self._send(encoder)
@@ -206,3 +212,10 @@ def _param_name(raw) -> str:
     if isinstance(raw, bytes):
         raw = raw.decode(errors="replace")
     return raw.split("\x00", 1)[0]
+
+
+def _whole(value: float, default: int = 0) -> int:
+    """A command parameter as an integer; NaN (MAVLink's "unused") and non-integers give `default`."""
+    if not math.isfinite(value) or value != int(value):
+        return default
+    return int(value)

@@ -316,7 +316,8 @@ class Autopilot:
                              home_m=self.navigator.home_m, origin=self.origin, mission_seq=self.navigator.current,
                              mission_total=len(self.navigator.items), mission_state=self._mission_state(),
                              armable=not self.armed and self.preflight_problem() is None, throttle=throttle,
-                             battery_v=14.0 + 2.8 * remaining, battery_a=self.current_a, battery_remaining=remaining)
+                             battery_v=14.0 + 2.8 * remaining, battery_a=self.current_a, battery_remaining=remaining,
+                             gps=self.sim.gps)
 
     def _telemetry(self, time_s: float) -> None:
         due = [m for m, t in self._next_due.items() if time_s >= t and self.intervals[m] > 0]
@@ -352,18 +353,11 @@ class Autopilot:
     # -- the ground link ---------------------------------------------------------------
     def serve_ground(self, now: float) -> None:
         for msg, sender in self.gcs.receive(now):
-            target = getattr(msg, "target_system", 0)
-            if target not in (0, AUTOPILOT_SYSTEM_ID):
-                continue
-            peer = (sender, msg.get_srcSystem(), msg.get_srcComponent())
-            kind = msg.get_type()
-            if kind.startswith("MISSION_") and kind != "MISSION_CURRENT":
-                for reply, address in self.mission.handle(msg, peer, now):
-                    self.gcs.send(reply, address)
-                if kind == "MISSION_SET_CURRENT" and self.navigator.set_current(msg.seq) is None:
-                    self.gcs.send(self._mission_current())
-            else:
-                self.commands.handle(msg, peer)
+            try:
+                self._handle_ground_message(msg, sender, now)
+            except Exception as exc:  # noqa: BLE001 - one bad message must never stop the flight
+                self.gcs.malformed += 1
+                self.say(f"ignored a {msg.get_type()}: {type(exc).__name__}: {exc}", mavlink.MAV_SEVERITY_WARNING)
         if now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
             self._last_mission_poll = now
             for reply, address in self.mission.poll(now):
@@ -375,6 +369,20 @@ class Autopilot:
             self._last_heartbeat_wall = now
             self.gcs.send(STREAMS[mavlink.MAVLINK_MSG_ID_HEARTBEAT][0](self.mav, self.status()))
         self._flush_statustext()
+
+    def _handle_ground_message(self, msg, sender, now: float) -> None:
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, AUTOPILOT_SYSTEM_ID):
+            return
+        peer = (sender, msg.get_srcSystem(), msg.get_srcComponent())
+        kind = msg.get_type()
+        if kind.startswith("MISSION_") and kind != "MISSION_CURRENT":
+            for reply, address in self.mission.handle(msg, peer, now):
+                self.gcs.send(reply, address)
+            if kind == "MISSION_SET_CURRENT" and self.navigator.set_current(msg.seq) is None:
+                self.gcs.send(self._mission_current())
+        else:
+            self.commands.handle(msg, peer)
 
     # -- the process ---------------------------------------------------------------------
     def run(self, stop_after_s: float | None = None) -> int:

@@ -7,7 +7,7 @@ import socket
 from pymavlink.dialects.v20 import common as mavlink
 
 from vectorpilot.messages import ActuatorCommand
-from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame, SensorFrameAssembler, SimLinkError, encode_command, new_mavlink
+from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame, SensorFrameAssembler, SimLinkError, decode_gps, encode_command, new_mavlink
 from vectorpilot.vehicle import VehicleParams
 
 AUTOPILOT_SYSTEM_ID = 1
@@ -29,6 +29,7 @@ class SimClient:
         self.rejected = 0
         self.duplicates = 0
         self.resets = 0
+        self.gps: tuple[float, float, float] | None = None  # the last HIL_GPS fix (lat, lon, alt)
         self.last_time_usec = -1
 
     def hello(self) -> None:
@@ -76,6 +77,9 @@ class SimClient:
     def _parse(self, data: bytes) -> SensorFrame | None:
         frame = None
         for msg in self.rx.parse_buffer(data) or []:
+            if msg.get_type() == "HIL_GPS":
+                self.gps = decode_gps(msg)
+                continue
             try:
                 complete = self.frames.add(msg)
             except SimLinkError:

@@ -72,3 +72,38 @@ class Randomisation:
     @property
     def enabled(self) -> bool:
         return self.changes_model or self.thrust_gain_scale != (1.0, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class LinkFaults:
+    """What the sim link does to packets, both directions, seeded; none by default."""
+
+    loss_probability: float = param(0.0, lo=0.0, hi=0.9, doc="chance that a datagram is dropped")
+    duplicate_probability: float = param(0.0, lo=0.0, hi=1.0, doc="chance that a datagram is sent twice")
+    delay_ms: float = param(0.0, unit="ms", lo=0.0, hi=1000.0, doc="extra latency of every datagram")
+
+    @property
+    def enabled(self) -> bool:
+        return self.loss_probability > 0 or self.duplicate_probability > 0 or self.delay_ms > 0
+
+
+@dataclasses.dataclass(frozen=True)
+class ScriptedGust:
+    """A force on the core for a while (a scripted gust, to test the fallback); none by default."""
+
+    start_s: float = param(0.0, unit="s", lo=0.0, hi=1e6, doc="simulated time it starts")
+    duration_s: float = param(0.0, unit="s", lo=0.0, hi=1e6, doc="how long it lasts (0 = no gust)")
+    force_n: tuple[float, ...] = param((0.0, 0.0, 0.0), unit="N", lo=-200.0, hi=200.0, length=3, doc="world frame, ENU")
+
+    def force_at(self, time_s: float) -> tuple[float, ...]:
+        active = self.duration_s > 0 and self.start_s <= time_s < self.start_s + self.duration_s
+        return self.force_n if active else (0.0, 0.0, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulatorFaults:
+    """Everything `vectorpilot sitl --faults FILE.yaml` can inject."""
+
+    vehicle: FaultConfig = dataclasses.field(default_factory=FaultConfig)
+    link: LinkFaults = dataclasses.field(default_factory=LinkFaults)
+    gust: ScriptedGust = dataclasses.field(default_factory=ScriptedGust)

@@ -8,7 +8,12 @@ current frame when no answer came within `resend_s`, for a lost packet. Answers 
 older frames (stale or duplicated) are dropped and counted.
 
 Real time (`lockstep=False`): frames go out on the wall clock scaled by `speed`, and the
-vehicle keeps flying on the last command when a packet is late.
+vehicle keeps flying on the last command when a packet is late; the lateness of every frame
+against its wall-clock due time is recorded.
+
+Link faults (`LinkFaults`, seeded): datagrams lost in both directions, frames duplicated or
+delayed on the way out. A scripted gust pushes the vehicle for a while. HIL_GPS goes out at
+10 Hz with white position noise.
 """
 
 from __future__ import annotations
@@ -20,9 +25,11 @@ import time
 import mujoco
 import numpy as np
 
-from sitl.faults import FaultConfig
+from sitl.faults import FaultConfig, LinkFaults, ScriptedGust
 from sitl.physics import VehicleBatch
-from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame, SimLinkError, decode_command, encode_sensor_frame, new_mavlink
+from vectorpilot.frames import GeodeticOrigin
+from vectorpilot.simlink import (SIM_HOST, SIM_PORT, SensorFrame, SimLinkError, decode_command, encode_gps,
+                                 encode_sensor_frame, new_mavlink)
 from vectorpilot.vehicle import VehicleParams
 
 SIM_SYSTEM_ID = 1
@@ -36,6 +43,11 @@ class LinkCounters:
     stale_dropped: int = 0
     malformed: int = 0
     resends: int = 0
+    peer_changes: int = 0
+    link_dropped: int = 0        # datagrams the link-fault model dropped
+    link_duplicated: int = 0
+    late_frames: int = 0         # real time: frames whose answer had not come when the next was due
+    lateness_s: list = dataclasses.field(default_factory=list)  # real time: send time minus due time
 
 
 class SimServer:
@@ -43,7 +55,9 @@ class SimServer:
 
     def __init__(self, params: VehicleParams, *, faults: FaultConfig = FaultConfig(), seed: int = 0,
                  host: str = SIM_HOST, port: int = SIM_PORT, lockstep: bool = True, speed: float = 1.0,
-                 control_period_s: float = 0.01, resend_s: float = 0.5, start_position_m=(0.0, 0.0, 0.04)):
+                 control_period_s: float = 0.01, resend_s: float = 0.05, start_position_m=(0.0, 0.0, 0.04),
+                 link: LinkFaults = LinkFaults(), gust: ScriptedGust = ScriptedGust(), gps_noise_m: float = 0.0,
+                 gps_period_s: float = 0.1):
         self.params = params
         self.vehicle = VehicleBatch(params, 1, faults=faults, rngs=[np.random.default_rng(seed)])
         self.vehicle.reset(0, position_m=start_position_m, rotor_thrust_n=0.0)
@@ -64,6 +78,14 @@ class SimServer:
         self._gyro = self.model.sensor("gyro").adr[0]
         self._thrust = np.zeros((1, 4))
         self._tilt_rate = np.zeros((1, 4)) if params.has_tilt else None
+        self.link, self.gust = link, gust
+        self.gps_noise_m = gps_noise_m
+        self.gps_every = max(1, int(round(gps_period_s / (self.period_usec * 1e-6))))
+        self.origin = GeodeticOrigin()
+        self._gps_rng = np.random.default_rng([seed, 1])
+        self._link_rng = np.random.default_rng([seed, 2])
+        self._outbox: list[tuple[float, bytes]] = []   # delayed datagrams: (wall time due, data)
+        self._answered = True
 
     def frame(self) -> SensorFrame:
         d = self.data
@@ -76,11 +98,42 @@ class SimServer:
     def _send_frame(self) -> None:
         if self.peer is None:
             return
-        # the frame's three messages in one datagram: one send, one wake-up of the autopilot
-        self.sock.sendto(b"".join(encode_sensor_frame(self.mav, self.frame())), self.peer)
+        frame = self.frame()
+        # the frame's messages in one datagram: one send, one wake-up of the autopilot
+        packets = encode_sensor_frame(self.mav, frame)
+        if (self.time_usec // self.period_usec) % self.gps_every == 0:
+            noisy = frame.state.position_m + self._gps_rng.normal(0.0, self.gps_noise_m, 3) if self.gps_noise_m else frame.state.position_m
+            packets.append(encode_gps(self.mav, self.time_usec, self.origin.to_geodetic(noisy), frame.state.velocity_mps,
+                                      self.gps_noise_m))
+        self._transmit(b"".join(packets))
         self.counters.frames_sent += 1
 
+    def _transmit(self, data: bytes) -> None:
+        link = self.link
+        if link.enabled:
+            if self._link_rng.random() < link.loss_probability:
+                self.counters.link_dropped += 1
+                return
+            copies = 2 if self._link_rng.random() < link.duplicate_probability else 1
+            self.counters.link_duplicated += copies - 1
+            if link.delay_ms > 0:
+                due = time.monotonic() + link.delay_ms * 1e-3
+                self._outbox.extend([(due, data)] * copies)
+                return
+            for _ in range(copies - 1):
+                self.sock.sendto(data, self.peer)
+        self.sock.sendto(data, self.peer)
+
+    def _release_delayed(self) -> float:
+        """Send the delayed datagrams that are due; the seconds until the next one (or inf)."""
+        now = time.monotonic()
+        while self._outbox and self._outbox[0][0] <= now:
+            self.sock.sendto(self._outbox.pop(0)[1], self.peer)
+        return self._outbox[0][0] - now if self._outbox else float("inf")
+
     def _step(self) -> None:
+        if self.gust.duration_s > 0:
+            self.vehicle.push_n[0] = self.gust.force_at(self.time_usec * 1e-6)
         self.vehicle.step(self._thrust, self._tilt_rate, self.substeps)
         mujoco.mj_forward(self.model, self.data)  # sensors of the new state
         self.time_usec += self.period_usec
@@ -90,20 +143,34 @@ class SimServer:
         deadline = time.monotonic() + timeout_s
         while True:
             remaining = deadline - time.monotonic()
+            if self._outbox:
+                remaining = min(remaining, self._release_delayed())
             if remaining <= 0:
-                return False
+                if time.monotonic() >= deadline:
+                    return False
+                continue
             self.sock.settimeout(remaining)
             try:
                 data, sender = self.sock.recvfrom(65535)
             except (socket.timeout, BlockingIOError):
-                return False
+                continue
+            except ConnectionRefusedError:
+                continue  # the autopilot went away; it may come back
             if self.peer is None:
                 self.peer = sender
+            if self.link.loss_probability and self._link_rng.random() < self.link.loss_probability:
+                self.counters.link_dropped += 1
+                continue
             for msg in self.rx.parse_buffer(data) or []:
                 if msg.get_type() == "BAD_DATA":
                     self.counters.malformed += 1
                     continue
-                if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
+                if msg.get_type() == "HEARTBEAT" and sender != self.peer:
+                    self.peer = sender  # a (re)started autopilot says hello: frames go to it from now on
+                    self.counters.peer_changes += 1
+                    self._send_frame()
+                    continue
+                if msg.get_type() != "HIL_ACTUATOR_CONTROLS" or sender != self.peer:
                     continue
                 try:
                     answered, command, _armed = decode_command(msg, self.params)
@@ -133,11 +200,14 @@ class SimServer:
                     self._send_frame()
             else:
                 due = wall_start + (self.time_usec + self.period_usec) * 1e-6 / self.speed
-                self._receive(max(0.0, due - time.monotonic()))
+                if not self._receive(max(0.0, due - time.monotonic())):
+                    self.counters.late_frames += 1
                 sleep = due - time.monotonic()
                 if sleep > 0:
                     time.sleep(sleep)
             self._step()
+            if not self.lockstep:
+                self.counters.lateness_s.append(time.monotonic() - (wall_start + self.time_usec * 1e-6 / self.speed))
         return self.counters
 
     def close(self) -> None:

@@ -7,6 +7,8 @@ sitl -> autopilot, every physics frame, all stamped with the same simulation tim
                                fields lose precision; PX4 SITL does the same)
   ACTUATOR_OUTPUT_STATUS (375) rotor thrusts after the motor lag (N, 0-3) and tilt angles
                                (rad, 4-7): what the vehicle's actuators are really doing
+  HIL_GPS (113)                10 Hz: position (degE7, mm above mean sea level) with the configured
+                               noise, NED velocity (cm/s); the home point is frames.GeodeticOrigin()
 autopilot -> sitl:
   HIL_ACTUATOR_CONTROLS (93)   controls 0-3 thrust / F_max in [0, 1], 4-7 tilt rate / rate_max in
                                [-1, 1]; time_usec echoes the sensor frame it answers (lockstep);
@@ -72,6 +74,23 @@ def encode_sensor_frame(mav: mavlink.MAVLink, frame: SensorFrame) -> list[bytes]
         active = 0xFF
     outputs = mav.actuator_output_status_encode(t, active, actuators)
     return [m.pack(mav) for m in (sensor, odometry, outputs)]
+
+
+def encode_gps(mav: mavlink.MAVLink, time_usec: int, geodetic: tuple[float, float, float], velocity_enu_mps: np.ndarray,
+               noise_m: float) -> bytes:
+    lat, lon, alt = geodetic
+    vn, ve, vd = (float(v) for v in enu_to_ned(velocity_enu_mps))
+    accuracy_cm = max(int(noise_m * 100), 10)
+    speed = math.hypot(vn, ve)
+    cog = int(round(math.degrees(math.atan2(ve, vn)) % 360 * 100)) % 36000 if speed > 0.2 else 65535
+    return mav.hil_gps_encode(int(time_usec), 3, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
+                              accuracy_cm, accuracy_cm, int(speed * 100), int(vn * 100), int(ve * 100), int(vd * 100), cog,
+                              12).pack(mav)
+
+
+def decode_gps(msg) -> tuple[float, float, float]:
+    """HIL_GPS -> (latitude deg, longitude deg, altitude m above mean sea level)."""
+    return msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
 
 
 class SensorFrameAssembler:

@@ -9,6 +9,7 @@ a summary from the flight log. The exit status is nonzero if the mission did not
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import socket
 import subprocess
 import sys
@@ -41,19 +42,52 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def launch(args, out: Path) -> tuple[subprocess.Popen, subprocess.Popen, int, Path]:
+@dataclasses.dataclass
+class Processes:
+    """A running sitl and autopilot pair on loopback, and where to find them."""
+
+    sitl: subprocess.Popen
+    autopilot: subprocess.Popen
+    sim_port: int
+    gcs_port: int            # where the autopilot sends telemetry: listen here (udpin)
+    log_path: Path
+    state_dir: Path
+
+    def stop(self) -> None:
+        """SIGTERM the autopilot (it closes its log), then end the simulator."""
+        self.autopilot.terminate()
+        try:
+            self.autopilot.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.autopilot.kill()
+            self.autopilot.wait()
+        self.sitl.kill()
+        self.sitl.wait()
+
+
+def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int], *, controller: str = "policy",
+                    policy: str | None = None, extra: list[str] = (), log_name: str = "flight.mcap") -> subprocess.Popen:
+    command = [sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
+               "--sim-port", str(sim_port), "--gcs-bind", "127.0.0.1:0", "--state-dir", str(out / "state"),
+               "--log", str(out / log_name), *extra]
+    for port in gcs_ports:
+        command += ["--gcs-target", f"127.0.0.1:{port}"]
+    if policy:
+        command += ["--policy", policy]
+    return subprocess.Popen(command, stdout=open(out / "autopilot.log", "a"), stderr=subprocess.STDOUT)
+
+
+def launch(out: Path, vehicle: str = "tiltrotor", *, controller: str = "policy", policy: str | None = None, seed: int = 0,
+           sitl_args: list[str] = (), autopilot_args: list[str] = (), extra_gcs_ports: list[int] = ()) -> Processes:
+    """Start sitl and autopilot on free loopback ports, logs and state under `out`."""
+    out.mkdir(parents=True, exist_ok=True)
     sim_port, gcs_port = free_port(), free_port()
-    log_path = out / "flight.mcap"
-    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", args.vehicle, "--port", str(sim_port),
-                             "--seed", str(args.seed), "--duration", "3600", *args.sitl_arg],
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(sim_port),
+                             "--seed", str(seed), "--duration", "3600", *sitl_args],
                             stdout=open(out / "sitl.log", "w"), stderr=subprocess.STDOUT)
-    pilot_cmd = [sys.executable, "-m", "autopilot", "--vehicle", args.vehicle, "--controller", args.controller,
-                 "--sim-port", str(sim_port), "--gcs-bind", "127.0.0.1:0", "--gcs-target", f"127.0.0.1:{gcs_port}",
-                 "--state-dir", str(out / "state"), "--log", str(log_path), *args.autopilot_arg]
-    if args.policy:
-        pilot_cmd += ["--policy", args.policy]
-    pilot = subprocess.Popen(pilot_cmd, stdout=open(out / "autopilot.log", "w"), stderr=subprocess.STDOUT)
-    return sitl, pilot, gcs_port, log_path
+    pilot = start_autopilot(out, vehicle, sim_port, [gcs_port, *extra_gcs_ports], controller=controller, policy=policy,
+                            extra=list(autopilot_args))
+    return Processes(sitl, pilot, sim_port, gcs_port, out / "flight.mcap", out / "state")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -68,16 +102,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"fly: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "state" / "mission.json").unlink(missing_ok=True)
     items = mission.items
     ends_landed = items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
     print(f"fly: {args.mission}: {len(items)} items; {args.vehicle}, {args.controller}; logs in {out}", flush=True)
-    sitl, pilot, gcs_port, log_path = launch(args, out)
+    processes = launch(out, args.vehicle, controller=args.controller, policy=args.policy, seed=args.seed,
+                       sitl_args=args.sitl_arg, autopilot_args=args.autopilot_arg)
+    sitl, pilot, log_path = processes.sitl, processes.autopilot, processes.log_path
     started = time.monotonic()
     completed, problem = False, ""
     try:
-        link = GroundLink(f"udpin:127.0.0.1:{gcs_port}", timeout_s=30.0)
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}", timeout_s=30.0)
         link.wait_armable()
         link.upload(items)
         print(f"fly: mission uploaded ({len(items)} items, acknowledged)", flush=True)
@@ -107,13 +142,7 @@ def run(args: argparse.Namespace) -> int:
     except GroundError as exc:
         problem = str(exc)
     finally:
-        pilot.terminate()
-        try:
-            pilot.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            pilot.kill()
-        sitl.kill()
-        sitl.wait()
+        processes.stop()
     wall = time.monotonic() - started
     if log_path.exists():
         print(summarise(read_messages(log_path, ["/tick"]), log_path, len(items), wall), flush=True)

@@ -1,11 +1,28 @@
-"""`vectorpilot sitl` (also `python -m sitl`): the simulator process, lockstep by default."""
+"""`vectorpilot sitl` (also `python -m sitl`): the simulator process, lockstep by default.
+
+Faults come from a YAML file (`--faults`, `sitl.faults.SimulatorFaults`: vehicle, link and
+gust sections) and from flags, which override the file.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 from vectorpilot.simlink import SIM_HOST, SIM_PORT
-from vectorpilot.vehicle import VEHICLES
+from vectorpilot.vehicle import ROTORS, VEHICLES
+
+
+def _floats(count: int):
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {count} comma-separated numbers") from None
+        if len(values) != count:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected {count} comma-separated numbers")
+        return values
+    return parse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -16,20 +33,64 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds to serve (default 60)")
     parser.add_argument("--realtime", action="store_true", help="pace by the wall clock instead of lockstep")
     parser.add_argument("--speed", type=float, default=1.0, help="real-time speed factor (default 1)")
+    faults = parser.add_argument_group("faults (all off by default)")
+    faults.add_argument("--faults", metavar="YAML", help="a fault file: vehicle / link / gust sections")
+    faults.add_argument("--faulty-servo", action="append", choices=ROTORS, help="a tilt servo with the paper's fault (repeatable)")
+    faults.add_argument("--motor-scale", type=_floats(4), metavar="F,L,B,R", help="thrust multiplier per rotor, 0 = dead")
+    faults.add_argument("--wind", type=_floats(3), metavar="FX,FY,FZ", help="steady wind force, N, world ENU")
+    faults.add_argument("--gust-std", type=float, metavar="N", help="random gust standard deviation, N")
+    faults.add_argument("--gust", type=_floats(5), metavar="T,DURATION,FX,FY,FZ", help="a scripted push: at T s for DURATION s")
+    faults.add_argument("--loss", type=float, metavar="P", help="link: chance a datagram is lost (both ways)")
+    faults.add_argument("--duplicate", type=float, metavar="P", help="link: chance a frame is sent twice")
+    faults.add_argument("--delay-ms", type=float, metavar="MS", help="link: extra latency of every frame")
+    faults.add_argument("--gps-noise", type=float, default=0.0, metavar="M", help="HIL_GPS position noise, m (default 0)")
+
+
+def simulator_faults(args: argparse.Namespace):
+    """The fault file, with the flags on top; every value checked like the file's."""
+    from sitl.faults import SimulatorFaults
+    from vectorpilot.config import from_mapping, load_yaml
+
+    base = load_yaml(SimulatorFaults, args.faults) if args.faults else SimulatorFaults()
+    vehicle, link, gust = (dataclasses.asdict(part) for part in (base.vehicle, base.link, base.gust))
+    for key, value in (("faulty_servos", args.faulty_servo), ("motor_thrust_scale", args.motor_scale),
+                       ("wind_mean_n", args.wind), ("gust_std_n", args.gust_std)):
+        if value is not None:
+            vehicle[key] = list(value) if isinstance(value, (list, tuple)) else value
+    for key, value in (("loss_probability", args.loss), ("duplicate_probability", args.duplicate),
+                       ("delay_ms", args.delay_ms)):
+        if value is not None:
+            link[key] = value
+    if args.gust is not None:
+        gust = {"start_s": args.gust[0], "duration_s": args.gust[1], "force_n": list(args.gust[2:])}
+    mapping = {"vehicle": vehicle, "link": link, "gust": gust}
+    return from_mapping(SimulatorFaults, mapping, "faults")
 
 
 def run(args: argparse.Namespace) -> int:
+    import statistics
+
     from sitl.server import SimServer
     from vectorpilot.vehicle import load_vehicle
 
-    server = SimServer(load_vehicle(args.vehicle), seed=args.seed, host=args.host, port=args.port,
+    faults = simulator_faults(args)
+    server = SimServer(load_vehicle(args.vehicle), faults=faults.vehicle, link=faults.link, gust=faults.gust,
+                       gps_noise_m=args.gps_noise, seed=args.seed, host=args.host, port=args.port,
                        lockstep=not args.realtime, speed=args.speed)
     print(f"sitl: {server.params.kind} on udp {server.address[0]}:{server.address[1]}, "
           f"{'real time x%g' % args.speed if args.realtime else 'lockstep'}; waiting for the autopilot", flush=True)
     try:
         counters = server.run(args.duration)
+    except KeyboardInterrupt:
+        counters = server.counters
     finally:
         server.close()
     print(f"sitl: served {counters.frames_sent} frames, applied {counters.commands_applied} commands, "
-          f"dropped {counters.stale_dropped} stale and {counters.malformed} malformed, resent {counters.resends}")
+          f"dropped {counters.stale_dropped} stale and {counters.malformed} malformed, resent {counters.resends}, "
+          f"link dropped {counters.link_dropped} and duplicated {counters.link_duplicated}", flush=True)
+    if counters.lateness_s:
+        late = sorted(counters.lateness_s)
+        print(f"sitl: real time: {counters.late_frames} frames without an answer in time; frame lateness "
+              f"p50 {statistics.median(late) * 1e3:.3f} ms, p99 {late[int(0.99 * (len(late) - 1))] * 1e3:.3f} ms, "
+              f"max {late[-1] * 1e3:.3f} ms", flush=True)
     return 0

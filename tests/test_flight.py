@@ -1,0 +1,197 @@
+"""Whole flights: sitl and autopilot as real processes, missions over real MAVLink on loopback."""
+
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from autopilot.flight_log import read_messages
+from vectorpilot.commands.fly import free_port, launch, start_autopilot
+from vectorpilot.groundlink import GroundLink
+from vectorpilot.missionfile import load_mission
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def fly(tmp_path, *args):
+    result = subprocess.run([sys.executable, "-m", "vectorpilot", "fly", *args, "--out", str(tmp_path)],
+                            capture_output=True, text=True, timeout=240)
+    return result, list(read_messages(tmp_path / "flight.mcap", ["/tick", "/events"]))
+
+
+def ticks_of(messages):
+    return [m for topic, _, m in messages if topic == "/tick"]
+
+
+def flown_by(ticks):
+    flying = [t["controller"] for t in ticks if t["controller"] != "idle"]
+    return {name: flying.count(name) / len(flying) for name in set(flying)}
+
+
+@pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
+def test_the_demo_mission_completes_on_the_rl_actor(tmp_path, vehicle):
+    result, messages = fly(tmp_path, str(MISSIONS / "paper_tour.plan"), "--vehicle", vehicle)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "6/6 items reached" in result.stdout and "fly: mission complete" in result.stdout
+    ticks = ticks_of(messages)
+    assert ticks[-1]["mission"]["finished"] and ticks[-1]["landed"] and not ticks[-1]["armed"]
+    assert flown_by(ticks)["policy"] > 0.7  # the PID only lifts off and touches down
+    assert all(t["reason"].startswith("height") for t in ticks if t["controller"] == "pid")
+
+
+def wait_for(link, predicate, timeout_s, types=("MISSION_ITEM_REACHED", "STATUSTEXT", "HEARTBEAT")):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        msg = link.recv(list(types), deadline - time.monotonic())
+        if msg is not None and predicate(msg):
+            return msg
+    raise AssertionError(f"not seen within {timeout_s} s; status texts: {link.statustext[-5:]}")
+
+
+def test_non_finite_policy_output_mid_flight_hands_over_to_the_pid_and_the_mission_completes(tmp_path):
+    items = load_mission(MISSIONS / "square.plan").items
+    processes = launch(tmp_path, "tiltrotor")
+    try:
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link.wait_armable()
+        link.upload(items)
+        link.arm()
+        link.start_mission()
+        wait_for(link, lambda m: m.get_type() == "MISSION_ITEM_REACHED" and m.seq == 1, 60)
+        assert link.set_parameter("SYS_FAIL_POLICY", 1) == 1
+        wait_for(link, lambda m: m.get_type() == "STATUSTEXT" and "PID flies: policy output not finite" in m.text, 20)
+        wait_for(link, lambda m: m.get_type() == "MISSION_ITEM_REACHED" and m.seq == 3, 60)
+        link.set_parameter("SYS_FAIL_POLICY", 0)
+        wait_for(link, lambda m: m.get_type() == "STATUSTEXT" and "POLICY flies" in m.text, 20)
+        wait_for(link, lambda m: m.get_type() == "MISSION_ITEM_REACHED" and m.seq == len(items) - 1, 60)
+        wait_for(link, lambda m: m.get_type() == "HEARTBEAT" and not m.base_mode & 128, 20)
+    finally:
+        processes.stop()
+    ticks = ticks_of(read_messages(processes.log_path, ["/tick"]))
+    reasons = {t["reason"] for t in ticks if t["controller"] == "pid"}
+    assert "policy output not finite" in reasons
+    assert ticks[-1]["mission"]["finished"]
+
+
+def test_a_gust_that_leaves_the_envelope_switches_to_the_pid_and_the_mission_completes(tmp_path):
+    # a 30 N push for half a second, 5 s into the flight (while flying the first legs)
+    result, messages = fly(tmp_path, str(MISSIONS / "paper_tour.plan"), "--sitl-arg=--gust=6,0.5,30,0,0")
+    assert result.returncode == 0, result.stdout + result.stderr
+    ticks = ticks_of(messages)
+    gust_reasons = [t["reason"] for t in ticks if t["controller"] == "pid" and 6.0 <= t["time_s"] <= 9.0]
+    assert gust_reasons and not gust_reasons[0].startswith("height"), gust_reasons[:3]
+    events = [m["message"] for topic, _, m in messages if topic == "/events"]
+    assert any(e.startswith("PID flies: speed") or e.startswith("PID flies: position") for e in events), events
+    assert "6/6 items reached" in result.stdout
+
+
+def test_an_acknowledged_mission_survives_an_autopilot_restart(tmp_path):
+    items = load_mission(MISSIONS / "survey.plan").items
+    processes = launch(tmp_path, "quadcopter")
+    try:
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link.upload(items)
+        processes.autopilot.kill()  # no clean shutdown
+        processes.autopilot.wait()
+        link.conn.close()
+        port = free_port()
+        processes.autopilot = start_autopilot(tmp_path, "quadcopter", processes.sim_port, [port], log_name="second.mcap")
+        again = GroundLink(f"udpin:127.0.0.1:{port}")
+        downloaded = again.download()
+        again.wait_armable()  # and it flies on: the simulator now serves the new process
+    finally:
+        processes.stop()
+    assert [(i.command, i.latitude_deg, i.longitude_deg, i.altitude_m) for i in downloaded] == \
+        [(i.command, pytest.approx(i.latitude_deg, abs=1e-7), pytest.approx(i.longitude_deg, abs=1e-7), i.altitude_m)
+         for i in items]
+
+
+def test_two_seeded_lockstep_runs_log_identical_state(tmp_path):
+    states = []
+    for run in ("a", "b"):
+        out = tmp_path / run
+        out.mkdir()
+        port = free_port()
+        sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", "tiltrotor", "--port", str(port),
+                                 "--duration", "3", "--seed", "7"], stdout=subprocess.DEVNULL)
+        subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", "tiltrotor", "--sim-port", str(port),
+                        "--hover", "0.5", "0", "1.5", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
+                        f"127.0.0.1:{free_port()}", "--state-dir", str(out), "--log", str(out / "log.mcap")],
+                       check=True, capture_output=True, timeout=60)
+        sitl.wait(timeout=30)
+        states.append([(t["time_usec"], t["state"], t["command"], t["controller"])
+                       for _, _, t in read_messages(out / "log.mcap", ["/tick"])])
+    assert len(states[0]) == 300
+    assert states[0] == states[1]
+
+
+def test_mavproxy_flies_a_wpl_mission(tmp_path):
+    mavproxy = Path(sys.executable).with_name("mavproxy.py")
+    if not mavproxy.exists():
+        pytest.fail("MAVProxy is a test dependency: pip install -e '.[test]'")
+    watch_port = free_port()
+    processes = launch(tmp_path, "tiltrotor", extra_gcs_ports=[watch_port])
+    proxy = subprocess.Popen([sys.executable, str(mavproxy), f"--master=udpin:127.0.0.1:{processes.gcs_port}",
+                              "--default-modules=wp,mode,arm,cmdlong,log", f"--state-basedir={tmp_path}"],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    # MAVProxy's `mode MISSION` fails for PX4 vehicles (it passes pymavlink's PX4 mode tuple on as a number),
+    # so the mode is set with the raw command it sends for PX4: DO_SET_MODE custom, AUTO (4), MISSION (4)
+    script = [("online system", f"wp load {MISSIONS / 'square.waypoints'}"), ("ACCEPTED", "arm throttle"),
+              ("ARMED", "long DO_SET_MODE 1 4 4")]
+    seen = []
+    try:
+        watcher = GroundLink(f"udpin:127.0.0.1:{watch_port}")
+        deadline = time.monotonic() + 60
+        while script and time.monotonic() < deadline:
+            line = proxy.stdout.readline()
+            seen.append(line)
+            if script[0][0] in line:
+                proxy.stdin.write(script.pop(0)[1] + "\n")
+                proxy.stdin.flush()
+        assert not script, "".join(seen)
+        wait_for(watcher, lambda m: m.get_type() == "MISSION_ITEM_REACHED" and m.seq == 5, 90)
+        wait_for(watcher, lambda m: m.get_type() == "HEARTBEAT" and not m.base_mode & 128, 20)
+    finally:
+        proxy.kill()
+        processes.stop()
+    assert any("Sent all 6 waypoints" in line for line in seen)
+
+
+def test_mavsdk_uploads_a_mission_arms_starts_it_and_sees_it_finish(tmp_path):
+    mavsdk = pytest.importorskip("mavsdk", reason="MAVSDK is a test dependency: pip install -e '.[test]'")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
+    from mavsdk.plugins.telemetry import Telemetry
+
+    from vectorpilot.frames import GeodeticOrigin
+
+    processes = launch(tmp_path, "quadcopter")
+    try:
+        sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
+        assert sdk.add_any_connection(f"udpin://127.0.0.1:{processes.gcs_port}") == mavsdk.ConnectionResult.SUCCESS
+        system = sdk.first_autopilot(25.0)
+        assert system is not None
+        telemetry = Telemetry(system)
+        deadline = time.monotonic() + 30
+        while not telemetry.health_all_ok() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert telemetry.health_all_ok() and telemetry.health().is_armable
+        home = GeodeticOrigin()
+        points = [home.to_geodetic((e, n, 0.0)) for e, n in ((0, 0), (3, 0), (3, 3))]
+        mission = Mission(system)
+        mission.upload_mission(MissionPlan([MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=2.0,
+                                                        speed_m_s=1.5, is_fly_through=False, acceptance_radius_m=0.3)
+                                            for lat, lon, _ in points]))
+        Action(system).arm()
+        mission.start_mission()
+        deadline = time.monotonic() + 90
+        while not mission.is_mission_finished() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        progress = mission.mission_progress()
+        assert mission.is_mission_finished() and progress.current == progress.total == 3
+        assert telemetry.in_air()
+    finally:
+        processes.stop()

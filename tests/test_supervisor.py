@@ -1,0 +1,94 @@
+"""The supervisor's choice of controller, tick by tick, with the shipped policy and the PID."""
+
+import numpy as np
+import pytest
+
+from autopilot.control.pid import CascadedPID
+from autopilot.control.policy import NumpyActor, PolicyController, shipped_policy
+from autopilot.supervisor import PID, POLICY, Envelope, Supervisor
+from vectorpilot.messages import Setpoint, VehicleState
+from vectorpilot.vehicle import load_vehicle
+
+PARAMS = load_vehicle("tiltrotor")
+DT = 0.01
+
+
+def hovering(t=0.0, position=(0.0, 0.0, 2.0), velocity=(0.0, 0.0, 0.0)):
+    return VehicleState(t, np.asarray(position, float), np.asarray(velocity, float), np.array([1.0, 0, 0, 0]),
+                        np.zeros(3), tilt_rad=np.zeros(4), rotor_thrust_n=np.full(4, PARAMS.hover_thrust_n))
+
+
+SETPOINT = Setpoint(position_m=np.array([0.0, 0.0, 2.0]))
+
+
+def supervisor(**kwargs):
+    policy = PolicyController(PARAMS, NumpyActor.load(shipped_policy("tiltrotor")))
+    return Supervisor(policy, CascadedPID(PARAMS), Envelope(handback_s=0.5), **kwargs)
+
+
+def run(sup, ticks, state=None, setpoint=SETPOINT):
+    return [sup.update(state or hovering(), setpoint, DT, 0.0) for _ in range(ticks)]
+
+
+def test_without_a_policy_the_pid_flies_and_says_why():
+    sup = Supervisor(None, CascadedPID(PARAMS))
+    decision = sup.update(hovering(), SETPOINT, DT, 0.0)
+    assert decision.controller == PID and decision.reason == "no policy loaded"
+    assert np.all(np.isfinite(decision.command.thrust_n))
+
+
+def test_the_policy_flies_inside_the_envelope_after_the_handback_time():
+    sup = supervisor()
+    decisions = run(sup, 100)
+    first_policy = next(i for i, d in enumerate(decisions) if d.controller == POLICY)
+    assert first_policy == pytest.approx(0.5 / DT, abs=1)  # hysteresis from the start
+    assert all(d.controller == POLICY for d in decisions[first_policy:])
+    assert sum(d.switched for d in decisions) == 1
+
+
+def test_non_finite_policy_output_hands_over_to_the_pid_in_the_same_tick():
+    sup = supervisor()
+    run(sup, 100)
+    sup.policy.inject_non_finite = True
+    decision = sup.update(hovering(), SETPOINT, DT, 0.0)
+    assert decision.controller == PID and decision.switched
+    assert decision.reason == "policy output not finite"
+    assert np.all(np.isfinite(decision.command.thrust_n)) and np.all(np.isfinite(decision.command.tilt_rate_rads))
+
+
+def test_leaving_the_envelope_switches_and_the_policy_returns_only_after_the_hysteresis():
+    sup = supervisor()
+    run(sup, 100)
+    far = Setpoint(position_m=np.array([2.5, 0.0, 2.0]))
+    decision = sup.update(hovering(), far, DT, 0.0)
+    assert decision.controller == PID and "position error 2.50 m" in decision.reason
+    back = run(sup, 100)
+    returned = next(i for i, d in enumerate(back) if d.controller == POLICY)
+    assert returned == pytest.approx(0.5 / DT, abs=1)
+    assert all(d.reason.startswith("position error") for d in back[:returned])
+
+
+def test_a_state_near_the_envelope_edge_does_not_chatter():
+    sup = supervisor()
+    run(sup, 100)
+    speeds = [2.9, 3.1] * 50  # around the 3 m/s limit, tick by tick
+    decisions = [sup.update(hovering(velocity=(v, 0, 0)), SETPOINT, DT, 0.0) for v in speeds]
+    assert sum(d.switched for d in decisions) == 1  # out once, and not back while near the edge
+
+
+def test_near_the_ground_the_pid_flies():
+    sup = supervisor()
+    decision = run(sup, 100, state=hovering(position=(0, 0, 0.1)), setpoint=Setpoint(position_m=np.array([0, 0, 0.1])))[-1]
+    assert decision.controller == PID and "no ground in training" in decision.reason
+
+
+def test_an_operator_request_and_a_missed_deadline_switch_to_the_pid():
+    sup = supervisor()
+    run(sup, 100)
+    sup.operator_pid = True
+    assert sup.update(hovering(), SETPOINT, DT, 0.0).reason == "operator request"
+    clock = iter(np.arange(0.0, 1e3, 0.004))  # every reading 4 ms after the last: the policy "takes" 4 ms
+    slow = supervisor(deadline_s=0.003, clock=lambda: next(clock))
+    decisions = run(slow, 100)
+    assert all(d.controller == PID for d in decisions[60:])
+    assert "missed its deadline" in decisions[-1].reason
