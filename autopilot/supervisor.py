@@ -78,6 +78,7 @@ class Supervisor:
         self.reason = "starting" if policy is not None else "no policy loaded"
         self._clear_s = 0.0
         self.switches = 0
+        self.deadline_misses = 0
 
     def update(self, state: VehicleState, setpoint: Setpoint, dt: float, ground_m: float) -> Decision:
         was = self.active
@@ -95,6 +96,7 @@ class Supervisor:
             if not (np.all(np.isfinite(command.thrust_n)) and np.all(np.isfinite(command.tilt_rate_rads))):
                 reason, command = "policy output not finite", None
             elif elapsed > self.deadline_s:
+                self.deadline_misses += 1
                 reason, command = f"policy missed its deadline ({elapsed * 1e3:.1f} ms > {self.deadline_s * 1e3:.1f} ms)", None
         if command is None:
             if was != PID:

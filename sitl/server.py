@@ -47,6 +47,7 @@ class LinkCounters:
     link_dropped: int = 0        # datagrams the link-fault model dropped
     link_duplicated: int = 0
     late_frames: int = 0         # real time: frames whose answer had not come when the next was due
+    late_times_s: list = dataclasses.field(default_factory=list)  # real time: the simulated times of those frames
     lateness_s: list = dataclasses.field(default_factory=list)  # real time: send time minus due time
 
 
@@ -202,6 +203,7 @@ class SimServer:
                 due = wall_start + (self.time_usec + self.period_usec) * 1e-6 / self.speed
                 if not self._receive(max(0.0, due - time.monotonic())):
                     self.counters.late_frames += 1
+                    self.counters.late_times_s.append(self.time_usec * 1e-6)
                 sleep = due - time.monotonic()
                 if sleep > 0:
                     time.sleep(sleep)

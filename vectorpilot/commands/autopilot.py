@@ -86,7 +86,7 @@ def summary(pilot, hover: np.ndarray | None) -> str:
     s = pilot.frame.state
     counts = ", ".join(f"{name} {n}" for name, n in pilot.ticks_by_controller.items() if n)
     text = (f"autopilot: {pilot.ticks} ticks to t = {s.time_s:.2f} s ({counts}); {pilot.supervisor.switches} controller "
-            f"switches; final position {' '.join(repr(float(v)) for v in s.position_m)}")
+            f"switches; {pilot.supervisor.deadline_misses} deadline misses; final position {' '.join(repr(float(v)) for v in s.position_m)}")
     if pilot.first_frame_wall is not None and pilot.ticks > 1:
         wall = pilot.last_frame_wall - pilot.first_frame_wall
         text += f"; {wall:.2f} s wall from the first frame to the last ({(pilot.ticks - 1) / max(wall, 1e-9):.0f} ticks/s)"

@@ -1,5 +1,9 @@
 """`vectorpilot bench env`: environment steps per second beside raw `mujoco.mj_step`;
-`vectorpilot bench inference`: the actor's batch-1 latency in numpy beside eager torch.
+`vectorpilot bench inference`: the actor's batch-1 latency in numpy beside eager torch;
+`vectorpilot bench lockstep`: sitl + autopilot processes in lockstep, logging on, ticks per
+second beside a bare pymavlink UDP ping-pong between two processes, measured in turn;
+`vectorpilot bench realtime`: both processes in real time at 100 Hz, missed ticks and frame
+lateness beside a bare sleep loop's lateness, measured at the same time.
 
 Each repeat measures, back to back on the same compiled model (contacts and sensors
 off, as the learning task has them): raw `mj_step` in a tight loop with random commands,
@@ -20,9 +24,10 @@ from vectorpilot.vehicle import VEHICLES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("what", choices=["env", "inference"], help="what to measure")
+    parser.add_argument("what", choices=["env", "inference", "lockstep", "realtime"], help="what to measure")
     parser.add_argument("--repeats", type=int, default=5, help="measurements per figure; the median is printed")
-    parser.add_argument("--seconds", type=float, default=1.0, help="length of each measurement")
+    parser.add_argument("--seconds", type=float, help="length of each measurement (env 1 s of wall time, "
+                        "lockstep 20 s simulated, realtime 300 s)")
     parser.add_argument("--num-envs", type=int, default=64, help="vehicles in the vectorised environment")
     parser.add_argument("--vehicle", choices=VEHICLES, action="append", help="measure only this vehicle (repeatable)")
 
@@ -105,8 +110,143 @@ def measure_inference(vehicle: str, calls: int = 20000) -> dict[str, np.ndarray]
     return out
 
 
+def _echo(port: int) -> None:
+    """The far end of the ping-pong: answer every MAVLink message with itself, until a stop message."""
+    import socket
+
+    from vectorpilot.simlink import new_mavlink
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    mav = new_mavlink(2, 1)
+    while True:
+        data, sender = sock.recvfrom(65535)
+        for msg in mav.parse_buffer(data) or []:
+            if msg.get_type() == "HIL_ACTUATOR_CONTROLS" and msg.flags == 2:
+                return
+            sock.sendto(msg.pack(mav), sender)
+
+
+def measure_ping_pong(seconds: float) -> float:
+    """Exchanges per second of one HIL_ACTUATOR_CONTROLS between two processes over loopback UDP."""
+    import multiprocessing
+    import socket
+
+    from vectorpilot.commands.fly import free_port
+    from vectorpilot.simlink import new_mavlink
+
+    port = free_port()
+    echo = multiprocessing.get_context("spawn").Process(target=_echo, args=(port,))
+    echo.start()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.settimeout(5.0)
+    mav = new_mavlink(1, 1)
+    ping = mav.hil_actuator_controls_encode(0, [0.5] * 16, 128, 1)
+    for _ in range(50):  # until the echo process is up
+        sock.sendto(ping.pack(mav), ("127.0.0.1", port))
+        try:
+            sock.settimeout(0.2)
+            sock.recvfrom(65535)
+            break
+        except socket.timeout:
+            continue
+    sock.settimeout(5.0)
+    count, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        sock.sendto(ping.pack(mav), ("127.0.0.1", port))
+        mav.parse_buffer(sock.recvfrom(65535)[0])
+        count += 1
+    rate = count / (time.perf_counter() - start)
+    sock.sendto(mav.hil_actuator_controls_encode(0, [0.0] * 16, 0, 2).pack(mav), ("127.0.0.1", port))
+    echo.join(timeout=5)
+    return rate
+
+
+def _pair(vehicle: str, simulated_s: float, realtime: bool, folder) -> tuple[str, str]:
+    """Run sitl and a hovering autopilot (logging on) for `simulated_s`; both processes' outputs."""
+    import subprocess
+    import sys
+
+    from vectorpilot.commands.fly import free_port
+
+    port = free_port()
+    mode = ["--realtime"] if realtime else []
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(port),
+                             "--duration", str(simulated_s), *mode], stdout=subprocess.PIPE, text=True)
+    pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port),
+                            "--hover", "0", "0", "2", "--timeout", "2", "--gcs-bind", "127.0.0.1:0",
+                            "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder),
+                            "--log", str(folder / "bench.mcap"), *mode],
+                           capture_output=True, text=True, timeout=simulated_s * 2 + 120)
+    sitl_out, _ = sitl.communicate(timeout=60)
+    return pilot.stdout, sitl_out
+
+
+def measure_lockstep(vehicle: str, simulated_s: float) -> float:
+    import re
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as folder:
+        pilot, _ = _pair(vehicle, simulated_s, False, Path(folder))
+    found = re.search(r"\(([\d.]+) ticks/s\)", pilot)
+    if not found:
+        raise RuntimeError(f"the autopilot did not report its rate:\n{pilot}")
+    return float(found.group(1))
+
+
+def _sleep_loop_lateness(seconds: float, period_s: float, out: list) -> None:
+    start = time.monotonic()
+    for tick in range(1, int(seconds / period_s) + 1):
+        due = start + tick * period_s
+        pause = due - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+        out.append(time.monotonic() - due)
+
+
+def run_realtime(vehicle: str, seconds: float) -> None:
+    import re
+    import tempfile
+    import threading
+    from pathlib import Path
+
+    bare: list[float] = []
+    sleeper = threading.Thread(target=_sleep_loop_lateness, args=(seconds, 0.01, bare))
+    sleeper.start()
+    with tempfile.TemporaryDirectory() as folder:
+        pilot, sitl = _pair(vehicle, seconds, True, Path(folder))
+    sleeper.join()
+    bare_ms = np.array(bare) * 1e3
+    late = re.search(r"(\d+) frames without an answer in time; frame lateness p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+)", sitl)
+    ticks = re.search(r"(\d+) ticks to t", pilot)
+    misses = re.search(r"(\d+) deadline misses", pilot)
+    print(f"real time at 100 Hz for {seconds:g} s, {vehicle}, logging on")
+    print(f"  sitl + autopilot: {ticks.group(1) if ticks else '?'} ticks; {late.group(1)} frames whose command was late "
+          f"(missed ticks); policy deadline misses {misses.group(1) if misses else '?'}")
+    print(f"  frame lateness    p50 {float(late.group(2)):.3f} ms  p99 {float(late.group(3)):.3f} ms  max {float(late.group(4)):.3f} ms")
+    print(f"  bare sleep loop   p50 {np.percentile(bare_ms, 50):.3f} ms  p99 {np.percentile(bare_ms, 99):.3f} ms  "
+          f"max {bare_ms.max():.3f} ms  (same time, same machine)")
+
+
 def run(args: argparse.Namespace) -> int:
     vehicles = args.vehicle or list(VEHICLES)
+    if args.what == "lockstep":
+        simulated = args.seconds or 20.0
+        print(f"lockstep, both processes, logging on, {simulated:g} s simulated at 100 Hz per run; medians of {args.repeats}")
+        print(f"{'vehicle':<12} {'ticks/s':>9} {'x real time':>12} {'ping-pong/s':>12} {'ticks/ping-pong':>16}")
+        for vehicle in vehicles:
+            runs = [(measure_lockstep(vehicle, simulated), measure_ping_pong(2.0)) for _ in range(args.repeats)]
+            ticks = statistics.median(r[0] for r in runs)
+            pong = statistics.median(r[1] for r in runs)
+            ratio = statistics.median(r[0] / r[1] for r in runs)
+            print(f"{vehicle:<12} {ticks:>9,.0f} {ticks / 100:>11.1f}x {pong:>12,.0f} {ratio:>15.0%}")
+        return 0
+    if args.what == "realtime":
+        for vehicle in vehicles:
+            run_realtime(vehicle, args.seconds or 300.0)
+        return 0
+    args.seconds = args.seconds or 1.0
     if args.what == "inference":
         print("actor inference at batch 1 (shipped policies), microseconds")
         print(f"{'vehicle':<12} {'runtime':<8} {'p50':>7} {'p99':>7} {'max':>8}")

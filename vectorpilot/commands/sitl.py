@@ -93,4 +93,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"sitl: real time: {counters.late_frames} frames without an answer in time; frame lateness "
               f"p50 {statistics.median(late) * 1e3:.3f} ms, p99 {late[int(0.99 * (len(late) - 1))] * 1e3:.3f} ms, "
               f"max {late[-1] * 1e3:.3f} ms", flush=True)
+        if counters.late_times_s:
+            shown = ", ".join(f"{t:.2f}" for t in counters.late_times_s[:10])
+            print(f"sitl: late frames at t = {shown}{' ...' if len(counters.late_times_s) > 10 else ''} s", flush=True)
     return 0
