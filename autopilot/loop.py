@@ -4,7 +4,8 @@ Each sensor frame is one control tick (100 Hz, the policy's training rate; in lo
 simulator's clock drives it, so a run is deterministic). The tick runs the task table:
 
     task          period        what
-    estimator     every tick    state estimate (the simulator's state: the paper's assumption)
+    estimator     every tick    state estimate: the simulator's state (the paper's assumption) or
+                                the complementary filter on IMU, magnetometer, barometer and GPS
     navigator     every tick    flight mode and mission -> setpoint (the carrot)
     supervisor    every tick    RL actor or PID -> actuator command, with the reason
     log           every tick    MCAP record
@@ -27,6 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.commands import CommandHandler
 from autopilot.control.pid import CascadedPID
+from autopilot.estimator import SensorEstimator
 from autopilot.control.policy import PolicyController, PolicyError, NumpyActor, shipped_policy
 from autopilot.flight_log import ERROR, INFO, WARNING, FlightLog
 from autopilot.gcs_link import GCS_BIND_PORT, GcsLink
@@ -59,6 +61,7 @@ class AutopilotOptions:
     state_dir: str = "out/autopilot"         # the stored mission and parameters
     log_path: str | None = None              # MCAP flight log (None: no log)
     realtime: bool = False                   # enforce the policy's compute deadline
+    estimator: str = "truth"                 # "truth" (the simulator's state) or "sensors" (autopilot.estimator)
     frame_timeout_s: float = 5.0             # wall seconds without a frame that end the flight
     first_frame_timeout_s: float = 30.0
     battery_capacity_ah: float = 2.2
@@ -101,6 +104,8 @@ class Autopilot:
         self.armed = False
         self.scripted_hover: np.ndarray | None = None  # arm at the first frame and hold this point
         self.frame: SensorFrame | None = None
+        self.state = None                             # this tick's estimate
+        self.estimator = SensorEstimator(self.origin) if opts.estimator == "sensors" else None
         self.setpoint: Setpoint | None = None
         self.controller, self.reason = "idle", ""
         self.ticks = 0
@@ -206,7 +211,7 @@ class Autopilot:
         """Why arming would be refused now, or None."""
         if self.frame is None:
             return "no data from the simulator"
-        s = self.frame.state
+        s = self.state
         if not self.navigator.landed:
             return "not landed"
         if float(np.linalg.norm(s.velocity_mps)) > 0.5:
@@ -220,12 +225,12 @@ class Autopilot:
         if armed == self.armed:
             return
         self.armed = armed
-        self.navigator.arm(armed, self.frame.state)
+        self.navigator.arm(armed, self.state)
         self.pid.reset()
         self.say("armed" if armed else "disarmed")
 
     def set_mode(self, mode: FlightMode) -> str | None:
-        problem = self.navigator.set_mode(mode, self.frame.state) if self.frame else "no data from the simulator"
+        problem = self.navigator.set_mode(mode, self.state) if self.frame else "no data from the simulator"
         if problem is None:
             self.say(f"mode {mode.name}")
         return problem
@@ -234,7 +239,7 @@ class Autopilot:
     def tick(self, frame: SensorFrame) -> ActuatorCommand:
         dt = self.params.timestep_s if self.frame is None else max(1e-4, frame.state.time_s - self.frame.state.time_s)
         self.frame = frame
-        state = frame.state  # estimator: the simulator's state
+        state = self.state = frame.state if self.estimator is None else self.estimator.update(frame, self.sim.gps, dt)
         if self.scripted_hover is not None and not self.armed and self.ticks == 0:
             self.arm(True)
             self.navigator.goto(self.scripted_hover)
@@ -261,7 +266,7 @@ class Autopilot:
                 self._switched = False
                 self.say(f"{self.controller.upper()} flies" + (f": {self.reason}" if self.reason else ""),
                          mavlink.MAV_SEVERITY_WARNING if self.controller != POLICY and self.policy else mavlink.MAV_SEVERITY_INFO)
-            error = float(np.linalg.norm(self.frame.state.position_m - guidance.setpoint.position_m))
+            error = float(np.linalg.norm(self.state.position_m - guidance.setpoint.position_m))
             self.tracking_error_sum += error
             self.tracking_error_max = max(self.tracking_error_max, error)
         self.ticks_by_controller[self.controller] += 1
@@ -309,7 +314,7 @@ class Autopilot:
         return self.mav.mission_current_encode(self.navigator.current, len(self.navigator.items), self._mission_state(), 0)
 
     def status(self) -> VehicleStatus:
-        state = self.frame.state
+        state = self.state  # what the autopilot believes, as PX4 reports its estimate
         remaining = max(0.0, 1.0 - self.used_ah / self.options.battery_capacity_ah)
         throttle = float(np.mean(state.rotor_thrust_n)) / self.params.thrust_max_n
         return VehicleStatus(state=state, armed=self.armed, mode=self.navigator.mode, landed=self.navigator.landed,
@@ -317,7 +322,7 @@ class Autopilot:
                              mission_total=len(self.navigator.items), mission_state=self._mission_state(),
                              armable=not self.armed and self.preflight_problem() is None, throttle=throttle,
                              battery_v=14.0 + 2.8 * remaining, battery_a=self.current_a, battery_remaining=remaining,
-                             gps=self.sim.gps)
+                             gps=self.sim.gps.geodetic if self.sim.gps else None)
 
     def _telemetry(self, time_s: float) -> None:
         due = [m for m, t in self._next_due.items() if time_s >= t and self.intervals[m] > 0]
@@ -338,8 +343,12 @@ class Autopilot:
             "state": {"position_m": s.position_m, "velocity_mps": s.velocity_mps, "quaternion_wxyz": s.quaternion_wxyz,
                       "angular_velocity_rads": s.angular_velocity_rads, "tilt_rad": s.tilt_rad,
                       "rotor_thrust_n": s.rotor_thrust_n},
-            "sensors": {"specific_force_mps2": frame.specific_force_mps2, "angular_rate_rads": frame.angular_rate_rads},
-            "estimate": "state",
+            "sensors": {"specific_force_mps2": frame.specific_force_mps2, "angular_rate_rads": frame.angular_rate_rads,
+                        "magnetic_field_gauss": frame.magnetic_field_gauss, "pressure_hpa": frame.pressure_hpa,
+                        "gps": None if self.sim.gps is None else list(self.sim.gps.geodetic)},
+            "estimate": "state" if self.estimator is None else {
+                "position_m": self.state.position_m, "velocity_mps": self.state.velocity_mps,
+                "quaternion_wxyz": self.state.quaternion_wxyz, "angular_velocity_rads": self.state.angular_velocity_rads},
             "setpoint": None if sp is None else {"position_m": sp.position_m, "yaw_rad": sp.yaw_rad},
             "observation": self.policy.last_observation if flying_policy else None,
             "action": self.policy.last_action if flying_policy else None,
@@ -423,6 +432,8 @@ class Autopilot:
         self.say("simulator time went backwards: treating it as a restart", mavlink.MAV_SEVERITY_WARNING)
         self.arm(False)
         self.frame = None
+        if self.estimator is not None:
+            self.estimator = SensorEstimator(self.origin)
         self.navigator.landed = True
         self._next_due = {msg_id: 0.0 for msg_id in STREAMS}
 

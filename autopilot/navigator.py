@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from autopilot.control.carrot import carrot
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.mission import (DO_CHANGE_SPEED, NAV_LAND, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT,
@@ -168,20 +169,10 @@ class Navigator:
         return self._pending
 
     def _advance_carrot(self, here: np.ndarray, speed: float, dt: float) -> np.ndarray:
-        lead = self.settings.carrot_lead_m
-        carrot = here.copy() if self._carrot is None else self._carrot
-        step = self._goal - carrot
-        distance = float(np.linalg.norm(step))
-        if distance > speed * dt:
-            carrot = carrot + step * (speed * dt / distance)
-        else:
-            carrot = self._goal.copy()
-        offset = carrot - here
-        ahead = float(np.linalg.norm(offset))
-        if ahead > lead:
-            carrot = here + offset * (lead / ahead)
-        self._carrot = carrot
-        return carrot.copy()
+        """Move the carrot toward the goal at `speed`, then keep it within the lead of the vehicle."""
+        moving = carrot(here if self._carrot is None else self._carrot, self._goal, speed * dt)
+        self._carrot = carrot(here, moving, self.settings.carrot_lead_m)
+        return self._carrot.copy()
 
     def _begin_landing(self, here: np.ndarray) -> None:
         self._landing = True

@@ -7,7 +7,7 @@ import socket
 from pymavlink.dialects.v20 import common as mavlink
 
 from vectorpilot.messages import ActuatorCommand
-from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame, SensorFrameAssembler, SimLinkError, decode_gps, encode_command, new_mavlink
+from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame, GpsFix, SensorFrameAssembler, SimLinkError, decode_gps, encode_command, new_mavlink
 from vectorpilot.vehicle import VehicleParams
 
 AUTOPILOT_SYSTEM_ID = 1
@@ -29,7 +29,7 @@ class SimClient:
         self.rejected = 0
         self.duplicates = 0
         self.resets = 0
-        self.gps: tuple[float, float, float] | None = None  # the last HIL_GPS fix (lat, lon, alt)
+        self.gps: GpsFix | None = None  # the last HIL_GPS fix
         self.last_time_usec = -1
 
     def hello(self) -> None:

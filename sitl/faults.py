@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from sitl.sensors import SensorNoise
 from vectorpilot.config import ConfigError, param
 from vectorpilot.vehicle import ROTORS
 
@@ -102,8 +103,9 @@ class ScriptedGust:
 
 @dataclasses.dataclass(frozen=True)
 class SimulatorFaults:
-    """Everything `vectorpilot sitl --faults FILE.yaml` can inject."""
+    """Everything `vectorpilot sitl --faults FILE.yaml` can inject (sensor noise included)."""
 
     vehicle: FaultConfig = dataclasses.field(default_factory=FaultConfig)
     link: LinkFaults = dataclasses.field(default_factory=LinkFaults)
     gust: ScriptedGust = dataclasses.field(default_factory=ScriptedGust)
+    sensors: SensorNoise = dataclasses.field(default_factory=SensorNoise)

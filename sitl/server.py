@@ -27,6 +27,7 @@ import numpy as np
 
 from sitl.faults import FaultConfig, LinkFaults, ScriptedGust
 from sitl.physics import VehicleBatch
+from sitl.sensors import SensorModel, SensorNoise
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.simlink import (SIM_HOST, SIM_PORT, SensorFrame, SimLinkError, decode_command, encode_gps,
                                  encode_sensor_frame, new_mavlink)
@@ -57,7 +58,7 @@ class SimServer:
     def __init__(self, params: VehicleParams, *, faults: FaultConfig = FaultConfig(), seed: int = 0,
                  host: str = SIM_HOST, port: int = SIM_PORT, lockstep: bool = True, speed: float = 1.0,
                  control_period_s: float = 0.01, resend_s: float = 0.05, start_position_m=(0.0, 0.0, 0.04),
-                 link: LinkFaults = LinkFaults(), gust: ScriptedGust = ScriptedGust(), gps_noise_m: float = 0.0,
+                 link: LinkFaults = LinkFaults(), gust: ScriptedGust = ScriptedGust(), noise: SensorNoise = SensorNoise(),
                  gps_period_s: float = 0.1):
         self.params = params
         self.vehicle = VehicleBatch(params, 1, faults=faults, rngs=[np.random.default_rng(seed)])
@@ -80,10 +81,11 @@ class SimServer:
         self._thrust = np.zeros((1, 4))
         self._tilt_rate = np.zeros((1, 4)) if params.has_tilt else None
         self.link, self.gust = link, gust
-        self.gps_noise_m = gps_noise_m
+        self.gps_noise_m = noise.gps_m
         self.gps_every = max(1, int(round(gps_period_s / (self.period_usec * 1e-6))))
         self.origin = GeodeticOrigin()
         self._gps_rng = np.random.default_rng([seed, 1])
+        self.sensors = SensorModel(noise, np.random.default_rng([seed, 3]), self.origin.altitude_m)
         self._link_rng = np.random.default_rng([seed, 2])
         self._outbox: list[tuple[float, bytes]] = []   # delayed datagrams: (wall time due, data)
         self._answered = True
@@ -92,9 +94,11 @@ class SimServer:
         d = self.data
         state = self.vehicle.state(0)
         state.time_s = self.time_usec * 1e-6
-        return SensorFrame(time_usec=self.time_usec, state=state,
-                           specific_force_mps2=d.sensordata[self._accel:self._accel + 3].copy(),
-                           angular_rate_rads=d.sensordata[self._gyro:self._gyro + 3].copy())
+        reading = self.sensors.read(d.sensordata[self._accel:self._accel + 3], d.sensordata[self._gyro:self._gyro + 3],
+                                    state.quaternion_wxyz, state.position_m)
+        return SensorFrame(time_usec=self.time_usec, state=state, specific_force_mps2=reading.specific_force_mps2,
+                           angular_rate_rads=reading.angular_rate_rads, magnetic_field_gauss=reading.magnetic_field_gauss,
+                           pressure_hpa=reading.pressure_hpa)
 
     def _send_frame(self) -> None:
         if self.peer is None:

@@ -195,3 +195,14 @@ def test_mavsdk_uploads_a_mission_arms_starts_it_and_sees_it_finish(tmp_path):
         assert telemetry.in_air()
     finally:
         processes.stop()
+
+
+def test_the_mission_completes_on_the_sensor_estimator_with_noisy_sensors(tmp_path):
+    result, messages = fly(tmp_path, str(MISSIONS / "square.plan"), "--vehicle", "quadcopter",
+                           "--autopilot-arg=--estimator=sensors", "--sitl-arg=--sensor-noise=typical")
+    assert result.returncode == 0, result.stdout + result.stderr
+    ticks = ticks_of(messages)
+    flying = [t for t in ticks if t["controller"] != "idle"]
+    errors = [sum((a - b) ** 2 for a, b in zip(t["estimate"]["position_m"], t["state"]["position_m"])) ** 0.5 for t in flying]
+    assert max(errors) < 0.6 and sorted(errors)[len(errors) // 2] < 0.25
+    assert flown_by(ticks)["policy"] > 0.7

@@ -1,7 +1,8 @@
 """The sim link: the one definition of what sitl and autopilot exchange (MAVLink 2 over UDP).
 
 sitl -> autopilot, every physics frame, all stamped with the same simulation time:
-  HIL_SENSOR (107)             IMU: specific force (m/s^2) and rates (rad/s), body FRD
+  HIL_SENSOR (107)             IMU: specific force (m/s^2) and rates (rad/s), magnetic field (gauss),
+                               body FRD; absolute pressure (hPa) and pressure altitude (m)
   ODOMETRY (331)               full state as floats: position and velocity in local NED,
                                attitude body FRD -> NED, body rates FRD (HIL_STATE's integer
                                fields lose precision; PX4 SITL does the same)
@@ -26,12 +27,13 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from vectorpilot.frames import enu_to_ned, flu_to_frd, frd_to_flu, ned_to_enu, quat_enu_flu_to_ned_frd, quat_ned_frd_to_enu_flu
+from vectorpilot.environment import pressure_altitude_m
 from vectorpilot.messages import NO_TILT, ActuatorCommand, VehicleState
 from vectorpilot.vehicle import VehicleParams
 
 SIM_HOST = "127.0.0.1"
 SIM_PORT = 4560
-HIL_SENSOR_IMU_FIELDS = 0b111111  # xacc..zacc, xgyro..zgyro updated
+HIL_SENSOR_FIELDS = 0b1011_1111_1111  # acc, gyro, mag, abs pressure, pressure altitude updated
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
 _NAN21 = [float("nan")] * 21
@@ -49,6 +51,8 @@ class SensorFrame:
     state: VehicleState
     specific_force_mps2: np.ndarray   # (3,) body FLU, what an accelerometer reads
     angular_rate_rads: np.ndarray     # (3,) body FLU, what a gyro reads
+    magnetic_field_gauss: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))  # (3,) body FLU
+    pressure_hpa: float = 0.0
 
 
 def new_mavlink(system_id: int, component_id: int) -> mavlink.MAVLink:
@@ -61,7 +65,9 @@ def new_mavlink(system_id: int, component_id: int) -> mavlink.MAVLink:
 def encode_sensor_frame(mav: mavlink.MAVLink, frame: SensorFrame) -> list[bytes]:
     s, t = frame.state, int(frame.time_usec)
     acc, gyro = flu_to_frd(frame.specific_force_mps2), flu_to_frd(frame.angular_rate_rads)
-    sensor = mav.hil_sensor_encode(t, *acc, *gyro, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, HIL_SENSOR_IMU_FIELDS, 0)
+    mag = flu_to_frd(frame.magnetic_field_gauss)
+    sensor = mav.hil_sensor_encode(t, *acc, *gyro, *mag, frame.pressure_hpa, 0.0, pressure_altitude_m(frame.pressure_hpa)
+                                   if frame.pressure_hpa > 0 else 0.0, 15.0, HIL_SENSOR_FIELDS, 0)
     odometry = mav.odometry_encode(t, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
                                    *enu_to_ned(s.position_m), list(quat_enu_flu_to_ned_frd(s.quaternion_wxyz)),
                                    *enu_to_ned(s.velocity_mps), *flu_to_frd(s.angular_velocity_rads),
@@ -88,9 +94,16 @@ def encode_gps(mav: mavlink.MAVLink, time_usec: int, geodetic: tuple[float, floa
                               12).pack(mav)
 
 
-def decode_gps(msg) -> tuple[float, float, float]:
-    """HIL_GPS -> (latitude deg, longitude deg, altitude m above mean sea level)."""
-    return msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
+@dataclasses.dataclass(frozen=True)
+class GpsFix:
+    time_usec: int
+    geodetic: tuple[float, float, float]   # latitude deg, longitude deg, altitude m above mean sea level
+    velocity_mps: np.ndarray               # world ENU
+
+
+def decode_gps(msg) -> GpsFix:
+    velocity = ned_to_enu(np.array([msg.vn, msg.ve, msg.vd], dtype=float) * 0.01)
+    return GpsFix(int(msg.time_usec), (msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3), velocity)
 
 
 class SensorFrameAssembler:
@@ -124,8 +137,10 @@ def _finite(values, what: str) -> np.ndarray:
 
 
 _FRAME_FIELDS = ("ODOMETRY position", "ODOMETRY velocity", "ODOMETRY rates", "ODOMETRY.q",
-                 "ACTUATOR_OUTPUT_STATUS.actuator", "HIL_SENSOR acc", "HIL_SENSOR gyro")
-_FRAME_SLICES = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 13), slice(13, 21), slice(21, 24), slice(24, 27))
+                 "ACTUATOR_OUTPUT_STATUS.actuator", "HIL_SENSOR acc", "HIL_SENSOR gyro", "HIL_SENSOR mag",
+                 "HIL_SENSOR abs_pressure")
+_FRAME_SLICES = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 13), slice(13, 21), slice(21, 24), slice(24, 27),
+                 slice(27, 30), slice(30, 31))
 
 
 def _frame(parts: dict, has_tilt: bool) -> SensorFrame:
@@ -133,7 +148,8 @@ def _frame(parts: dict, has_tilt: bool) -> SensorFrame:
     # one array and one finiteness check for the whole frame (this runs at every tick)
     values = np.array((odo.x, odo.y, odo.z, odo.vx, odo.vy, odo.vz, odo.rollspeed, odo.pitchspeed, odo.yawspeed,
                        *odo.q, *outputs.actuator[:8], sensor.xacc, sensor.yacc, sensor.zacc,
-                       sensor.xgyro, sensor.ygyro, sensor.zgyro), dtype=np.float64)
+                       sensor.xgyro, sensor.ygyro, sensor.zgyro, sensor.xmag, sensor.ymag, sensor.zmag,
+                       sensor.abs_pressure), dtype=np.float64)
     if not np.isfinite(values).all():
         bad = next(name for name, part in zip(_FRAME_FIELDS, _FRAME_SLICES) if not np.isfinite(values[part]).all())
         raise SimLinkError(f"{bad} has non-finite values")
@@ -152,7 +168,8 @@ def _frame(parts: dict, has_tilt: bool) -> SensorFrame:
         rotor_thrust_n=actuators[0:4].copy(),
     )
     return SensorFrame(time_usec=int(odo.time_usec), state=state, specific_force_mps2=frd_to_flu(values[21:24]),
-                       angular_rate_rads=frd_to_flu(values[24:27]))
+                       angular_rate_rads=frd_to_flu(values[24:27]), magnetic_field_gauss=frd_to_flu(values[27:30]),
+                       pressure_hpa=float(values[30]))
 
 
 def encode_command(mav: mavlink.MAVLink, time_usec: int, command: ActuatorCommand, params: VehicleParams,

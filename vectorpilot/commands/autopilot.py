@@ -39,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         f"and 127.0.0.1:{API_PORT}); repeatable")
     parser.add_argument("--state-dir", default="out/autopilot", help="the stored mission and parameters (default out/autopilot)")
     parser.add_argument("--log", help="MCAP flight log to write (default: none)")
+    parser.add_argument("--estimator", choices=["truth", "sensors"], default="truth",
+                        help="truth: the simulator's state (the paper's assumption, default); sensors: a complementary "
+                        "filter on the IMU, magnetometer, barometer and GPS")
     parser.add_argument("--realtime", action="store_true", help="the simulator runs in real time: enforce the policy's deadline")
     parser.add_argument("--hover", type=float, nargs=3, metavar=("X", "Y", "Z"),
                         help="arm at once and hold this point, metres, x east, y north, z up")
@@ -54,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     params = load_vehicle(args.vehicle)
     options = AutopilotOptions(controller=args.controller, policy_path=args.policy, sim_host=args.sim_host,
                                sim_port=args.sim_port, gcs_bind=args.gcs_bind, gcs_targets=args.gcs_target,
-                               state_dir=args.state_dir, log_path=args.log, realtime=args.realtime,
+                               state_dir=args.state_dir, log_path=args.log, realtime=args.realtime, estimator=args.estimator,
                                frame_timeout_s=args.timeout)
     pilot = Autopilot(params, options)
     signal.signal(signal.SIGTERM, _interrupt)  # a clean stop: the log gets its index
@@ -83,7 +86,7 @@ def _interrupt(signum, frame):
 def summary(pilot, hover: np.ndarray | None) -> str:
     if pilot.frame is None:
         return "autopilot: no frames from the simulator"
-    s = pilot.frame.state
+    s = pilot.frame.state  # the simulator's truth
     counts = ", ".join(f"{name} {n}" for name, n in pilot.ticks_by_controller.items() if n)
     text = (f"autopilot: {pilot.ticks} ticks to t = {s.time_s:.2f} s ({counts}); {pilot.supervisor.switches} controller "
             f"switches; {pilot.supervisor.deadline_misses} deadline misses; final position {' '.join(repr(float(v)) for v in s.position_m)}")

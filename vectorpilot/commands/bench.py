@@ -225,6 +225,9 @@ def run_realtime(vehicle: str, seconds: float) -> None:
     print(f"  sitl + autopilot: {ticks.group(1) if ticks else '?'} ticks; {late.group(1)} frames whose command was late "
           f"(missed ticks); policy deadline misses {misses.group(1) if misses else '?'}")
     print(f"  frame lateness    p50 {float(late.group(2)):.3f} ms  p99 {float(late.group(3)):.3f} ms  max {float(late.group(4)):.3f} ms")
+    late_at = re.search(r"late frames at t = (.*)", sitl)
+    if late_at:
+        print(f"  late frames at simulated t = {late_at.group(1)}")
     print(f"  bare sleep loop   p50 {np.percentile(bare_ms, 50):.3f} ms  p99 {np.percentile(bare_ms, 99):.3f} ms  "
           f"max {bare_ms.max():.3f} ms  (same time, same machine)")
 

@@ -43,16 +43,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     faults.add_argument("--loss", type=float, metavar="P", help="link: chance a datagram is lost (both ways)")
     faults.add_argument("--duplicate", type=float, metavar="P", help="link: chance a frame is sent twice")
     faults.add_argument("--delay-ms", type=float, metavar="MS", help="link: extra latency of every frame")
-    faults.add_argument("--gps-noise", type=float, default=0.0, metavar="M", help="HIL_GPS position noise, m (default 0)")
+    faults.add_argument("--sensor-noise", choices=["none", "typical"], help="white noise on IMU, magnetometer, "
+                        "barometer and GPS: none (default) or typical (sitl/sensors.py)")
+    faults.add_argument("--gps-noise", type=float, metavar="M", help="HIL_GPS position noise, m")
 
 
 def simulator_faults(args: argparse.Namespace):
     """The fault file, with the flags on top; every value checked like the file's."""
     from sitl.faults import SimulatorFaults
+    from sitl.sensors import TYPICAL
     from vectorpilot.config import from_mapping, load_yaml
 
     base = load_yaml(SimulatorFaults, args.faults) if args.faults else SimulatorFaults()
-    vehicle, link, gust = (dataclasses.asdict(part) for part in (base.vehicle, base.link, base.gust))
+    vehicle, link, gust, sensors = (dataclasses.asdict(part) for part in (base.vehicle, base.link, base.gust, base.sensors))
+    if args.sensor_noise == "typical":
+        sensors = dict(TYPICAL)
+    elif args.sensor_noise == "none":
+        sensors = {}
+    if args.gps_noise is not None:
+        sensors["gps_m"] = args.gps_noise
     for key, value in (("faulty_servos", args.faulty_servo), ("motor_thrust_scale", args.motor_scale),
                        ("wind_mean_n", args.wind), ("gust_std_n", args.gust_std)):
         if value is not None:
@@ -63,7 +72,7 @@ def simulator_faults(args: argparse.Namespace):
             link[key] = value
     if args.gust is not None:
         gust = {"start_s": args.gust[0], "duration_s": args.gust[1], "force_n": list(args.gust[2:])}
-    mapping = {"vehicle": vehicle, "link": link, "gust": gust}
+    mapping = {"vehicle": vehicle, "link": link, "gust": gust, "sensors": sensors}
     return from_mapping(SimulatorFaults, mapping, "faults")
 
 
@@ -75,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
 
     faults = simulator_faults(args)
     server = SimServer(load_vehicle(args.vehicle), faults=faults.vehicle, link=faults.link, gust=faults.gust,
-                       gps_noise_m=args.gps_noise, seed=args.seed, host=args.host, port=args.port,
+                       noise=faults.sensors, seed=args.seed, host=args.host, port=args.port,
                        lockstep=not args.realtime, speed=args.speed)
     print(f"sitl: {server.params.kind} on udp {server.address[0]}:{server.address[1]}, "
           f"{'real time x%g' % args.speed if args.realtime else 'lockstep'}; waiting for the autopilot", flush=True)

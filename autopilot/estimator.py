@@ -1,0 +1,123 @@
+"""State estimators: the simulator's state (the paper's assumption), or the state from the sensors.
+
+`SensorEstimator` is a complementary filter, the small cousin of PX4's EKF:
+- attitude (Mahony): the gyro integrated, corrected toward the measured specific force and
+  magnetic field. The specific-force reference is gravity plus the acceleration seen in the
+  GPS velocity, so a multirotor's accelerometer (which reads thrust, not gravity) does not
+  drag the attitude toward level while it accelerates; an integral term learns gyro bias;
+- position and velocity: the accelerometer rotated into the world and integrated, pulled
+  toward each GPS fix (position and velocity) and toward the barometric height every tick.
+Rotor tilts and thrusts come from the actuators' own feedback (ACTUATOR_OUTPUT_STATUS).
+Pure: frames in, `VehicleState` out; the gains are fixed time constants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from vectorpilot.environment import EARTH_FIELD_ENU_GAUSS, pressure_altitude_m
+from vectorpilot.frames import GeodeticOrigin
+from vectorpilot.messages import VehicleState
+from vectorpilot.rotations import cross, quat_multiply, quat_to_matrix
+from vectorpilot.simlink import GpsFix, SensorFrame
+from vectorpilot.vehicle import GRAVITY_MPS2
+
+ESTIMATORS = ("truth", "sensors")
+
+
+@dataclasses.dataclass
+class EstimatorGains:
+    accel_correction: float = 0.2      # rad/s per unit of direction error (the gyro is good: trust it)
+    mag_correction: float = 0.2
+    gyro_bias_gain: float = 0.05       # 1/s^2
+    gps_position_gain: float = 1.5     # 1/s
+    gps_velocity_gain: float = 2.0     # 1/s
+    baro_gain: float = 2.0             # 1/s
+    reference_smoothing_s: float = 0.2  # low-pass of the GPS-velocity acceleration
+
+
+def _triad(specific_force: np.ndarray, field: np.ndarray) -> np.ndarray:
+    """Attitude quaternion (w, x, y, z) from body-frame up and magnetic vectors at rest."""
+    up_b = specific_force / np.linalg.norm(specific_force)
+    east_b = cross(field, up_b)
+    east_b /= np.linalg.norm(east_b)
+    north_b = cross(up_b, east_b)
+    world_e = cross(EARTH_FIELD_ENU_GAUSS, np.array([0.0, 0.0, 1.0]))
+    world_e /= np.linalg.norm(world_e)
+    world_n = cross(np.array([0.0, 0.0, 1.0]), world_e)
+    body = np.column_stack([east_b, north_b, up_b])
+    world = np.column_stack([world_e, world_n, [0.0, 0.0, 1.0]])
+    rot = world @ body.T  # body -> world
+    w = math.sqrt(max(1e-12, 1.0 + rot[0, 0] + rot[1, 1] + rot[2, 2])) / 2.0
+    q = np.array([w, (rot[2, 1] - rot[1, 2]) / (4 * w), (rot[0, 2] - rot[2, 0]) / (4 * w), (rot[1, 0] - rot[0, 1]) / (4 * w)])
+    return q / np.linalg.norm(q)
+
+
+class SensorEstimator:
+    def __init__(self, origin: GeodeticOrigin, gains: EstimatorGains | None = None):
+        self.origin = origin
+        self.gains = gains or EstimatorGains()
+        self.q: np.ndarray | None = None
+        self.position = np.zeros(3)
+        self.velocity = np.zeros(3)
+        self.gyro_bias = np.zeros(3)
+        self.reference_accel = np.zeros(3)
+        self._last_fix: GpsFix | None = None
+        self._settling = True
+        self._have_position = False
+
+    def update(self, frame: SensorFrame, fix: GpsFix | None, dt: float) -> VehicleState:
+        g = self.gains
+        force, rate, field = frame.specific_force_mps2, frame.angular_rate_rads, frame.magnetic_field_gauss
+        if self.q is None or self._settling:
+            # at rest the accelerometer reads gravity: align with it and the magnetic field (TRIAD)
+            at_rest = abs(np.linalg.norm(force) - GRAVITY_MPS2) < 0.1 * GRAVITY_MPS2 and np.linalg.norm(field) > 0
+            self.q = _triad(force, field) if at_rest else np.array([1.0, 0.0, 0.0, 0.0])
+            self._settling = not at_rest
+        if fix is not None and (self._last_fix is None or fix.time_usec != self._last_fix.time_usec):
+            self._gps(fix)
+        rot = quat_to_matrix(self.q)
+        correction = np.zeros(3)
+        reference = self.reference_accel + np.array([0.0, 0.0, GRAVITY_MPS2])
+        if np.linalg.norm(force) > 1.0:
+            correction += g.accel_correction * cross(force / np.linalg.norm(force), rot.T @ (reference / np.linalg.norm(reference)))
+        if np.linalg.norm(field) > 0:
+            correction += g.mag_correction * cross(field / np.linalg.norm(field),
+                                                   rot.T @ (EARTH_FIELD_ENU_GAUSS / np.linalg.norm(EARTH_FIELD_ENU_GAUSS)))
+        self.gyro_bias -= g.gyro_bias_gain * correction * dt
+        omega = rate - self.gyro_bias
+        turn = (omega + correction) * dt
+        self.q = quat_multiply(self.q, np.array([1.0, turn[0] / 2, turn[1] / 2, turn[2] / 2]))
+        self.q /= np.linalg.norm(self.q)
+        if self.q[0] < 0:
+            self.q = -self.q
+        accel = quat_to_matrix(self.q) @ force - np.array([0.0, 0.0, GRAVITY_MPS2])
+        self.velocity = self.velocity + accel * dt
+        self.position = self.position + self.velocity * dt
+        if frame.pressure_hpa > 0:
+            height = pressure_altitude_m(frame.pressure_hpa) - self.origin.altitude_m
+            if not self._have_position:
+                self.position[2] = height
+            self.position[2] += (1.0 - math.exp(-g.baro_gain * dt)) * (height - self.position[2])
+        s = frame.state
+        return VehicleState(frame.state.time_s, self.position.copy(), self.velocity.copy(), self.q.copy(), omega,
+                            tilt_rad=s.tilt_rad, rotor_thrust_n=s.rotor_thrust_n)
+
+    def _gps(self, fix: GpsFix) -> None:
+        g = self.gains
+        measured = self.origin.to_local(*fix.geodetic)
+        if self._last_fix is None:
+            self.position[:2] = measured[:2]
+            self.velocity = fix.velocity_mps.copy()
+            self._have_position = True
+        else:
+            interval = max(1e-3, (fix.time_usec - self._last_fix.time_usec) * 1e-6)
+            seen = (fix.velocity_mps - self._last_fix.velocity_mps) / interval
+            blend = 1.0 - math.exp(-interval / g.reference_smoothing_s)
+            self.reference_accel += blend * (seen - self.reference_accel)
+            self.position[:2] += (1.0 - math.exp(-g.gps_position_gain * interval)) * (measured[:2] - self.position[:2])
+            self.velocity += (1.0 - math.exp(-g.gps_velocity_gain * interval)) * (fix.velocity_mps - self.velocity)
+        self._last_fix = fix
