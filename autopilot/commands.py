@@ -69,6 +69,7 @@ class CommandHandler:
             except (ValueError, OverflowError) as exc:  # a parameter no handler foresaw: refuse, keep flying
                 self.ap.say(f"{msg.get_type()} {msg.command}: {exc}", mavlink.MAV_SEVERITY_WARNING)
                 result = FAILED
+        self.ap._flush_statustext()  # the reason first, so a tool that shows it with the ACK has it
         self.ap.gcs.send(self.ap.mav.command_ack_encode(msg.command, result, 0, 0, peer[1], peer[2]), peer[0])
 
     def _send(self, encoder) -> int:

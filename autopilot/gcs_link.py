@@ -11,7 +11,7 @@ from __future__ import annotations
 import socket
 from typing import Callable
 
-from vectorpilot.simlink import new_mavlink
+from vectorpilot.simlink import new_mavlink, parse_datagram
 
 GCS_PORT = 14550
 API_PORT = 14540
@@ -47,7 +47,7 @@ class GcsLink:
             except ConnectionRefusedError:
                 continue
             try:
-                messages = self.rx.parse_buffer(data) or []
+                messages = parse_datagram(self.rx, data)
             except Exception:  # noqa: BLE001 - a hostile datagram must not stop the autopilot
                 self.malformed += 1
                 continue

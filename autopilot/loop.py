@@ -117,6 +117,7 @@ class Autopilot:
         self.reached: list[int] = []
         self._last_heartbeat_wall = 0.0
         self._last_mission_poll = 0.0
+        self._statustext_id = 0
         self._last_command: ActuatorCommand | None = None
         self._guidance = None
         self._switched = False
@@ -191,7 +192,10 @@ class Autopilot:
     def _flush_statustext(self) -> None:
         for severity, text in self.messages:
             chunks = [text[i:i + STATUSTEXT_CHARS] for i in range(0, len(text), STATUSTEXT_CHARS)] or [""]
-            ident = (hash(text) & 0x7FFF) + 1 if len(chunks) > 1 else 0
+            if len(chunks) > 1 and len(chunks[-1]) == STATUSTEXT_CHARS:
+                chunks.append("")  # MAVLink 2: a short (here empty) chunk ends a long text
+            self._statustext_id = self._statustext_id % 0xFFFF + 1
+            ident = self._statustext_id if len(chunks) > 1 else 0
             for index, chunk in enumerate(chunks):
                 self.gcs.send(self.mav.statustext_encode(severity, chunk.encode(), ident, index))
         self.messages.clear()
@@ -386,7 +390,12 @@ class Autopilot:
         peer = (sender, msg.get_srcSystem(), msg.get_srcComponent())
         kind = msg.get_type()
         if kind.startswith("MISSION_") and kind != "MISSION_CURRENT":
-            for reply, address in self.mission.handle(msg, peer, now):
+            replies = self.mission.handle(msg, peer, now)
+            for note in self.mission.notes:  # the reason before the MISSION_ACK that carries its code
+                self.say(note, mavlink.MAV_SEVERITY_WARNING)
+            self.mission.notes.clear()
+            self._flush_statustext()
+            for reply, address in replies:
                 self.gcs.send(reply, address)
             if kind == "MISSION_SET_CURRENT" and self.navigator.set_current(msg.seq) is None:
                 self.gcs.send(self._mission_current())

@@ -7,7 +7,8 @@ import socket
 from pymavlink.dialects.v20 import common as mavlink
 
 from vectorpilot.messages import ActuatorCommand
-from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame, GpsFix, SensorFrameAssembler, SimLinkError, decode_gps, encode_command, new_mavlink
+from vectorpilot.simlink import (SIM_HOST, SIM_PORT, GpsFix, SensorFrame, SensorFrameAssembler, SimLinkError, decode_gps,
+                                 encode_command, new_mavlink, parse_datagram)
 from vectorpilot.vehicle import VehicleParams
 
 AUTOPILOT_SYSTEM_ID = 1
@@ -28,6 +29,8 @@ class SimClient:
         self.frames = SensorFrameAssembler(params.has_tilt)
         self.rejected = 0
         self.duplicates = 0
+        self.last_answer: bytes | None = None   # the last command sent, resent if its frame comes again
+        self.answered_usec = -1
         self.resets = 0
         self.gps: GpsFix | None = None  # the last HIL_GPS fix
         self.last_time_usec = -1
@@ -76,7 +79,7 @@ class SimClient:
 
     def _parse(self, data: bytes) -> SensorFrame | None:
         frame = None
-        for msg in self.rx.parse_buffer(data) or []:
+        for msg in parse_datagram(self.rx, data):
             if msg.get_type() == "HIL_GPS":
                 self.gps = decode_gps(msg)
                 continue
@@ -96,10 +99,14 @@ class SimClient:
                 frame = complete
             else:
                 self.duplicates += 1
+                if complete.time_usec == self.answered_usec and self.last_answer is not None:
+                    self.sock.sendto(self.last_answer, self.sim)  # our answer was lost: the simulator asks again
         return frame
 
     def send(self, time_usec: int, command: ActuatorCommand, armed: bool = True) -> None:
-        self.sock.sendto(encode_command(self.mav, time_usec, command, self.params, armed), self.sim)
+        self.last_answer = encode_command(self.mav, time_usec, command, self.params, armed)
+        self.answered_usec = time_usec
+        self.sock.sendto(self.last_answer, self.sim)
 
     def close(self) -> None:
         self.sock.close()

@@ -30,7 +30,7 @@ from sitl.physics import VehicleBatch
 from sitl.sensors import SensorModel, SensorNoise
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.simlink import (SIM_HOST, SIM_PORT, SensorFrame, SimLinkError, decode_command, encode_gps,
-                                 encode_sensor_frame, new_mavlink)
+                                 encode_sensor_frame, new_mavlink, parse_datagram)
 from vectorpilot.vehicle import VehicleParams
 
 SIM_SYSTEM_ID = 1
@@ -166,7 +166,7 @@ class SimServer:
             if self.link.loss_probability and self._link_rng.random() < self.link.loss_probability:
                 self.counters.link_dropped += 1
                 continue
-            for msg in self.rx.parse_buffer(data) or []:
+            for msg in parse_datagram(self.rx, data):
                 if msg.get_type() == "BAD_DATA":
                     self.counters.malformed += 1
                     continue

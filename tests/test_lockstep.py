@@ -14,14 +14,21 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int = 0):
+def state_dir():
+    import tempfile
+    return tempfile.mkdtemp(prefix="vp-lockstep-")
+
+
+def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int = 0, sitl_args=()):
     port = free_port()
     sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(port),
-                             "--duration", str(seconds), "--seed", str(seed)],
+                             "--duration", str(seconds), "--seed", str(seed), *sitl_args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
-                                "--sim-port", str(port), "--hover", "0", "0", "2", "--timeout", "1"],
+                                "--sim-port", str(port), "--hover", "0", "0", "2", "--timeout", "1",
+                                "--gcs-bind", "127.0.0.1:0", "--gcs-target", f"127.0.0.1:{free_port()}",
+                                "--state-dir", str(state_dir())],
                                capture_output=True, text=True, timeout=120)
         sitl_out, sitl_err = sitl.communicate(timeout=30)
     finally:
@@ -46,3 +53,13 @@ def test_two_seeded_lockstep_runs_end_in_the_identical_state():
     second, _ = fly("tiltrotor", seconds=2.0)
     position = re.compile(r"final position ([^;]+);")
     assert position.search(first).group(1) == position.search(second).group(1)
+
+
+def test_lost_duplicated_and_delayed_packets_do_not_change_a_lockstep_flight():
+    clean, _ = fly("tiltrotor", seconds=2.0)
+    faulty, sitl = fly("tiltrotor", seconds=2.0, sitl_args=["--loss", "0.05", "--duplicate", "0.05", "--delay-ms", "1"])
+    position = re.compile(r"final position ([^;]+);")
+    assert position.search(clean).group(1) == position.search(faulty).group(1)
+    dropped = int(re.search(r"link dropped (\d+)", sitl).group(1))
+    duplicated = int(re.search(r"duplicated (\d+)", sitl).group(1))
+    assert dropped > 5 and duplicated > 5

@@ -36,6 +36,7 @@ class GroundLink:
                                                dialect="common", autoreconnect=True)
         self.target = (1, 1)
         self.statustext: list[str] = []
+        self._chunks: dict[int, dict[int, str]] = {}
         heartbeat = self.conn.wait_heartbeat(timeout=timeout_s)
         if heartbeat is None:
             raise GroundError(f"no heartbeat on {url} within {timeout_s:g} s")
@@ -57,11 +58,21 @@ class GroundLink:
             if msg is None:
                 continue
             if msg.get_type() == "STATUSTEXT":
-                self.statustext.append(msg.text)
+                self._statustext(msg)
             if msg.get_srcSystem() != self.target[0]:
                 continue
             if types is None or msg.get_type() in types:
                 return msg
+
+    def _statustext(self, msg) -> None:
+        """Keep each text whole: MAVLink 2 splits long ones into 50-character chunks sharing an id."""
+        if not msg.id:
+            self.statustext.append(msg.text)
+            return
+        parts = self._chunks.setdefault(msg.id, {})
+        parts[msg.chunk_seq] = msg.text
+        if len(msg.text) < 50:
+            self.statustext.append("".join(parts[i] for i in sorted(self._chunks.pop(msg.id))))
 
     def heartbeat(self) -> None:
         self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
@@ -69,6 +80,7 @@ class GroundLink:
     # -- commands ------------------------------------------------------------------
     def command(self, command: int, *params: float, retries: int = 3, timeout_s: float = 0.5) -> None:
         values = list(params) + [0.0] * (7 - len(params))
+        heard = len(self.statustext)
         for attempt in range(retries + 1):
             self.mav.command_long_send(*self.target, command, attempt, *values)
             deadline = time.monotonic() + timeout_s
@@ -77,7 +89,7 @@ class GroundLink:
                 if ack is not None and ack.command == command:
                     if ack.result == mavlink.MAV_RESULT_ACCEPTED:
                         return
-                    reason = f" ({self.statustext[-1]})" if self.statustext else ""
+                    reason = f" ({self.statustext[-1]})" if len(self.statustext) > heard else ""
                     raise GroundError(f"{_command_name(command)}: {COMMAND_RESULTS.get(ack.result, ack.result)}{reason}")
         raise GroundError(f"{_command_name(command)}: no COMMAND_ACK after {retries + 1} tries")
 
@@ -108,7 +120,7 @@ class GroundLink:
     def upload(self, items: list[MissionItem], timeout_s: float = 1.5, retries: int = 5) -> None:
         """The mission protocol's upload; raises with the vehicle's MISSION_ACK result unless ACCEPTED."""
         self.mav.mission_count_send(*self.target, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
-        tries = 0
+        tries, heard = 0, len(self.statustext)
         while True:
             msg = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], timeout_s)
             if msg is None:
@@ -120,7 +132,7 @@ class GroundLink:
             if msg.get_type() == "MISSION_ACK":
                 if msg.type == mavlink.MAV_MISSION_ACCEPTED:
                     return
-                reason = f" ({self.statustext[-1]})" if self.statustext else ""
+                reason = f" ({self.statustext[-1]})" if len(self.statustext) > heard else ""
                 raise GroundError(f"mission upload refused: {mission_result_name(msg.type)}{reason}")
             if not 0 <= msg.seq < len(items):
                 raise GroundError(f"mission upload: the vehicle asked for item {msg.seq} of {len(items)}")

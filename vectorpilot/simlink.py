@@ -62,6 +62,16 @@ def new_mavlink(system_id: int, component_id: int) -> mavlink.MAVLink:
     return mav
 
 
+def parse_datagram(mav: mavlink.MAVLink, data: bytes) -> list:
+    """The messages of one UDP datagram. A datagram holds whole packets, so the parser starts
+    afresh: the tail of a truncated or hostile datagram must not swallow the next one."""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
+    return mav.parse_buffer(data) or []
+
+
 def encode_sensor_frame(mav: mavlink.MAVLink, frame: SensorFrame) -> list[bytes]:
     s, t = frame.state, int(frame.time_usec)
     acc, gyro = flu_to_frd(frame.specific_force_mps2), flu_to_frd(frame.angular_rate_rads)

@@ -1,0 +1,158 @@
+"""The autopilot's ground link with a real process: protocol answers, hostile input, the gcs tool."""
+
+import math
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from vectorpilot.commands.fly import launch
+from vectorpilot.groundlink import GroundError, GroundLink
+from vectorpilot.mission import NAV_WAYPOINT, MissionItem
+from vectorpilot.missionfile import load_mission
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+@pytest.fixture(scope="module")
+def vehicle(tmp_path_factory):
+    processes = launch(tmp_path_factory.mktemp("ground"), "quadcopter")
+    link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+    link.wait_armable()
+    yield processes, link
+    processes.stop()
+
+
+def ack_of(link, command, *params):
+    link.mav.command_long_send(*link.target, command, 0, *(list(params) + [0.0] * (7 - len(params))))
+    deadline = time.monotonic() + 3
+    while time.monotonic() < deadline:
+        ack = link.recv(["COMMAND_ACK"], 1.0)
+        if ack is not None and ack.command == command:
+            return ack.result
+    raise AssertionError(f"no COMMAND_ACK for {command}")
+
+
+def test_heartbeat_says_px4_with_custom_modes_and_the_version_has_honest_capabilities(vehicle):
+    _, link = vehicle
+    beat = link.recv(["HEARTBEAT"], 3)
+    assert beat.autopilot == mavlink.MAV_AUTOPILOT_PX4 and beat.type == mavlink.MAV_TYPE_QUADROTOR
+    assert beat.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    link.mav.command_long_send(*link.target, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                               mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+    version = link.recv(["AUTOPILOT_VERSION"], 3)  # sent before its COMMAND_ACK
+    assert version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert not version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+
+
+def test_unknown_and_malformed_commands_get_an_answer_and_the_link_stays_up(vehicle):
+    processes, link = vehicle
+    assert ack_of(link, 31999) == mavlink.MAV_RESULT_UNSUPPORTED
+    assert ack_of(link, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == mavlink.MAV_RESULT_DENIED
+    assert ack_of(link, mavlink.MAV_CMD_DO_SET_MODE, 1, 7, 0) == mavlink.MAV_RESULT_DENIED  # STABILIZED: not flown here
+    assert ack_of(link, mavlink.MAV_CMD_REQUEST_MESSAGE, 9999) == mavlink.MAV_RESULT_UNSUPPORTED
+    hostile = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for junk in (b"\xfd" * 300, b"", bytes(range(256)), b"\xfd\x09\x00\x00\x00\xff\xbe\x4c\x00" + b"\x00" * 5):
+        hostile.sendto(junk, next(iter(link.conn.clients)))  # the autopilot's ground-link address
+    assert ack_of(link, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION) == mavlink.MAV_RESULT_ACCEPTED
+    assert processes.autopilot.poll() is None
+
+
+def test_parameters_are_listed_set_in_range_and_refused_out_of_range(vehicle):
+    _, link = vehicle
+    link.mav.param_request_list_send(*link.target)
+    names = set()
+    deadline = time.monotonic() + 5
+    count = None
+    while time.monotonic() < deadline and (count is None or len(names) < count):
+        value = link.recv(["PARAM_VALUE"], 1.0)
+        if value is not None:
+            names.add(value.param_id)
+            count = value.param_count
+    assert {"MPC_XY_CRUISE", "SUP_ENV_POS", "PID_RATE_P_R", "SYS_FAIL_POLICY"} <= names and len(names) == count
+    assert link.set_parameter("MPC_XY_CRUISE", 2.0) == pytest.approx(2.0)
+    assert link.set_parameter("MPC_XY_CRUISE", 500.0) == pytest.approx(2.0)  # refused: the value stays
+    text = link.recv(["STATUSTEXT"], 2.0)
+    assert text is not None and "outside" in text.text
+
+
+def test_message_intervals_change_the_stream_rate(vehicle):
+    _, link = vehicle
+    def rate(seconds=1.0):
+        beats, attitudes = 0, 0
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            msg = link.recv(["ATTITUDE", "SYSTEM_TIME"], 0.2)
+            if msg is not None and msg.get_type() == "ATTITUDE":
+                attitudes += 1
+            elif msg is not None:
+                beats += 1
+        return attitudes / max(beats, 1)  # per simulated second: SYSTEM_TIME goes at 1 Hz of simulated time
+    assert ack_of(link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, 20000) == mavlink.MAV_RESULT_ACCEPTED
+    fast = rate()
+    assert ack_of(link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, 200000) == mavlink.MAV_RESULT_ACCEPTED
+    slow = rate()
+    assert fast == pytest.approx(50, rel=0.2) and slow == pytest.approx(5, rel=0.3)
+    ack_of(link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, 0)
+
+
+def test_a_bad_mission_is_refused_with_its_code_and_the_old_one_kept(vehicle):
+    _, link = vehicle
+    good = load_mission(MISSIONS / "hover.plan").items
+    link.upload(good)
+    bad = [good[0], MissionItem(NAV_WAYPOINT, 6, 0, 0.3, 0, 0, good[0].latitude_deg, good[0].longitude_deg, 900.0)]
+    with pytest.raises(GroundError, match="INVALID_PARAM7"):
+        link.upload(bad)
+    assert [i.command for i in link.download()] == [i.command for i in good]
+
+
+def test_takeoff_needs_arming_disarming_in_the_air_is_refused_and_land_disarms(vehicle):
+    _, link = vehicle
+    link.set_parameter("MIS_TAKEOFF_ALT", 2.0)
+    with pytest.raises(GroundError, match="DENIED.*not armed"):
+        link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    link.arm()
+    link.arm(False)  # on the ground: accepted
+    link.arm()
+    link.arm()       # again: idempotent
+    link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        state = link.recv(["EXTENDED_SYS_STATE"], 1.0)
+        if state is not None and state.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR:
+            break
+    else:
+        raise AssertionError("never in the air")
+    with pytest.raises(GroundError, match="DENIED"):
+        link.arm(False)
+    link.set_mode("LAND")
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        beat = link.recv(["HEARTBEAT"], 1.0)
+        if beat is not None and not beat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+            break
+    else:
+        raise AssertionError("did not land and disarm")
+
+
+def test_the_gcs_tool_uploads_downloads_and_refuses_a_bad_file(vehicle, tmp_path):
+    processes, link = vehicle
+    link.conn.close()  # the tool takes the port
+    connect = f"udpin:127.0.0.1:{processes.gcs_port}"
+    tool = [sys.executable, "-m", "vectorpilot", "gcs"]
+    up = subprocess.run([*tool, "upload", str(MISSIONS / "square.waypoints"), "--connect", connect],
+                        capture_output=True, text=True, timeout=60)
+    assert up.returncode == 0 and "uploaded 6 items" in up.stdout, up.stderr
+    down = subprocess.run([*tool, "download", str(tmp_path / "back.plan"), "--connect", connect],
+                          capture_output=True, text=True, timeout=60)
+    assert down.returncode == 0, down.stderr
+    assert [i.command for i in load_mission(tmp_path / "back.plan").items] == \
+        [i.command for i in load_mission(MISSIONS / "square.waypoints").items]
+    (tmp_path / "bad.waypoints").write_text("QGC WPL 110\n0\t1\t6\t22\t0\t0\t0\t0\t47.39\t8.54\t2.0\n")
+    bad = subprocess.run([*tool, "upload", str(tmp_path / "bad.waypoints"), "--connect", connect],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 1 and "bad.waypoints:2: 11 columns" in bad.stderr
