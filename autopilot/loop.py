@@ -48,6 +48,7 @@ from vectorpilot.vehicle import VehicleParams
 
 STATUSTEXT_CHARS = 50
 MISSION_TIMEOUT_POLL_S = 0.05
+SPIN_S = 0.0003  # in lockstep the next frame is a few hundred microseconds away: poll, then sleep
 
 
 @dataclasses.dataclass
@@ -419,23 +420,25 @@ class Autopilot:
                     self._last_heartbeat_wall = now
             elif now - last_frame_wall > self.options.frame_timeout_s:
                 return 0
-            readable, _, _ = select.select(sockets, [], [], 0.05)
+            # flying: poll briefly for the next frame before sleeping in select()
+            frame = self.sim.poll_frame(SPIN_S) if self.frame is not None else None
+            readable = [] if frame is not None else select.select(sockets, [], [], 0.05)[0]
             if self.gcs.sock in readable or now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
                 self.serve_ground(time.monotonic())
-            if self.sim.sock in readable:
+            if frame is None and self.sim.sock in readable:
                 frame = self.sim.poll_frame()
-                if frame is not None:
-                    if self.sim.resets and self.frame is not None and frame.time_usec <= self.frame.time_usec:
-                        self._simulator_reset()
-                    last_frame_wall = time.monotonic()
-                    if self.first_frame_wall is None:
-                        self.first_frame_wall = last_frame_wall
-                    self.last_frame_wall = last_frame_wall
-                    command = self.tick(frame)
-                    self.sim.send(frame.time_usec, command, self.armed)
-                    self.after_tick()
-                    if stop_after_s is not None and frame.state.time_s >= stop_after_s:
-                        return 0
+            if frame is not None:
+                if self.sim.resets and self.frame is not None and frame.time_usec <= self.frame.time_usec:
+                    self._simulator_reset()
+                last_frame_wall = time.monotonic()
+                if self.first_frame_wall is None:
+                    self.first_frame_wall = last_frame_wall
+                self.last_frame_wall = last_frame_wall
+                command = self.tick(frame)
+                self.sim.send(frame.time_usec, command, self.armed)
+                self.after_tick()
+                if stop_after_s is not None and frame.state.time_s >= stop_after_s:
+                    return 0
 
     def _simulator_reset(self) -> None:
         self.say("simulator time went backwards: treating it as a restart", mavlink.MAV_SEVERITY_WARNING)

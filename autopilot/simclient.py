@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -64,15 +65,23 @@ class SimClient:
             if frame is not None:
                 return frame
 
-    def poll_frame(self) -> SensorFrame | None:
-        """The newest complete frame already waiting on the socket, without blocking."""
+    def poll_frame(self, spin_s: float = 0.0) -> SensorFrame | None:
+        """The newest complete frame waiting on the socket, polling for up to `spin_s` without sleeping.
+
+        Polling a little before sleeping in select() keeps the core awake for the lockstep
+        answer (about 0.3 ms away), which saves the wake-up latency of two processes per tick."""
         self.sock.setblocking(False)
         newest = None
+        give_up = time.perf_counter() + spin_s
         while True:
             try:
                 data, _ = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
-                return newest
+                if newest is not None or time.perf_counter() >= give_up:
+                    return newest
+                continue
+            except ConnectionRefusedError:
+                continue
             frame = self._parse(data)
             if frame is not None:
                 newest = frame

@@ -34,6 +34,7 @@ from vectorpilot.simlink import (SIM_HOST, SIM_PORT, SensorFrame, SimLinkError, 
 from vectorpilot.vehicle import VehicleParams
 
 SIM_SYSTEM_ID = 1
+SPIN_S = 0.0003
 SIM_COMPONENT_ID = 154  # MAV_COMP_ID_SIMULATOR... is not defined in common; 154 is unused there
 
 
@@ -143,6 +144,18 @@ class SimServer:
         mujoco.mj_forward(self.model, self.data)  # sensors of the new state
         self.time_usec += self.period_usec
 
+    def _poll(self, spin_s: float):
+        """A datagram if one comes within `spin_s`, polling without sleeping: in lockstep the answer
+        is a few hundred microseconds away, and staying awake saves two wake-ups per tick."""
+        self.sock.setblocking(False)
+        give_up = time.perf_counter() + spin_s
+        while True:
+            try:
+                return self.sock.recvfrom(65535)
+            except (BlockingIOError, ConnectionRefusedError):
+                if time.perf_counter() >= give_up:
+                    return None
+
     def _receive(self, timeout_s: float) -> bool:
         """Wait up to `timeout_s` for the command answering the current frame; apply it if it comes."""
         deadline = time.monotonic() + timeout_s
@@ -154,13 +167,16 @@ class SimServer:
                 if time.monotonic() >= deadline:
                     return False
                 continue
-            self.sock.settimeout(remaining)
-            try:
-                data, sender = self.sock.recvfrom(65535)
-            except (socket.timeout, BlockingIOError):
-                continue
-            except ConnectionRefusedError:
-                continue  # the autopilot went away; it may come back
+            received = self._poll(SPIN_S) if self.lockstep else None
+            if received is None:
+                self.sock.settimeout(remaining)
+                try:
+                    received = self.sock.recvfrom(65535)
+                except (socket.timeout, BlockingIOError):
+                    continue
+                except ConnectionRefusedError:
+                    continue  # the autopilot went away; it may come back
+            data, sender = received
             if self.peer is None:
                 self.peer = sender
             if self.link.loss_probability and self._link_rng.random() < self.link.loss_probability:
