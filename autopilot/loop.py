@@ -29,6 +29,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.commands import CommandHandler
 from autopilot.control.pid import CascadedPID
 from autopilot.estimator import SensorEstimator
+from autopilot.failsafe import Failsafe
 from autopilot.control.policy import PolicyController, PolicyError, NumpyActor, shipped_policy
 from autopilot.flight_log import ERROR, INFO, WARNING, FlightLog
 from autopilot.gcs_link import GCS_BIND_PORT, GcsLink
@@ -82,6 +83,7 @@ class Autopilot:
         self.policy = self._load_policy(opts)
         self.supervisor = Supervisor(self.policy, self.pid, Envelope(), clock=time.perf_counter if opts.realtime else None)
         self.navigator = Navigator(NavigatorSettings(), self.origin)
+        self.failsafe = Failsafe()
         self.log = FlightLog(opts.log_path, {"vehicle": params.kind, "controller": opts.controller,
                                              "policy": str(opts.policy_path or "shipped")}) if opts.log_path else None
         self.gcs = GcsLink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID, opts.gcs_bind, opts.gcs_targets,
@@ -173,6 +175,16 @@ class Autopilot:
                             ("PID_TILT_MAX", "max_tilt_rad"), ("PID_SERVO_P", "tilt_p")):
             meta = next(f for f in dataclasses.fields(self.pid.gains) if f.name == field).metadata
             table.add_field(name, gains, field, meta.get("lo", 0.0), meta.get("hi", 1e3), f"PID {field}", replace=replace)
+        safe = lambda: self.failsafe.settings  # noqa: E731
+        table.add_field("COM_DL_LOSS_T", safe, "link_loss_timeout_s", 1.0, 300.0, "ground link lost after this silence, s")
+        table.add("NAV_DLL_ACT", lambda: float(self.failsafe.settings.link_loss_action),
+                  lambda v: setattr(self.failsafe.settings, "link_loss_action", int(v)), 0, 3,
+                  "ground link loss: 0 none, 1 hold, 2 return, 3 land", integer=True)
+        table.add_field("BAT_LOW_THR", safe, "battery_low", 0.0, 0.5, "low battery, fraction remaining")
+        table.add_field("BAT_CRIT_THR", safe, "battery_critical", 0.0, 0.5, "critical battery, fraction remaining")
+        table.add("COM_LOW_BAT_ACT", lambda: float(self.failsafe.settings.battery_action),
+                  lambda v: setattr(self.failsafe.settings, "battery_action", int(v)), 0, 3,
+                  "battery: 0 warn, 2 land at critical, 3 return at low and land at critical", integer=True)
         table.add("BAT_CAPACITY", lambda: self.options.battery_capacity_ah * 1000,
                   lambda v: setattr(self.options, "battery_capacity_ah", v / 1000), 100, 100000, "battery capacity, mAh")
 
@@ -305,6 +317,22 @@ class Autopilot:
             self.current_a = 0.0
         self.used_ah += self.current_a * dt / 3600.0
 
+    def task_table(self) -> list[tuple[str, str]]:
+        """(task, rate) as this autopilot runs them, for the start-up banner."""
+        rate = f"{1.0 / self.params.timestep_s:g} Hz (each simulator frame)"
+        tasks = [("estimator (" + ("sensors" if self.estimator else "truth") + ")", rate), ("navigator", rate),
+                 ("supervisor: " + ("policy + PID" if self.policy else "PID"), rate)]
+        if self.log:
+            tasks.append(("flight log", rate))
+        for msg_id, interval in self.intervals.items():
+            if interval > 0:
+                tasks.append((f"telemetry {mavlink.mavlink_map[msg_id].msgname}", f"{1.0 / interval:g} Hz"))
+        tasks.append(("ground link and mission timeouts", f"between frames, at least {1 / MISSION_TIMEOUT_POLL_S:g} Hz"))
+        return tasks
+
+    def battery_remaining(self) -> float:
+        return max(0.0, 1.0 - self.used_ah / self.options.battery_capacity_ah)
+
     def _mission_state(self) -> int:
         nav = self.navigator
         if not nav.items:
@@ -320,7 +348,7 @@ class Autopilot:
 
     def status(self) -> VehicleStatus:
         state = self.state  # what the autopilot believes, as PX4 reports its estimate
-        remaining = max(0.0, 1.0 - self.used_ah / self.options.battery_capacity_ah)
+        remaining = self.battery_remaining()
         throttle = float(np.mean(state.rotor_thrust_n)) / self.params.thrust_max_n
         return VehicleStatus(state=state, armed=self.armed, mode=self.navigator.mode, landed=self.navigator.landed,
                              home_m=self.navigator.home_m, origin=self.origin, mission_seq=self.navigator.current,
@@ -379,10 +407,19 @@ class Autopilot:
         for note in self.mission.notes:
             self.say(note, mavlink.MAV_SEVERITY_WARNING)
         self.mission.notes.clear()
+        if self.frame is not None:
+            self._check_failsafes(now)
         if self.frame is not None and now - self._last_heartbeat_wall > 1.0:
             self._last_heartbeat_wall = now
             self.gcs.send(STREAMS[mavlink.MAVLINK_MSG_ID_HEARTBEAT][0](self.mav, self.status()))
         self._flush_statustext()
+
+    def _check_failsafes(self, now: float) -> None:
+        heard = max(self.gcs.peers.values()) if self.gcs.peers else None
+        for event in self.failsafe.check(now, heard, self.armed and not self.navigator.landed, self.battery_remaining()):
+            self.say(f"failsafe: {event.message}", mavlink.MAV_SEVERITY_CRITICAL if event.mode else mavlink.MAV_SEVERITY_WARNING)
+            if event.mode is not None and self.navigator.mode is not event.mode:
+                self.set_mode(event.mode)
 
     def _handle_ground_message(self, msg, sender, now: float) -> None:
         target = getattr(msg, "target_system", 0)

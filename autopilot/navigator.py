@@ -111,7 +111,7 @@ class Navigator:
         elif mode is FlightMode.LAND:
             self._begin_landing(here)
         elif mode is FlightMode.RTL:
-            self._goal = np.array([here[0], here[1], max(here[2], self.home_m[2] + s.rtl_altitude_m)])
+            self._goal = self._return_altitude(here)
         elif mode is FlightMode.MISSION:
             self._start_item()
         return None
@@ -144,11 +144,7 @@ class Navigator:
         elif self.mode is FlightMode.TAKEOFF and self._goal is not None and abs(here[2] - self._goal[2]) < self.settings.altitude_acceptance_m:
             self.mode = out.mode_changed_to = FlightMode.HOLD
         elif self.mode is FlightMode.RTL and not self._landing:
-            goal = self._goal
-            if np.linalg.norm(here[:2] - self.home_m[:2]) < self.settings.acceptance_radius_m and abs(here[2] - goal[2]) < self.settings.altitude_acceptance_m:
-                self._begin_landing(here)
-            elif abs(here[2] - goal[2]) < self.settings.altitude_acceptance_m:
-                self._goal = np.array([self.home_m[0], self.home_m[1], goal[2]])
+            self._return_home(here)
         if self._update_landed(state, dt, descending=self._landing):
             out.landed_now = True
             self._goal = None
@@ -173,6 +169,19 @@ class Navigator:
         moving = carrot(here if self._carrot is None else self._carrot, self._goal, speed * dt)
         self._carrot = carrot(here, moving, self.settings.carrot_lead_m)
         return self._carrot.copy()
+
+    def _return_altitude(self, here: np.ndarray) -> np.ndarray:
+        """Return to launch starts by climbing (never descending) to the return altitude."""
+        return np.array([here[0], here[1], max(here[2], self.home_m[2] + self.settings.rtl_altitude_m)])
+
+    def _return_home(self, here: np.ndarray) -> None:
+        """Climb, then fly over home at that altitude, then land."""
+        s, goal = self.settings, self._goal
+        at_altitude = abs(here[2] - goal[2]) < s.altitude_acceptance_m
+        if at_altitude and np.linalg.norm(here[:2] - self.home_m[:2]) < s.acceptance_radius_m:
+            self._begin_landing(here)
+        elif at_altitude:
+            self._goal = np.array([self.home_m[0], self.home_m[1], goal[2]])
 
     def _begin_landing(self, here: np.ndarray) -> None:
         self._landing = True
@@ -224,12 +233,9 @@ class Navigator:
                 continue
             if item.command == NAV_RETURN_TO_LAUNCH:
                 if self._goal is None:
-                    self._goal = np.array([here[0], here[1], max(here[2], self.home_m[2] + s.rtl_altitude_m)])
+                    self._goal = self._return_altitude(here)
                 if not self._landing:
-                    if np.linalg.norm(here[:2] - self.home_m[:2]) < s.acceptance_radius_m and abs(here[2] - self._goal[2]) < s.altitude_acceptance_m:
-                        self._begin_landing(here)
-                    elif abs(here[2] - self._goal[2]) < s.altitude_acceptance_m:
-                        self._goal = np.array([self.home_m[0], self.home_m[1], self._goal[2]])
+                    self._return_home(here)
                 return
             if item.command == NAV_LAND:
                 if not self._landing:

@@ -206,3 +206,21 @@ def test_the_mission_completes_on_the_sensor_estimator_with_noisy_sensors(tmp_pa
     errors = [sum((a - b) ** 2 for a, b in zip(t["estimate"]["position_m"], t["state"]["position_m"])) ** 0.5 for t in flying]
     assert max(errors) < 0.6 and sorted(errors)[len(errors) // 2] < 0.25
     assert flown_by(ticks)["policy"] > 0.7
+
+
+def test_a_lost_ground_link_lands_the_vehicle_when_the_failsafe_says_so(tmp_path):
+    from pymavlink.dialects.v20 import common as mavlink
+
+    processes = launch(tmp_path, "quadcopter")
+    try:
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link.wait_armable()
+        link.set_parameter("NAV_DLL_ACT", 3)
+        link.set_parameter("COM_DL_LOSS_T", 1.0)
+        link.arm()
+        link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))
+        # from here on the ground tool only listens: the autopilot hears nothing
+        wait_for(link, lambda m: m.get_type() == "STATUSTEXT" and "ground link lost for 1 s: LAND" in m.text, 20)
+        wait_for(link, lambda m: m.get_type() == "HEARTBEAT" and not m.base_mode & 128, 30)
+    finally:
+        processes.stop()

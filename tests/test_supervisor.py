@@ -92,3 +92,20 @@ def test_an_operator_request_and_a_missed_deadline_switch_to_the_pid():
     decisions = run(slow, 100)
     assert all(d.controller == PID for d in decisions[60:])
     assert "missed its deadline" in decisions[-1].reason
+
+
+def test_failsafes_act_once_per_loss_and_only_in_the_air():
+    from autopilot.failsafe import Failsafe, FailsafeSettings
+    from vectorpilot.modes import FlightMode
+
+    safe = Failsafe(FailsafeSettings(link_loss_timeout_s=2.0, link_loss_action=2, battery_action=3))
+    assert safe.check(10.0, 9.0, True, 1.0) == []
+    lost = safe.check(12.5, 9.0, True, 1.0)
+    assert [e.mode for e in lost] == [FlightMode.RTL] and "ground link lost" in lost[0].message
+    assert safe.check(13.0, 9.0, True, 1.0) == []                      # reported once
+    assert safe.check(14.0, 13.9, True, 1.0)[0].message == "ground link regained"
+    assert [e.mode for e in safe.check(15.0, 14.9, True, 0.12)] == [FlightMode.RTL]   # low: return
+    assert [e.mode for e in safe.check(16.0, 15.9, True, 0.05)] == [FlightMode.LAND]  # critical: land
+    on_ground = Failsafe(FailsafeSettings(link_loss_action=3))
+    assert [e.mode for e in on_ground.check(100.0, 0.0, False, 1.0)] == [None]       # warn only when landed
+    assert Failsafe().check(100.0, 0.0, True, 0.01)[0].mode is None                  # PX4's defaults only warn

@@ -64,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"autopilot: {params.kind}, {options.controller}; sim link udp {args.sim_host}:{args.sim_port}; ground link udp "
           f"{pilot.gcs.address[0]}:{pilot.gcs.address[1]} -> {', '.join(f'{h}:{p}' for h, p in pilot.gcs.destinations())}",
           flush=True)
+    print("autopilot: tasks: " + "; ".join(f"{name} {rate}" for name, rate in pilot.task_table()), flush=True)
     for severity, text in pilot.messages:
         print(f"autopilot: {text}", flush=True)
     if args.hover:

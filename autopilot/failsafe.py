@@ -1,0 +1,64 @@
+"""Failsafes: what the autopilot does by itself when the ground link or the battery runs out.
+
+PX4's parameters and defaults: COM_DL_LOSS_T (ground link lost after 10 s of silence) with
+NAV_DLL_ACT (0 disabled, the default; 1 hold, 2 return, 3 land), and BAT_LOW_THR /
+BAT_CRIT_THR (15% / 7% remaining) with COM_LOW_BAT_ACT (0 warn only, the default; 2 land at
+critical; 3 return at low, land at critical). Pure: the loop passes the clock and the
+state and applies the mode it is given.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from vectorpilot.modes import FlightMode
+
+LINK_ACTIONS = {1: FlightMode.HOLD, 2: FlightMode.RTL, 3: FlightMode.LAND}
+
+
+@dataclasses.dataclass
+class FailsafeSettings:
+    link_loss_timeout_s: float = 10.0     # COM_DL_LOSS_T
+    link_loss_action: int = 0             # NAV_DLL_ACT
+    battery_low: float = 0.15             # BAT_LOW_THR
+    battery_critical: float = 0.07        # BAT_CRIT_THR
+    battery_action: int = 0               # COM_LOW_BAT_ACT
+
+
+@dataclasses.dataclass
+class FailsafeEvent:
+    message: str
+    mode: FlightMode | None   # the mode to switch to, or None to warn only
+
+
+class Failsafe:
+    def __init__(self, settings: FailsafeSettings | None = None):
+        self.settings = settings or FailsafeSettings()
+        self._link_lost = False
+        self._battery_level = 0   # 0 fine, 1 low, 2 critical (each reported once)
+
+    def check(self, now_s: float, last_ground_heard_s: float | None, flying: bool,
+              battery_remaining: float) -> list[FailsafeEvent]:
+        s, events = self.settings, []
+        if last_ground_heard_s is not None:
+            silent = now_s - last_ground_heard_s > s.link_loss_timeout_s
+            if silent and not self._link_lost:
+                self._link_lost = True
+                action = LINK_ACTIONS.get(s.link_loss_action) if flying else None
+                events.append(FailsafeEvent(f"ground link lost for {s.link_loss_timeout_s:g} s"
+                                            + (f": {action.name}" if action else ""), action))
+            elif not silent and self._link_lost:
+                self._link_lost = False
+                events.append(FailsafeEvent("ground link regained", None))
+        level = 2 if battery_remaining <= s.battery_critical else 1 if battery_remaining <= s.battery_low else 0
+        if level > self._battery_level:
+            self._battery_level = level
+            action = None
+            if flying and level == 2 and s.battery_action in (2, 3):
+                action = FlightMode.LAND
+            elif flying and level == 1 and s.battery_action == 3:
+                action = FlightMode.RTL
+            word = "critical" if level == 2 else "low"
+            events.append(FailsafeEvent(f"battery {word}: {battery_remaining:.0%} left"
+                                        + (f": {action.name}" if action else ""), action))
+        return events
