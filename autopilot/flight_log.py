@@ -7,6 +7,7 @@ Channels (JSON messages with JSON-schema schemas; NaN is written as null):
   /pose               foxglove.PoseInFrame in frame "world" (ENU, as Foxglove's 3D panel expects), 25 Hz
   /tf                 foxglove.FrameTransform world -> base_link, 25 Hz (the full-rate pose is in /tick)
   /events             foxglove.Log: controller switches, mode changes, mission events, warnings
+  /mission            vectorpilot.Mission: the mission in force (at start and at every accepted upload)
   /mavlink/in, /out   vectorpilot.Mavlink: every ground-link message, type and fields
 Log times are simulation time in nanoseconds. Chunks are small and the file is flushed as
 each one is written, so a crash loses at most the last chunk; `close()` writes the index.
@@ -14,7 +15,9 @@ each one is written, so a crash loses at most the last chunk; `close()` writes t
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import struct
 from pathlib import Path
 
 import orjson
@@ -40,9 +43,13 @@ SCHEMAS = {
                          "properties": {"time_s": {"type": "number"}, "controller": {"type": "string"},
                                         "reason": {"type": "string"}, "mode": {"type": "string"}}},
     "vectorpilot.Mavlink": {"type": "object", "properties": {"type": {"type": "string"}, "fields": {"type": "object"}}},
+    "vectorpilot.Mission": {"type": "object", "properties": {
+        "home": {"type": "object", "properties": {k: {"type": "number"} for k in ("latitude_deg", "longitude_deg", "altitude_m")}},
+        "items": {"type": "array", "items": {"type": "object"}}}},
 }
 TOPICS = {"/tick": "vectorpilot.Tick", "/pose": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
-          "/events": "foxglove.Log", "/mavlink/in": "vectorpilot.Mavlink", "/mavlink/out": "vectorpilot.Mavlink"}
+          "/events": "foxglove.Log", "/mavlink/in": "vectorpilot.Mavlink", "/mavlink/out": "vectorpilot.Mavlink",
+          "/mission": "vectorpilot.Mission"}
 INFO, WARNING, ERROR = 2, 3, 4
 
 
@@ -101,6 +108,10 @@ class FlightLog:
         self._add("/events", {"timestamp": _stamp(self.time_ns), "level": level, "message": message, "name": name,
                               "file": "", "line": 0})
 
+    def mission(self, items, home) -> None:
+        self._add("/mission", {"home": {"latitude_deg": home.latitude_deg, "longitude_deg": home.longitude_deg,
+                                        "altitude_m": home.altitude_m}, "items": [i.to_dict() for i in items]})
+
     def mavlink(self, direction: str, msg) -> None:
         kind = msg.get_type()
         fields = {name: getattr(msg, name) for name in msg.get_fieldnames()}
@@ -113,10 +124,64 @@ class FlightLog:
             self._file.close()
 
 
-def read_messages(path: str | Path, topics: list[str] | None = None):
-    """(topic, log time ns, message dict) for every message of `topics`, in log-time order."""
-    from mcap.reader import make_reader
+class LogError(ValueError):
+    """A file that is not a readable flight log; the message says why in one line."""
 
-    with open(path, "rb") as handle:
-        for _schema, channel, message in make_reader(handle).iter_messages(topics=topics):
-            yield channel.topic, message.log_time, json.loads(message.data)
+
+@dataclasses.dataclass
+class FlightRecord:
+    """A flight log read back: its metadata and messages, and whether it ended cleanly."""
+
+    path: Path
+    metadata: dict[str, str]
+    messages: list[tuple[str, int, dict]]   # (topic, log time ns, message), in file order
+    complete: bool                          # the file has its footer (the autopilot closed it)
+    note: str = ""                          # how much of a damaged file was recovered
+
+    def topic(self, name: str) -> list[dict]:
+        return [m for t, _, m in self.messages if t == name]
+
+
+def load_log(path: str | Path, topics: set[str] | None = None) -> FlightRecord:
+    """Read a flight log record by record; a truncated or damaged file (a crash) is read up to its
+    last intact chunk and says so in `note`. A file that is no MCAP raises LogError."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Footer, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    path = Path(path)
+    try:
+        handle = open(path, "rb")
+    except OSError as exc:
+        raise LogError(f"{path}: {exc.strerror or exc}") from None
+    channels: dict[int, str] = {}
+    metadata: dict[str, str] = {}
+    messages: list[tuple[str, int, dict]] = []
+    complete, note = False, ""
+    with handle:
+        if handle.read(8) != b"\x89MCAP0\r\n":
+            raise LogError(f"{path}: not an MCAP file")
+        handle.seek(0)
+        try:
+            for record in StreamReader(handle).records:
+                if isinstance(record, Message):
+                    topic = channels.get(record.channel_id)
+                    if topic is not None and (topics is None or topic in topics):
+                        messages.append((topic, record.log_time, orjson.loads(record.data)))
+                elif isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                elif isinstance(record, Metadata):
+                    metadata.update(record.metadata)
+                elif isinstance(record, Footer):
+                    complete = True
+        except (McapError, EOFError, ValueError, struct.error, orjson.JSONDecodeError) as exc:
+            note = (f"{path}: damaged or truncated after {len(messages)} messages "
+                    f"({type(exc).__name__}); read up to the last intact chunk")
+        if not complete and not note:
+            note = f"{path}: ends without its index (the autopilot did not close it); {len(messages)} messages read"
+    return FlightRecord(path, metadata, messages, complete, note)
+
+
+def read_messages(path: str | Path, topics: list[str] | None = None):
+    """(topic, log time ns, message dict) for every message of `topics`, in file order."""
+    yield from load_log(path, set(topics) if topics else None).messages

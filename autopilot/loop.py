@@ -64,6 +64,7 @@ class AutopilotOptions:
     log_path: str | None = None              # MCAP flight log (None: no log)
     realtime: bool = False                   # enforce the policy's compute deadline
     estimator: str = "truth"                 # "truth" (the simulator's state) or "sensors" (autopilot.estimator)
+    log_metadata: dict = dataclasses.field(default_factory=dict)  # written into the log (e.g. the sitl's faults)
     frame_timeout_s: float = 5.0             # wall seconds without a frame that end the flight
     first_frame_timeout_s: float = 30.0
     battery_capacity_ah: float = 2.2
@@ -84,8 +85,9 @@ class Autopilot:
         self.supervisor = Supervisor(self.policy, self.pid, Envelope(), clock=time.perf_counter if opts.realtime else None)
         self.navigator = Navigator(NavigatorSettings(), self.origin)
         self.failsafe = Failsafe()
-        self.log = FlightLog(opts.log_path, {"vehicle": params.kind, "controller": opts.controller,
-                                             "policy": str(opts.policy_path or "shipped")}) if opts.log_path else None
+        metadata = {"vehicle": params.kind, "controller": opts.controller, "policy": str(opts.policy_path or "shipped"),
+                    "estimator": opts.estimator, "realtime": str(opts.realtime), **opts.log_metadata}
+        self.log = FlightLog(opts.log_path, metadata) if opts.log_path else None
         self.gcs = GcsLink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID, opts.gcs_bind, opts.gcs_targets,
                            on_traffic=self.log.mavlink if self.log else None)
         self.mav = self.gcs.mav
@@ -98,6 +100,8 @@ class Autopilot:
             self.navigator.items = self.store.load()
         except StoreError as exc:
             self.say(f"{exc}; starting with no mission", mavlink.MAV_SEVERITY_WARNING)
+        if self.log:
+            self.log.mission(self.navigator.items, self.origin)
         self.mission = MissionProtocol(self.mav, lambda: self.navigator.items, lambda: self.navigator.current,
                                        lambda item: check_item(item, self.origin), self._accept_mission)
         self.commands = CommandHandler(self)
@@ -221,6 +225,8 @@ class Autopilot:
             return f"could not store the mission ({exc})"
         self.navigator.set_mission(items)
         self.reached.clear()
+        if self.log:
+            self.log.mission(items, self.origin)
         self.say(f"mission accepted: {len(items)} items" if items else "mission cleared")
         return None
 

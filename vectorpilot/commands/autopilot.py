@@ -42,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimator", choices=["truth", "sensors"], default="truth",
                         help="truth: the simulator's state (the paper's assumption, default); sensors: a complementary "
                         "filter on the IMU, magnetometer, barometer and GPS")
+    parser.add_argument("--log-meta", action="append", default=[], metavar="KEY=VALUE",
+                        help="a note for the flight log's metadata, e.g. the simulator's faults (repeatable)")
     parser.add_argument("--realtime", action="store_true", help="the simulator runs in real time: enforce the policy's deadline")
     parser.add_argument("--hover", type=float, nargs=3, metavar=("X", "Y", "Z"),
                         help="arm at once and hold this point, metres, x east, y north, z up")
@@ -58,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     options = AutopilotOptions(controller=args.controller, policy_path=args.policy, sim_host=args.sim_host,
                                sim_port=args.sim_port, gcs_bind=args.gcs_bind, gcs_targets=args.gcs_target,
                                state_dir=args.state_dir, log_path=args.log, realtime=args.realtime, estimator=args.estimator,
-                               frame_timeout_s=args.timeout)
+                               frame_timeout_s=args.timeout, log_metadata=_metadata(args.log_meta))
     pilot = Autopilot(params, options)
     signal.signal(signal.SIGTERM, _interrupt)  # a clean stop: the log gets its index
     print(f"autopilot: {params.kind}, {options.controller}; sim link udp {args.sim_host}:{args.sim_port}; ground link udp "
@@ -78,6 +80,18 @@ def run(args: argparse.Namespace) -> int:
         pilot.close()
     print(summary(pilot, np.asarray(args.hover, dtype=float) if args.hover else None), flush=True)
     return code
+
+
+def _metadata(pairs: list[str]) -> dict[str, str]:
+    notes = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            from vectorpilot.config import ConfigError
+
+            raise ConfigError(f"--log-meta {pair!r}: expected KEY=VALUE")
+        notes[key] = value
+    return notes
 
 
 def _interrupt(signum, frame):

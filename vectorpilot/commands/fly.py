@@ -85,8 +85,9 @@ def launch(out: Path, vehicle: str = "tiltrotor", *, controller: str = "policy",
     sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(sim_port),
                              "--seed", str(seed), "--duration", "3600", *sitl_args],
                             stdout=open(out / "sitl.log", "w"), stderr=subprocess.STDOUT)
+    notes = ["--log-meta", f"sitl={' '.join(['--seed', str(seed), *sitl_args])}"]
     pilot = start_autopilot(out, vehicle, sim_port, [gcs_port, *extra_gcs_ports], controller=controller, policy=policy,
-                            extra=list(autopilot_args))
+                            extra=[*notes, *autopilot_args])
     return Processes(sitl, pilot, sim_port, gcs_port, out / "flight.mcap", out / "state")
 
 

@@ -1,8 +1,9 @@
 """`vectorpilot hover`: one thrown start flown to the goal in-process, with a summary and a plot.
 
-Until the sitl and autopilot processes exist this is `make demo`: the autopilot's PID
-brings the tilt-rotor from a thrown-like state (the paper's ablation start: within
-1 m of (0, 0, 3), attitude within +-60 deg, tilts within +-60 deg) to the goal.
+The PID (or a policy) brings the vehicle from a thrown-like state (the paper's ablation
+start: within 1 m of (0, 0, 3), attitude within +-60 deg, tilts within +-60 deg) to the goal.
+With `--trials N` it instead scores a controller on N seeded starts of the training
+distribution (the hover target of the learning issue: within 0.2 m inside 1500 steps).
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", choices=["pid", "policy"], default="pid", help="who flies (default pid)")
     parser.add_argument("--policy", metavar="NPZ", help="policy file (default: the shipped one for the vehicle)")
     parser.add_argument("--plot", metavar="PNG", help="write the flight's figure here")
+    parser.add_argument("--trials", type=int, metavar="N", help="score N seeded training starts (seeds 0..N-1) instead")
+    parser.add_argument("--processes", type=int, default=2, help="with --trials: local processes (default 2)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
     from vectorpilot.rotations import matrix_to_euler, quat_to_matrix
 
     params = load_vehicle(args.vehicle)
+    if args.trials:
+        return score(params, args)
     task = HoverTask.ablation()
     steps = max(1, int(round(args.seconds / (task.control_substeps * params.timestep_s))))
     task = dataclasses.replace(task, max_steps=steps)
@@ -73,3 +78,23 @@ def run(args: argparse.Namespace) -> int:
                            f"{params.kind}: {who} from a thrown start (seed {args.seed})")
         print(f"plot               {path}")
     return 0 if result.reached and result.final_distance_m <= task.success_radius_m else 1
+
+
+def score(params, args: argparse.Namespace) -> int:
+    """Reached / left the cube / final error over N training starts, one process per core."""
+    import functools
+
+    from autopilot.control import make_controller
+    from learn.task import HoverTask
+    from learn.trials import run_trials
+
+    task = HoverTask()
+    factory = functools.partial(make_controller, params, args.controller, args.policy)
+    results = run_trials(params, task, factory, range(args.trials), processes=args.processes)
+    reached = sum(r.reached for r in results)
+    left = sum(r.left_bounds for r in results)
+    finals = np.array([r.final_distance_m for r in results if not r.left_bounds])
+    print(f"{params.kind} {args.controller} {args.policy or '(shipped)'}: reached {task.success_radius_m} m in "
+          f"{reached}/{args.trials} training starts; left the cube {left}; final distance median "
+          f"{np.median(finals) * 100 if finals.size else float('nan'):.1f} cm")
+    return 0
