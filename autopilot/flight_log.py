@@ -16,6 +16,7 @@ each one is written, so a crash loses at most the last chunk; `close()` writes t
 from __future__ import annotations
 
 import dataclasses
+import gc
 import json
 import struct
 from pathlib import Path
@@ -28,6 +29,10 @@ POSE_PERIOD_NS = 40_000_000  # 25 Hz is smooth in Foxglove's 3D panel and saves 
 
 _VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
 _QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_NUMBERS = {"type": "array", "items": {"type": "number"}}
+_NUMBERS3 = {**_NUMBERS, "minItems": 3, "maxItems": 3}
+_NUMBERS4 = {**_NUMBERS, "minItems": 4, "maxItems": 4}
+_MAYBE_NUMBERS = {"type": "array", "items": {"type": ["number", "null"]}}
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
 SCHEMAS = {
     "foxglove.PoseInFrame": {"type": "object", "properties": {
@@ -39,9 +44,30 @@ SCHEMAS = {
     "foxglove.Log": {"type": "object", "properties": {
         "timestamp": _TIME, "level": {"type": "integer"}, "message": {"type": "string"}, "name": {"type": "string"},
         "file": {"type": "string"}, "line": {"type": "integer"}}},
-    "vectorpilot.Tick": {"type": "object", "description": "one control tick; vectors in the internal ENU/FLU frames",
-                         "properties": {"time_s": {"type": "number"}, "controller": {"type": "string"},
-                                        "reason": {"type": "string"}, "mode": {"type": "string"}}},
+    "vectorpilot.Tick": {
+        "type": "object", "description": "one control tick; vectors in the internal frames (world ENU, body FLU)",
+        "required": ["time_s", "time_usec", "state", "sensors", "estimate", "setpoint", "observation", "action",
+                     "command", "controller", "reason", "armed", "mode", "landed", "mission"],
+        "properties": {
+            "time_s": {"type": "number"}, "time_usec": {"type": "integer"},
+            "state": {"type": "object", "required": ["position_m", "velocity_mps", "quaternion_wxyz",
+                                                     "angular_velocity_rads", "tilt_rad", "rotor_thrust_n"],
+                      "properties": {"position_m": _NUMBERS3, "velocity_mps": _NUMBERS3, "quaternion_wxyz": _NUMBERS4,
+                                     "angular_velocity_rads": _NUMBERS3, "tilt_rad": _NUMBERS, "rotor_thrust_n": _NUMBERS4}},
+            "sensors": {"type": "object", "properties": {
+                "specific_force_mps2": _NUMBERS3, "angular_rate_rads": _NUMBERS3, "magnetic_field_gauss": _NUMBERS3,
+                "pressure_hpa": {"type": "number"}, "gps": {"type": ["array", "null"], "items": {"type": "number"}}}},
+            "estimate": {"oneOf": [{"const": "state"}, {"type": "object", "properties": {
+                "position_m": _NUMBERS3, "velocity_mps": _NUMBERS3, "quaternion_wxyz": _NUMBERS4,
+                "angular_velocity_rads": _NUMBERS3}}]},
+            "setpoint": {"type": ["object", "null"], "properties": {"position_m": _NUMBERS3, "yaw_rad": {"type": "number"}}},
+            "observation": {"type": ["array", "null"], "items": {"type": "number"}},
+            "action": {"type": ["array", "null"], "items": {"type": ["number", "null"]}},
+            "command": {"type": "object", "properties": {"thrust_n": _MAYBE_NUMBERS, "tilt_rate_rads": _MAYBE_NUMBERS}},
+            "controller": {"enum": ["policy", "pid", "idle"]}, "reason": {"type": "string"},
+            "armed": {"type": "boolean"}, "mode": {"type": "string"}, "landed": {"type": "boolean"},
+            "mission": {"type": "object", "properties": {k: {"type": "integer"} for k in ("current", "total", "reached")}
+                        | {"finished": {"type": "boolean"}}}}},
     "vectorpilot.Mavlink": {"type": "object", "properties": {"type": {"type": "string"}, "fields": {"type": "object"}}},
     "vectorpilot.Mission": {"type": "object", "properties": {
         "home": {"type": "object", "properties": {k: {"type": "number"} for k in ("latitude_deg", "longitude_deg", "altitude_m")}},
@@ -137,49 +163,92 @@ class FlightRecord:
     messages: list[tuple[str, int, dict]]   # (topic, log time ns, message), in file order
     complete: bool                          # the file has its footer (the autopilot closed it)
     note: str = ""                          # how much of a damaged file was recovered
+    total: int = 0                          # messages in the file, read or skipped
 
     def topic(self, name: str) -> list[dict]:
         return [m for t, _, m in self.messages if t == name]
 
 
-def load_log(path: str | Path, topics: set[str] | None = None) -> FlightRecord:
-    """Read a flight log record by record; a truncated or damaged file (a crash) is read up to its
-    last intact chunk and says so in `note`. A file that is no MCAP raises LogError."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Footer, Message, Metadata
-    from mcap.stream_reader import StreamReader
+SUMMARY_TOPICS = {"/tick", "/events", "/mission"}
 
+
+def load_log(path: str | Path, topics: set[str] | None = None) -> FlightRecord:
+    """Read a flight log, decoding only `topics` (all if None). A closed log is read through its
+    index; a truncated or damaged one (a crash) record by record up to its last intact chunk,
+    saying so in `note`. A file that is no MCAP raises LogError."""
     path = Path(path)
     try:
         handle = open(path, "rb")
     except OSError as exc:
         raise LogError(f"{path}: {exc.strerror or exc}") from None
-    channels: dict[int, str] = {}
-    metadata: dict[str, str] = {}
-    messages: list[tuple[str, int, dict]] = []
-    complete, note = False, ""
     with handle:
         if handle.read(8) != b"\x89MCAP0\r\n":
             raise LogError(f"{path}: not an MCAP file")
-        handle.seek(0)
+        collecting = gc.isenabled()
+        gc.disable()  # millions of new dicts and lists, none cyclic: the collector would only rescan them
         try:
-            for record in StreamReader(handle).records:
-                if isinstance(record, Message):
-                    topic = channels.get(record.channel_id)
-                    if topic is not None and (topics is None or topic in topics):
-                        messages.append((topic, record.log_time, orjson.loads(record.data)))
-                elif isinstance(record, Channel):
-                    channels[record.id] = record.topic
-                elif isinstance(record, Metadata):
-                    metadata.update(record.metadata)
-                elif isinstance(record, Footer):
-                    complete = True
-        except (McapError, EOFError, ValueError, struct.error, orjson.JSONDecodeError) as exc:
-            note = (f"{path}: damaged or truncated after {len(messages)} messages "
-                    f"({type(exc).__name__}); read up to the last intact chunk")
-        if not complete and not note:
-            note = f"{path}: ends without its index (the autopilot did not close it); {len(messages)} messages read"
-    return FlightRecord(path, metadata, messages, complete, note)
+            handle.seek(0)
+            indexed = _read_indexed(handle, topics)
+            if indexed is not None:
+                return FlightRecord(path, indexed[0], indexed[1], True, "", indexed[2])
+            handle.seek(0)
+            return _read_records(path, handle, topics)
+        finally:
+            if collecting:
+                gc.enable()
+
+
+def _read_records(path: Path, handle, topics: set[str] | None) -> FlightRecord:
+    """Record by record, for a log without a usable index."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Footer, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    channels: dict[int, str] = {}
+    metadata: dict[str, str] = {}
+    messages: list[tuple[str, int, dict]] = []
+    complete, note, total = False, "", 0
+    try:
+        for record in StreamReader(handle).records:
+            if isinstance(record, Message):
+                total += 1
+                topic = channels.get(record.channel_id)
+                if topic is not None and (topics is None or topic in topics):
+                    messages.append((topic, record.log_time, orjson.loads(record.data)))
+            elif isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Metadata):
+                metadata.update(record.metadata)
+            elif isinstance(record, Footer):
+                complete = True
+    except (McapError, EOFError, ValueError, struct.error, orjson.JSONDecodeError) as exc:
+        note = (f"{path}: damaged or truncated after {len(messages)} messages "
+                f"({type(exc).__name__}); read up to the last intact chunk")
+    if not complete and not note:
+        note = f"{path}: ends without its index (the autopilot did not close it); {len(messages)} messages read"
+    return FlightRecord(path, metadata, messages, complete, note, total)
+
+
+def _read_indexed(handle, topics: set[str] | None):
+    """The fast path for a log that was closed properly: its summary section and chunk index.
+    None when the file has no usable index (a crash), for the record-by-record path."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    try:
+        reader = make_reader(handle)
+        summary = reader.get_summary()
+        if summary is None or summary.statistics is None:
+            return None
+        metadata = {}
+        for entry in reader.iter_metadata():
+            metadata.update(entry.metadata)
+        messages = [(channel.topic, message.log_time, orjson.loads(message.data))
+                    for _schema, channel, message in reader.iter_messages(topics=sorted(topics) if topics else None,
+                                                                          log_time_order=False)]
+        return metadata, messages, summary.statistics.message_count
+    except (McapError, EOFError, ValueError, struct.error, orjson.JSONDecodeError):
+        return None
 
 
 def read_messages(path: str | Path, topics: list[str] | None = None):

@@ -375,22 +375,26 @@ class Autopilot:
             self._next_due[msg_id] = time_s + self.intervals[msg_id]
 
     def _log_tick(self, frame: SensorFrame, command: ActuatorCommand) -> None:
-        s, sp, nav = frame.state, self.setpoint, self.navigator
+        """One /tick record. Measured values go out as float32, the precision the sim link carries
+        them in (shorter JSON, faster to write and read); commands keep float64, so that a
+        re-simulation encodes exactly what was sent."""
+        s, sp, nav, f32 = frame.state, self.setpoint, self.navigator, _float32
         flying_policy = self.policy is not None and self.controller == POLICY
+        estimate = "state" if self.estimator is None else {
+            "position_m": f32(self.state.position_m), "velocity_mps": f32(self.state.velocity_mps),
+            "quaternion_wxyz": f32(self.state.quaternion_wxyz), "angular_velocity_rads": f32(self.state.angular_velocity_rads)}
         record = {
             "time_s": s.time_s, "time_usec": frame.time_usec,
-            "state": {"position_m": s.position_m, "velocity_mps": s.velocity_mps, "quaternion_wxyz": s.quaternion_wxyz,
-                      "angular_velocity_rads": s.angular_velocity_rads, "tilt_rad": s.tilt_rad,
-                      "rotor_thrust_n": s.rotor_thrust_n},
-            "sensors": {"specific_force_mps2": frame.specific_force_mps2, "angular_rate_rads": frame.angular_rate_rads,
-                        "magnetic_field_gauss": frame.magnetic_field_gauss, "pressure_hpa": frame.pressure_hpa,
+            "state": {"position_m": f32(s.position_m), "velocity_mps": f32(s.velocity_mps),
+                      "quaternion_wxyz": f32(s.quaternion_wxyz), "angular_velocity_rads": f32(s.angular_velocity_rads),
+                      "tilt_rad": f32(s.tilt_rad), "rotor_thrust_n": f32(s.rotor_thrust_n)},
+            "sensors": {"specific_force_mps2": f32(frame.specific_force_mps2), "angular_rate_rads": f32(frame.angular_rate_rads),
+                        "magnetic_field_gauss": f32(frame.magnetic_field_gauss), "pressure_hpa": frame.pressure_hpa,
                         "gps": None if self.sim.gps is None else list(self.sim.gps.geodetic)},
-            "estimate": "state" if self.estimator is None else {
-                "position_m": self.state.position_m, "velocity_mps": self.state.velocity_mps,
-                "quaternion_wxyz": self.state.quaternion_wxyz, "angular_velocity_rads": self.state.angular_velocity_rads},
+            "estimate": estimate,
             "setpoint": None if sp is None else {"position_m": sp.position_m, "yaw_rad": sp.yaw_rad},
-            "observation": self.policy.last_observation if flying_policy else None,
-            "action": self.policy.last_action if flying_policy else None,
+            "observation": f32(self.policy.last_observation) if flying_policy else None,
+            "action": f32(self.policy.last_action) if flying_policy else None,
             "command": {"thrust_n": command.thrust_n, "tilt_rate_rads": command.tilt_rate_rads},
             "controller": self.controller, "reason": self.reason, "armed": self.armed, "mode": nav.mode.name,
             "landed": nav.landed,
@@ -499,3 +503,6 @@ class Autopilot:
         if self.log:
             self.log.close()
 
+
+def _float32(values: np.ndarray) -> np.ndarray:
+    return np.asarray(values, dtype=np.float32)

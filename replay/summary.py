@@ -38,21 +38,27 @@ class FlightSummary:
 
 def summarise(record: FlightRecord) -> FlightSummary:
     ticks = record.topic("/tick")
-    modes, controllers, errors, armed_times, misses = [], [], [], [], 0
+    modes, controllers, flown, targets, armed_times, misses = [], [], [], [], [], 0
     counts: dict[str, int] = {}
+    mode = controller = None
     for tick in ticks:
         t = tick["time_s"]
-        if not modes or modes[-1][1] != tick["mode"]:
-            modes.append((t, tick["mode"]))
-        if not controllers or controllers[-1][1] != tick["controller"]:
-            controllers.append((t, tick["controller"], tick["reason"]))
-        counts[tick["controller"]] = counts.get(tick["controller"], 0) + 1
+        if tick["mode"] != mode:
+            mode = tick["mode"]
+            modes.append((t, mode))
+        who = tick["controller"]
+        if who != controller:
+            controller = who
+            controllers.append((t, who, tick["reason"]))
+            if "deadline" in tick["reason"]:
+                misses += 1
+        counts[who] = counts.get(who, 0) + 1
         if tick["armed"]:
             armed_times.append(t)
-        if tick["setpoint"] is not None and tick["controller"] != "idle":
-            errors.append(float(np.linalg.norm(np.subtract(tick["state"]["position_m"], tick["setpoint"]["position_m"]))))
-        if "deadline" in tick["reason"]:
-            misses += 1
+        if who != "idle" and tick["setpoint"] is not None:
+            flown.append(tick["state"]["position_m"])
+            targets.append(tick["setpoint"]["position_m"])
+    errors = np.linalg.norm(np.subtract(flown, targets), axis=1) if flown else np.zeros(1)
     reached, warnings = [], []
     for _topic, time_ns, event in [(t, n, m) for t, n, m in record.messages if t == "/events"]:
         text = event["message"]
@@ -63,7 +69,7 @@ def summarise(record: FlightRecord) -> FlightSummary:
     missions = record.topic("/mission")
     flying = sum(n for c, n in counts.items() if c != "idle")
     share = {c: n / flying for c, n in counts.items() if c != "idle"} if flying else {}
-    err = np.array(errors) if errors else np.zeros(1)
+    err = errors
     return FlightSummary(
         path=str(record.path), vehicle=record.metadata.get("vehicle", "?"), metadata=record.metadata, ticks=len(ticks),
         duration_s=(ticks[-1]["time_s"] - ticks[0]["time_s"]) if ticks else 0.0,
@@ -89,7 +95,7 @@ def format_summary(s: FlightSummary) -> str:
     lines += [f"  t {t:7.2f} s  {c}" + (f": {reason}" if reason else "") for t, c, reason in s.controllers]
     lines.append(f"tracking     |position - setpoint| mean {s.tracking_mean_m:.3f} m, p95 {s.tracking_p95_m:.3f} m, "
                  f"max {s.tracking_max_m:.3f} m")
-    lines.append(f"deadlines    {s.deadline_misses} ticks with a missed policy deadline")
+    lines.append(f"deadlines    {s.deadline_misses} policy deadline misses (each hands over to the PID)")
     lines.append(f"warnings     {len(s.warnings)}")
     lines += [f"  t {t:7.2f} s  {text}" for t, text in s.warnings]
     if s.note:

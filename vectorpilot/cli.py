@@ -18,6 +18,7 @@ COMMANDS = {
     "autopilot": ("autopilot", "the autopilot process: flies the vehicle served by `vectorpilot sitl`"),
     "fly": ("fly", "launch sitl and autopilot, upload a mission over MAVLink, fly it, print a summary (= make demo)"),
     "gcs": ("gcs", "a ground tool on pymavlink: upload, download, clear, arm, disarm, mode, start, watch"),
+    "replay": ("replay", "a flight log: summary, plots, CSV, live re-streaming, re-simulation, comparison"),
     "model": ("model", "print a vehicle's compiled physical parameters (read back from MuJoCo)"),
     "hover": ("hover", "fly a thrown start to the goal in-process and print a summary (and a plot)"),
     "train": ("train", "train a policy with PPO (quadcopter, then the tilt-rotor from it)"),

@@ -3,7 +3,9 @@
 `vectorpilot bench lockstep`: sitl + autopilot processes in lockstep, logging on, ticks per
 second beside a bare pymavlink UDP ping-pong between two processes, measured in turn;
 `vectorpilot bench realtime`: both processes in real time at 100 Hz, missed ticks and frame
-lateness beside a bare sleep loop's lateness, measured at the same time.
+lateness beside a bare sleep loop's lateness, measured at the same time;
+`vectorpilot bench replay [--log LOG]`: reading and summarising a flight log (by default a
+freshly recorded 10-minute hover) beside the mcap library's raw read of the same file.
 
 Each repeat measures, back to back on the same compiled model (contacts and sensors
 off, as the learning task has them): raw `mj_step` in a tight loop with random commands,
@@ -24,7 +26,8 @@ from vectorpilot.vehicle import VEHICLES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("what", choices=["env", "inference", "lockstep", "realtime"], help="what to measure")
+    parser.add_argument("what", choices=["env", "inference", "lockstep", "realtime", "replay"], help="what to measure")
+    parser.add_argument("--log", help="replay: the flight log to read (default: record a 10-minute hover first)")
     parser.add_argument("--repeats", type=int, default=5, help="measurements per figure; the median is printed")
     parser.add_argument("--seconds", type=float, help="length of each measurement (env 1 s of wall time, "
                         "lockstep 20 s simulated, realtime 300 s)")
@@ -232,8 +235,45 @@ def run_realtime(vehicle: str, seconds: float) -> None:
           f"max {bare_ms.max():.3f} ms  (same time, same machine)")
 
 
+def run_replay(log: str | None, seconds: float, repeats: int) -> None:
+    import tempfile
+    from pathlib import Path
+
+    from mcap.reader import make_reader
+
+    from autopilot.flight_log import SUMMARY_TOPICS, load_log
+    from replay.summary import format_summary, summarise
+
+    with tempfile.TemporaryDirectory() as folder:
+        if log is None:
+            print(f"recording a {seconds:g} s hover (lockstep, log on) ...", flush=True)
+            _pair("tiltrotor", seconds, False, Path(folder))
+            log = str(Path(folder) / "bench.mcap")
+        raw, ours, whole = [], [], []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            with open(log, "rb") as handle:
+                count = sum(1 for _ in make_reader(handle).iter_messages())
+            raw.append(count / (time.perf_counter() - start))
+            start = time.perf_counter()
+            record = load_log(log, SUMMARY_TOPICS)
+            format_summary(summarise(record))
+            elapsed = time.perf_counter() - start
+            ours.append(record.total / elapsed)
+            whole.append(elapsed)
+        size = Path(log).stat().st_size / 1e6
+        ticks = len(record.topic("/tick"))
+    print(f"flight log: {count:,} messages ({ticks:,} ticks = {ticks / 100:.0f} s of flight), {size:.1f} MB; medians of {repeats}")
+    print(f"  mcap raw read (no decoding)         {statistics.median(raw):>10,.0f} messages/s")
+    print(f"  read + summary (`vectorpilot replay`) {statistics.median(ours):>8,.0f} messages/s  "
+          f"({statistics.median(whole):.2f} s for the whole flight's summary)")
+
+
 def run(args: argparse.Namespace) -> int:
     vehicles = args.vehicle or list(VEHICLES)
+    if args.what == "replay":
+        run_replay(args.log, args.seconds or 600.0, args.repeats if args.repeats != 5 else 3)
+        return 0
     if args.what == "lockstep":
         simulated = args.seconds or 20.0
         print(f"lockstep, both processes, logging on, {simulated:g} s simulated at 100 Hz per run; medians of {args.repeats}")

@@ -1,0 +1,153 @@
+"""Replaying real flight logs: summary, figures, CSV, re-simulation, comparison, damage, schemas, streaming."""
+
+import json
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import jsonschema
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from autopilot.flight_log import load_log
+from replay.resim import resimulate
+from replay.stream import stream
+from vectorpilot.simlink import new_mavlink, parse_datagram
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def flown(folder: Path, mission: str, *extra) -> Path:
+    result = subprocess.run([sys.executable, "-m", "vectorpilot", "fly", str(MISSIONS / mission), "--vehicle", "quadcopter",
+                             "--out", str(folder), *extra], capture_output=True, text=True, timeout=240)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return folder / "flight.mcap"
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("replay")
+    return {"hover": flown(root / "hover", "hover.plan"),
+            "gust": flown(root / "gust", "square.plan", "--sitl-arg=--gust=5,0.4,20,0,0")}
+
+
+def replay(*args):
+    return subprocess.run([sys.executable, "-m", "vectorpilot", "replay", *map(str, args)], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_the_summary_tells_items_reached_switches_and_their_reasons(logs):
+    out = replay(logs["gust"]).stdout
+    assert "6/6 items reached, finished" in out
+    assert "faults       --seed 0 --gust=5,0.4,20,0,0" in out
+    assert "pid: height" in out and "policy" in out
+    assert "reached item 5" in out
+    assert "tracking     |position - setpoint| mean" in out
+
+
+def test_plots_and_csv_are_written_with_units_in_the_column_names(logs, tmp_path):
+    result = replay(logs["hover"], "--plot", tmp_path / "plots", "--csv", tmp_path / "csv")
+    assert result.returncode == 0, result.stderr
+    for name in ("trajectory_3d.png", "timeseries.png"):
+        assert (tmp_path / "plots" / name).stat().st_size > 20_000
+    header = (tmp_path / "csv" / "tick.csv").read_text().splitlines()[0].split(",")
+    for column in ("log_time_s", "state.position_m.x", "state.quaternion_wxyz.w", "command.thrust_n.0", "controller"):
+        assert column in header
+    assert (tmp_path / "csv" / "mavlink_out.csv").exists() and (tmp_path / "csv" / "events.csv").exists()
+
+
+def test_a_lockstep_flight_re_simulates_exactly_even_with_a_gust(logs):
+    for log in logs.values():
+        result = resimulate(load_log(log))
+        assert result.identical and result.max_position_error_m == 0.0 and result.ticks > 500
+
+
+def rewrite(source: Path, target: Path, metadata: dict | None = None, keep_bytes: int | None = None) -> Path:
+    """A copy of a log with other metadata (or cut short)."""
+    if keep_bytes is not None:
+        target.write_bytes(source.read_bytes()[:keep_bytes])
+        return target
+    with open(source, "rb") as handle, open(target, "wb") as out:
+        reader = make_reader(handle)
+        writer = Writer(out)
+        writer.start()
+        schemas, channels = {}, {}
+        for schema, channel, message in reader.iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding, schemas[schema.id])
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        writer.add_metadata("flight", metadata or {})
+        writer.finish()
+    return target
+
+
+def test_re_simulation_reports_a_flight_that_does_not_reproduce(logs, tmp_path):
+    metadata = dict(load_log(logs["hover"]).metadata, sitl="--seed 0 --wind=1.5,0,0")
+    result = resimulate(load_log(rewrite(logs["hover"], tmp_path / "windy.mcap", metadata)))
+    assert not result.identical and result.max_position_error_m > 0.05
+
+
+def test_compare_shows_what_differs_between_two_flights(logs):
+    same = replay("--compare", logs["hover"], logs["hover"]).stdout
+    assert "differs" not in same
+    different = replay("--compare", logs["hover"], logs["gust"]).stdout
+    assert "items reached" in different and "<- differs" in different
+
+
+def test_a_truncated_log_is_read_up_to_its_last_intact_chunk(logs, tmp_path):
+    size = logs["gust"].stat().st_size
+    cut = rewrite(logs["gust"], tmp_path / "cut.mcap", keep_bytes=size // 2)
+    result = replay(cut)
+    assert result.returncode == 0
+    assert "read up to the last intact chunk" in result.stderr
+    ticks = len(load_log(cut).topic("/tick"))
+    assert 0.3 * 2401 < ticks < 2401
+    (tmp_path / "not.mcap").write_text("hello")
+    bad = replay(tmp_path / "not.mcap")
+    assert bad.returncode == 2 and bad.stderr.strip() == f"replay: {tmp_path / 'not.mcap'}: not an MCAP file"
+
+
+def test_every_channel_matches_its_schema_and_uses_foxglove_names_where_they_apply(logs):
+    with open(logs["gust"], "rb") as handle:
+        reader = make_reader(handle)
+        seen = {}
+        for schema, channel, message in reader.iter_messages():
+            seen.setdefault(channel.topic, (schema.name, json.loads(schema.data), []))[2].append(json.loads(message.data))
+    assert seen["/pose"][0] == "foxglove.PoseInFrame" and seen["/tf"][0] == "foxglove.FrameTransform"
+    assert seen["/events"][0] == "foxglove.Log"
+    assert {"/tick", "/mission", "/mavlink/in", "/mavlink/out"} <= set(seen)
+    for topic, (name, schema, messages) in seen.items():
+        jsonschema.Draft202012Validator.check_schema(schema)
+        validator = jsonschema.Draft202012Validator(schema)
+        for message in messages[:: max(1, len(messages) // 200)]:
+            validator.validate(message)
+
+
+def test_recorded_telemetry_streams_out_as_live_mavlink(logs):
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(0.5)
+    record = load_log(logs["hover"])
+    import threading
+
+    sent = []
+    sender = threading.Thread(target=lambda: sent.append(stream(record, listener.getsockname(), speed=20.0)))
+    sender.start()
+    mav, kinds = new_mavlink(255, 190), {}
+    while True:
+        try:
+            data, _ = listener.recvfrom(65535)
+        except socket.timeout:
+            if not sender.is_alive():
+                break
+            continue
+        for msg in parse_datagram(mav, data):
+            kinds[msg.get_type()] = kinds.get(msg.get_type(), 0) + 1
+    sender.join()
+    assert sent[0] > 100 and sum(kinds.values()) >= 0.98 * sent[0]  # UDP: a rare drop on a loaded machine
+    assert kinds["HEARTBEAT"] > 5 and kinds["ATTITUDE"] > 50 and kinds.get("MISSION_ITEM_REACHED", 0) >= 2

@@ -1,0 +1,78 @@
+"""`vectorpilot replay LOG.mcap`: what happened in a flight, from its log.
+
+Prints a summary (vehicle, duration, mode and controller timelines with every switch's
+reason, mission items reached and when, tracking error, deadline misses, the simulator's
+faults, warnings); `--plot DIR` and `--csv DIR` write figures and tables; `--stream
+udp:HOST:PORT` re-sends the recorded telemetry live; `--resim` re-runs the logged commands
+through the simulator and reports the divergence; `--compare A B` sets two flights side by side.
+A truncated log (a crash) is read up to its last intact chunk, and says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("logs", nargs="+", metavar="LOG", help="an MCAP flight log (two with --compare)")
+    parser.add_argument("--plot", metavar="DIR", help="write trajectory_3d.png and timeseries.png here")
+    parser.add_argument("--csv", metavar="DIR", help="write one CSV per topic here")
+    parser.add_argument("--stream", metavar="udp:HOST:PORT", help="re-send the recorded telemetry as MAVLink")
+    parser.add_argument("--speed", type=float, default=1.0, help="with --stream: times the recorded pace (default 1)")
+    parser.add_argument("--resim", action="store_true", help="re-simulate the logged commands and report the divergence")
+    parser.add_argument("--compare", action="store_true", help="compare two logs")
+
+
+def run(args: argparse.Namespace) -> int:
+    from autopilot.flight_log import SUMMARY_TOPICS, LogError, load_log
+    from replay.summary import compare, format_summary, summarise
+
+    if args.compare and len(args.logs) != 2:
+        print("replay --compare: needs exactly two logs", file=sys.stderr)
+        return 2
+    if not args.compare and len(args.logs) != 1:
+        print("replay: one log at a time (or --compare A B)", file=sys.stderr)
+        return 2
+    try:
+        topics = None if args.csv or args.stream else SUMMARY_TOPICS  # decode only what the summary needs
+        records = [load_log(path, topics) for path in args.logs]
+    except LogError as exc:
+        print(f"replay: {exc}", file=sys.stderr)
+        return 2
+    for record in records:
+        if record.note:
+            print(f"replay: {record.note}", file=sys.stderr)
+    if args.compare:
+        print(compare(*(summarise(r) for r in records)))
+        return 0
+    record = records[0]
+    print(format_summary(summarise(record)))
+    if args.plot:
+        from replay.plots import plot_flight_log
+
+        for path in plot_flight_log(record, args.plot):
+            print(f"plot         {path}")
+    if args.csv:
+        from replay.export import write_csv
+
+        for path in write_csv(record, args.csv):
+            print(f"csv          {path}")
+    if args.resim:
+        from replay.resim import resimulate
+
+        result = resimulate(record)
+        verdict = "identical" if result.identical else f"diverges from tick {result.first_difference_tick}"
+        print(f"resim        {result.ticks} ticks re-simulated ({result.sitl_options or 'default simulator'}): {verdict}; "
+              f"position error max {result.max_position_error_m:.3g} m, final {result.final_position_error_m:.3g} m")
+    if args.stream:
+        from replay.stream import parse_target, stream
+
+        try:
+            target = parse_target(args.stream)
+        except ValueError as exc:
+            print(f"replay --stream: {exc}", file=sys.stderr)
+            return 2
+        print(f"stream       to {target[0]}:{target[1]} at {args.speed:g}x ...", flush=True)
+        print(f"stream       {stream(record, target, args.speed)} messages sent")
+    return 0
