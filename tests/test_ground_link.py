@@ -156,3 +156,15 @@ def test_the_gcs_tool_uploads_downloads_and_refuses_a_bad_file(vehicle, tmp_path
     bad = subprocess.run([*tool, "upload", str(tmp_path / "bad.waypoints"), "--connect", connect],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 1 and "bad.waypoints:2: 11 columns" in bad.stderr
+
+
+def test_hostile_datagrams_do_not_disturb_a_hovering_autopilot(tmp_path):
+    from vectorpilot.commands.bench import fuzz_flight
+
+    quiet = fuzz_flight(0, realtime=False, seconds=40.0, folder=tmp_path / "quiet", seed=5)
+    result = fuzz_flight(20_000, realtime=False, seconds=40.0, folder=tmp_path / "fuzzed", seed=5)
+    assert result["returncode"] == 0, result["pilot"]
+    assert result["ticks"] == 4000                      # every frame answered: the loop never stalled
+    assert result["final_position"] == quiet["final_position"]  # lockstep: the flight is bit for bit the unfuzzed one
+    assert result["malformed"] > 5_000 and result["received"] > 1_000, result["pilot"]
+    assert sum(result["fired"].values()) == 20_000

@@ -26,7 +26,8 @@ from vectorpilot.vehicle import VEHICLES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("what", choices=["env", "inference", "lockstep", "realtime", "replay"], help="what to measure")
+    parser.add_argument("what", choices=["env", "inference", "lockstep", "realtime", "replay", "fuzz"], help="what to measure")
+    parser.add_argument("--frames", type=int, default=1_000_000, help="fuzz: hostile datagrams to fire (default 1,000,000)")
     parser.add_argument("--log", help="replay: the flight log to read (default: record a 10-minute hover first)")
     parser.add_argument("--repeats", type=int, default=5, help="measurements per figure; the median is printed")
     parser.add_argument("--seconds", type=float, help="length of each measurement (env 1 s of wall time, "
@@ -269,8 +270,59 @@ def run_replay(log: str | None, seconds: float, repeats: int) -> None:
           f"({statistics.median(whole):.2f} s for the whole flight's summary)")
 
 
+def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int = 0) -> dict:
+    """Hover with sitl and autopilot while `frames` hostile datagrams hit the ground link."""
+    import re
+    import socket
+    import subprocess
+    import sys
+
+    from vectorpilot.commands.fly import free_port
+    from vectorpilot.fuzz import Fuzzer
+
+    sim_port, ground_port = free_port(), free_port()
+    mode = ["--realtime"] if realtime else []
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", "tiltrotor", "--port", str(sim_port),
+                             "--duration", str(seconds), *mode], stdout=subprocess.PIPE, text=True)
+    pilot = subprocess.Popen([sys.executable, "-m", "autopilot", "--vehicle", "tiltrotor", "--sim-port", str(sim_port),
+                              "--hover", "0", "0", "2", "--timeout", "2", "--gcs-bind", f"127.0.0.1:{ground_port}",
+                              "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder), *mode],
+                             stdout=subprocess.PIPE, text=True)
+    fuzzer, sock = Fuzzer(seed), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    time.sleep(1.0)
+    start = time.perf_counter()
+    for _ in range(frames):
+        sock.sendto(fuzzer.datagram(), ("127.0.0.1", ground_port))
+    fired_s = time.perf_counter() - start
+    pilot_out, _ = pilot.communicate(timeout=seconds * 3 + 300)
+    sitl_out, _ = sitl.communicate(timeout=60)
+    found = {name: re.search(pattern, pilot_out) for name, pattern in (
+        ("ticks", r"(\d+) ticks to t"), ("error_cm", r"([\d.]+) cm from the setpoint"),
+        ("received", r"(\d+) messages received"), ("malformed", r"(\d+) malformed dropped"))}
+    position = re.search(r"final position ([^;]+);", pilot_out)
+    late = re.search(r"(\d+) frames without an answer in time", sitl_out)
+    return {"returncode": pilot.returncode, "fired": fuzzer.sent, "fired_s": fired_s,
+            **{k: float(v.group(1)) if v else None for k, v in found.items()},
+            "late_frames": int(late.group(1)) if late else 0, "pilot": pilot_out,
+            "final_position": position.group(1) if position else None}
+
+
 def run(args: argparse.Namespace) -> int:
     vehicles = args.vehicle or list(VEHICLES)
+    if args.what == "fuzz":
+        import tempfile
+
+        frames = args.frames
+        with tempfile.TemporaryDirectory() as folder:
+            result = fuzz_flight(frames, True, args.seconds or max(60.0, frames / 5000 + 20), folder)
+        print(f"fuzz: {frames:,} hostile datagrams in {result['fired_s']:.1f} s at a real-time hovering autopilot (100 Hz)")
+        for kind, count in result["fired"].items():
+            print(f"  {kind:<28} {count:>10,}")
+        print(f"  autopilot: exit {result['returncode']}, {result['received']:.0f} messages parsed (and refused or "
+              f"ignored), {result['malformed']:.0f} malformed dropped")
+        print(f"  control: {result['ticks']:.0f} ticks, {result['late_frames']} frames whose command came late; hover error "
+              f"at the end {result['error_cm']:.1f} cm")
+        return 0
     if args.what == "replay":
         run_replay(args.log, args.seconds or 600.0, args.repeats if args.repeats != 5 else 3)
         return 0
