@@ -3,17 +3,22 @@
 PX4's parameters and defaults: COM_DL_LOSS_T (ground link lost after 10 s of silence) with
 NAV_DLL_ACT (0 disabled, the default; 1 hold, 2 return, 3 land), and BAT_LOW_THR /
 BAT_CRIT_THR (15% / 7% remaining) with COM_LOW_BAT_ACT (0 warn only, the default; 2 land at
-critical; 3 return at low, land at critical). Pure: the loop passes the clock and the
+critical; 3 return at low, land at critical); the geofence (GF_MAX_HOR_DIST, GF_MAX_VER_DIST
+around home, 0 = off) with GF_ACTION (0 none, 1 warn, 2 hold, 3 return, 5 land; the same
+fence refuses mission items beyond it at upload). Pure: the loop passes the clock and the
 state and applies the mode it is given.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
+from vectorpilot.mission import Fence
 from vectorpilot.modes import FlightMode
 
 LINK_ACTIONS = {1: FlightMode.HOLD, 2: FlightMode.RTL, 3: FlightMode.LAND}
+FENCE_ACTIONS = {2: FlightMode.HOLD, 3: FlightMode.RTL, 5: FlightMode.LAND}
 
 
 @dataclasses.dataclass
@@ -23,6 +28,8 @@ class FailsafeSettings:
     battery_low: float = 0.15             # BAT_LOW_THR
     battery_critical: float = 0.07        # BAT_CRIT_THR
     battery_action: int = 0               # COM_LOW_BAT_ACT
+    fence: Fence = dataclasses.field(default_factory=Fence)
+    fence_action: int = 2                 # GF_ACTION (PX4's default: hold)
 
 
 @dataclasses.dataclass
@@ -36,10 +43,14 @@ class Failsafe:
         self.settings = settings or FailsafeSettings()
         self._link_lost = False
         self._battery_level = 0   # 0 fine, 1 low, 2 critical (each reported once)
+        self._outside_fence = False
 
     def check(self, now_s: float, last_ground_heard_s: float | None, flying: bool,
-              battery_remaining: float) -> list[FailsafeEvent]:
+              battery_remaining: float, from_home_m=None) -> list[FailsafeEvent]:
+        """`from_home_m`: the vehicle's position relative to home (ENU), for the geofence."""
         s, events = self.settings, []
+        if from_home_m is not None:
+            events += self._fence(from_home_m, flying)
         if last_ground_heard_s is not None:
             silent = now_s - last_ground_heard_s > s.link_loss_timeout_s
             if silent and not self._link_lost:
@@ -62,3 +73,19 @@ class Failsafe:
             events.append(FailsafeEvent(f"battery {word}: {battery_remaining:.0%} left"
                                         + (f": {action.name}" if action else ""), action))
         return events
+
+    def _fence(self, from_home_m, flying: bool) -> list[FailsafeEvent]:
+        fence = self.settings.fence
+        horizontal = math.hypot(from_home_m[0], from_home_m[1])
+        outside = (fence.max_horizontal_m > 0 and horizontal > fence.max_horizontal_m) or \
+            (fence.max_altitude_m > 0 and from_home_m[2] > fence.max_altitude_m)
+        if outside == self._outside_fence:
+            return []
+        self._outside_fence = outside
+        if not outside:
+            return [FailsafeEvent("back inside the geofence", None)]
+        if self.settings.fence_action == 0:
+            return []
+        action = FENCE_ACTIONS.get(self.settings.fence_action) if flying else None
+        return [FailsafeEvent(f"geofence breached ({horizontal:.1f} m out, {from_home_m[2]:.1f} m up)"
+                              + (f": {action.name}" if action else ""), action)]

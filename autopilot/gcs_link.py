@@ -34,6 +34,7 @@ class GcsLink:
         self.peers: dict[tuple, float] = {}   # address -> wall time last heard
         self.on_traffic = on_traffic
         self.malformed = 0
+        self.incomplete = 0
         self.received = 0
 
     def receive(self, now: float) -> list[tuple[object, tuple]]:
@@ -51,6 +52,8 @@ class GcsLink:
             except Exception:  # noqa: BLE001 - a hostile datagram must not stop the autopilot
                 self.malformed += 1
                 continue
+            if not messages:
+                self.incomplete += 1   # a truncated packet or noise without a packet start
             for msg in messages:
                 if msg.get_type() == "BAD_DATA":
                     self.malformed += 1

@@ -103,7 +103,8 @@ class Autopilot:
         if self.log:
             self.log.mission(self.navigator.items, self.origin)
         self.mission = MissionProtocol(self.mav, lambda: self.navigator.items, lambda: self.navigator.current,
-                                       lambda item: check_item(item, self.origin), self._accept_mission)
+                                       lambda item: check_item(item, self.origin, self.failsafe.settings.fence),
+                                       self._accept_mission)
         self.commands = CommandHandler(self)
         self.sim = SimClient(params, opts.sim_host, opts.sim_port)
         self.intervals = {msg_id: interval for msg_id, (_, interval) in STREAMS.items()}
@@ -130,6 +131,8 @@ class Autopilot:
         self._switched = False
         self._dt = params.timestep_s
         self.first_frame_wall: float | None = None
+        self.sim_link_lost = False
+        self._speed = 1.0   # observed simulated seconds per wall second
         self.last_frame_wall: float | None = None
 
     # -- set-up ----------------------------------------------------------------------
@@ -189,6 +192,12 @@ class Autopilot:
         table.add("COM_LOW_BAT_ACT", lambda: float(self.failsafe.settings.battery_action),
                   lambda v: setattr(self.failsafe.settings, "battery_action", int(v)), 0, 3,
                   "battery: 0 warn, 2 land at critical, 3 return at low and land at critical", integer=True)
+        fence = lambda: self.failsafe.settings.fence  # noqa: E731
+        table.add_field("GF_MAX_HOR_DIST", fence, "max_horizontal_m", 0.0, 2000.0, "geofence radius around home, m (0 off)")
+        table.add_field("GF_MAX_VER_DIST", fence, "max_altitude_m", 0.0, 120.0, "geofence ceiling above home, m (0 off)")
+        table.add("GF_ACTION", lambda: float(self.failsafe.settings.fence_action),
+                  lambda v: setattr(self.failsafe.settings, "fence_action", int(v)), 0, 5,
+                  "geofence breach: 0 none, 1 warn, 2 hold, 3 return, 5 land", integer=True)
         table.add("BAT_CAPACITY", lambda: self.options.battery_capacity_ah * 1000,
                   lambda v: setattr(self.options, "battery_capacity_ah", v / 1000), 100, 100000, "battery capacity, mAh")
 
@@ -297,6 +306,7 @@ class Autopilot:
         self._mission_events(guidance)
         if guidance.landed_now:
             self.say("landed")
+        self._check_failsafes(time.monotonic())
         if self.log:
             self._log_tick(self.frame, self._last_command)
         self._telemetry(self.frame.state.time_s)
@@ -426,7 +436,9 @@ class Autopilot:
 
     def _check_failsafes(self, now: float) -> None:
         heard = max(self.gcs.peers.values()) if self.gcs.peers else None
-        for event in self.failsafe.check(now, heard, self.armed and not self.navigator.landed, self.battery_remaining()):
+        from_home = None if self.state is None else self.state.position_m - self.navigator.home_m
+        for event in self.failsafe.check(now, heard, self.armed and not self.navigator.landed, self.battery_remaining(),
+                                         from_home):
             self.say(f"failsafe: {event.message}", mavlink.MAV_SEVERITY_CRITICAL if event.mode else mavlink.MAV_SEVERITY_WARNING)
             if event.mode is not None and self.navigator.mode is not event.mode:
                 self.set_mode(event.mode)
@@ -467,6 +479,10 @@ class Autopilot:
                     self._last_heartbeat_wall = now
             elif now - last_frame_wall > self.options.frame_timeout_s:
                 return 0
+            elif not self.sim_link_lost and now - last_frame_wall > self._link_loss_wall_s():
+                self.sim_link_lost = True
+                self.say(f"simulator link lost: no frame for {now - last_frame_wall:.2f} s", mavlink.MAV_SEVERITY_CRITICAL)
+                self.serve_ground(now)
             # flying: poll briefly for the next frame before sleeping in select()
             frame = self.sim.poll_frame(SPIN_S) if self.frame is not None else None
             readable = [] if frame is not None else select.select(sockets, [], [], 0.05)[0]
@@ -478,6 +494,13 @@ class Autopilot:
                 if self.sim.resets and self.frame is not None and frame.time_usec <= self.frame.time_usec:
                     self._simulator_reset()
                 last_frame_wall = time.monotonic()
+                if self.sim_link_lost:
+                    self.sim_link_lost = False
+                    self.say("simulator link regained", mavlink.MAV_SEVERITY_WARNING)
+                if self.first_frame_wall is not None and self.ticks:
+                    sim_s = frame.state.time_s - self.frame.state.time_s
+                    wall_s = max(last_frame_wall - self.last_frame_wall, 1e-6)
+                    self._speed = 0.99 * self._speed + 0.01 * min(sim_s / wall_s, 1000.0)
                 if self.first_frame_wall is None:
                     self.first_frame_wall = last_frame_wall
                 self.last_frame_wall = last_frame_wall
@@ -486,6 +509,10 @@ class Autopilot:
                 self.after_tick()
                 if stop_after_s is not None and frame.state.time_s >= stop_after_s:
                     return 0
+
+    def _link_loss_wall_s(self) -> float:
+        """0.5 s of simulated time at the observed speed-up, in wall seconds (never under 0.25 s: a busy machine stalls that long)."""
+        return max(0.5 / max(self._speed, 1e-3), 0.25)
 
     def _simulator_reset(self) -> None:
         self.say("simulator time went backwards: treating it as a restart", mavlink.MAV_SEVERITY_WARNING)

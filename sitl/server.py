@@ -9,7 +9,8 @@ older frames (stale or duplicated) are dropped and counted.
 
 Real time (`lockstep=False`): frames go out on the wall clock scaled by `speed`, and the
 vehicle keeps flying on the last command when a packet is late; the lateness of every frame
-against its wall-clock due time is recorded.
+against its wall-clock due time is recorded. After 0.5 s of simulated time without a
+command the autopilot is taken for gone and the motors are cut.
 
 Link faults (`LinkFaults`, seeded): datagrams lost in both directions, frames duplicated or
 delayed on the way out. A scripted gust pushes the vehicle for a while. HIL_GPS goes out at
@@ -35,6 +36,7 @@ from vectorpilot.vehicle import VehicleParams
 
 SIM_SYSTEM_ID = 1
 SPIN_S = 0.0003
+SILENCE_SAFE_USEC = 500_000  # real time: no command for 0.5 s of simulated time -> motors off
 SIM_COMPONENT_ID = 154  # MAV_COMP_ID_SIMULATOR... is not defined in common; 154 is unused there
 
 
@@ -50,6 +52,7 @@ class LinkCounters:
     link_duplicated: int = 0
     late_frames: int = 0         # real time: frames whose answer had not come when the next was due
     late_times_s: list = dataclasses.field(default_factory=list)  # real time: the simulated times of those frames
+    safed_at_s: list = dataclasses.field(default_factory=list)  # real time: when a silent autopilot got its motors cut
     lateness_s: list = dataclasses.field(default_factory=list)  # real time: send time minus due time
 
 
@@ -213,6 +216,7 @@ class SimServer:
         while self.peer is None:
             self._receive(0.1)
         wall_start = time.monotonic()
+        last_command_usec = 0
         while self.time_usec < end_usec:
             self._send_frame()
             if self.lockstep:
@@ -221,9 +225,17 @@ class SimServer:
                     self._send_frame()
             else:
                 due = wall_start + (self.time_usec + self.period_usec) * 1e-6 / self.speed
-                if not self._receive(max(0.0, due - time.monotonic())):
+                if self._receive(max(0.0, due - time.monotonic())):
+                    last_command_usec = self.time_usec
+                else:
                     self.counters.late_frames += 1
                     self.counters.late_times_s.append(self.time_usec * 1e-6)
+                    if self.counters.commands_applied and self.time_usec - last_command_usec >= SILENCE_SAFE_USEC \
+                            and self._thrust.any():
+                        self._thrust[:] = 0.0  # the autopilot is gone: motors off, servos still
+                        if self._tilt_rate is not None:
+                            self._tilt_rate[:] = 0.0
+                        self.counters.safed_at_s.append(self.time_usec * 1e-6)
                 sleep = due - time.monotonic()
                 if sleep > 0:
                     time.sleep(sleep)

@@ -224,3 +224,34 @@ def test_a_lost_ground_link_lands_the_vehicle_when_the_failsafe_says_so(tmp_path
         wait_for(link, lambda m: m.get_type() == "HEARTBEAT" and not m.base_mode & 128, 30)
     finally:
         processes.stop()
+
+
+def test_a_lost_simulator_is_reported_within_half_a_second_and_a_lost_autopilot_gets_its_motors_cut(tmp_path):
+    processes = launch(tmp_path, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
+    try:
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link.wait_armable()
+        link.arm()
+        link.command(22, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))  # NAV_TAKEOFF
+        time.sleep(3.0)
+        processes.autopilot.kill()  # the autopilot dies in the air
+        time.sleep(1.5)
+        processes.sitl.terminate()
+        processes.sitl.wait(timeout=10)
+    finally:
+        processes.stop()
+    sitl_log = (tmp_path / "sitl.log").read_text()
+    cut = re.search(r"motors cut at t = ([\d.]+)", sitl_log)
+    assert cut, sitl_log
+
+    second = tmp_path / "second"
+    processes = launch(second, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
+    try:
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link.wait_armable()
+        processes.sitl.kill()  # the simulator dies
+        killed = time.monotonic()
+        text = wait_for(link, lambda m: m.get_type() == "STATUSTEXT" and "simulator link lost" in m.text, 5)
+        assert time.monotonic() - killed < 1.0, text.text
+    finally:
+        processes.stop()

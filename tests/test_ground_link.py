@@ -108,6 +108,10 @@ def test_a_bad_mission_is_refused_with_its_code_and_the_old_one_kept(vehicle):
     with pytest.raises(GroundError, match="INVALID_PARAM7"):
         link.upload(bad)
     assert [i.command for i in link.download()] == [i.command for i in good]
+    link.set_parameter("GF_MAX_VER_DIST", 1.5)  # the geofence is checked at upload too
+    with pytest.raises(GroundError, match="INVALID_PARAM7.*above home is not in \\[0, 1.5\\]"):
+        link.upload(good)
+    link.set_parameter("GF_MAX_VER_DIST", 0.0)
 
 
 def test_takeoff_needs_arming_disarming_in_the_air_is_refused_and_land_disarms(vehicle):

@@ -109,3 +109,19 @@ def test_failsafes_act_once_per_loss_and_only_in_the_air():
     on_ground = Failsafe(FailsafeSettings(link_loss_action=3))
     assert [e.mode for e in on_ground.check(100.0, 0.0, False, 1.0)] == [None]       # warn only when landed
     assert Failsafe().check(100.0, 0.0, True, 0.01)[0].mode is None                  # PX4's defaults only warn
+
+
+def test_the_geofence_acts_on_a_breach_once_and_reports_the_return():
+    import numpy as np
+
+    from autopilot.failsafe import Failsafe, FailsafeSettings
+    from vectorpilot.mission import Fence
+    from vectorpilot.modes import FlightMode
+
+    safe = Failsafe(FailsafeSettings(fence=Fence(max_horizontal_m=10.0, max_altitude_m=5.0), fence_action=3))
+    assert safe.check(0.0, None, True, 1.0, np.array([3.0, 4.0, 2.0])) == []
+    breach = safe.check(0.1, None, True, 1.0, np.array([8.0, 7.0, 2.0]))
+    assert [e.mode for e in breach] == [FlightMode.RTL] and "geofence breached" in breach[0].message
+    assert safe.check(0.2, None, True, 1.0, np.array([8.0, 7.0, 2.0])) == []
+    assert safe.check(0.3, None, True, 1.0, np.array([1.0, 1.0, 2.0]))[0].message == "back inside the geofence"
+    assert [e.mode for e in safe.check(0.4, None, True, 1.0, np.array([0.0, 0.0, 6.0]))] == [FlightMode.RTL]

@@ -41,6 +41,14 @@ MAX_DISTANCE_FROM_HOME_M = 2000.0
 MAX_ALTITUDE_M = 120.0   # above home, the usual drone ceiling
 
 
+@dataclasses.dataclass
+class Fence:
+    """The geofence around home (PX4's GF_MAX_HOR_DIST and GF_MAX_VER_DIST); 0 = off."""
+
+    max_horizontal_m: float = 0.0
+    max_altitude_m: float = 0.0
+
+
 @dataclasses.dataclass(frozen=True)
 class MissionItem:
     """One mission item: a MAVLink command with its seven parameters."""
@@ -68,8 +76,8 @@ class MissionItem:
         return cls(**{f.name: data[f.name] for f in dataclasses.fields(cls)})
 
 
-def check_item(item: MissionItem, home: GeodeticOrigin) -> tuple[int, str] | None:
-    """None if the item can be flown, else (MAV_MISSION_RESULT, why)."""
+def check_item(item: MissionItem, home: GeodeticOrigin, fence: Fence | None = None) -> tuple[int, str] | None:
+    """None if the item can be flown (inside `fence` if one is set), else (MAV_MISSION_RESULT, why)."""
     if item.command not in COMMAND_NAMES:
         return mavlink.MAV_MISSION_UNSUPPORTED, f"{item.name} is not supported (supported: {', '.join(COMMAND_NAMES.values())})"
     values = (item.param1, item.param2, item.param3, item.param4, item.latitude_deg, item.longitude_deg, item.altitude_m)
@@ -98,12 +106,13 @@ def check_item(item: MissionItem, home: GeodeticOrigin) -> tuple[int, str] | Non
     if not -180 <= item.longitude_deg <= 180:
         return mavlink.MAV_MISSION_INVALID_PARAM6_Y, f"{item.name}: longitude {item.longitude_deg} is not in [-180, 180]"
     height = relative_altitude_m(item, home)
-    if item.command != NAV_LAND and not 0 <= height <= MAX_ALTITUDE_M:
-        return mavlink.MAV_MISSION_INVALID_PARAM7, f"{item.name}: altitude {height:.1f} m above home is not in [0, {MAX_ALTITUDE_M:.0f}]"
+    ceiling = fence.max_altitude_m if fence and fence.max_altitude_m > 0 else MAX_ALTITUDE_M
+    if item.command != NAV_LAND and not 0 <= height <= ceiling:
+        return mavlink.MAV_MISSION_INVALID_PARAM7, f"{item.name}: altitude {height:.1f} m above home is not in [0, {ceiling:g}]"
     distance = math.hypot(*home.to_local(item.latitude_deg, item.longitude_deg, home.altitude_m)[:2])
-    if distance > MAX_DISTANCE_FROM_HOME_M:
-        return mavlink.MAV_MISSION_INVALID_PARAM5_X, (f"{item.name}: {distance:.0f} m from home, "
-                                                      f"more than {MAX_DISTANCE_FROM_HOME_M:.0f} m")
+    radius = fence.max_horizontal_m if fence and fence.max_horizontal_m > 0 else MAX_DISTANCE_FROM_HOME_M
+    if distance > radius:
+        return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"{item.name}: {distance:.0f} m from home, more than {radius:g} m"
     return None
 
 

@@ -110,7 +110,8 @@ def summary(pilot, hover: np.ndarray | None) -> str:
         text += f"; {wall:.2f} s wall from the first frame to the last ({(pilot.ticks - 1) / max(wall, 1e-9):.0f} ticks/s)"
     if hover is not None:
         text += f"; {float(np.linalg.norm(s.position_m - hover)) * 100:.1f} cm from the setpoint"
-    text += f"; ground link: {pilot.gcs.received} messages received, {pilot.gcs.malformed} malformed dropped"
+    text += (f"; ground link: {pilot.gcs.received} messages received, {pilot.gcs.malformed} malformed dropped, "
+             f"{pilot.gcs.incomplete} datagrams without a whole message")
     if pilot.log:
         text += f"; log {pilot.log.path}"
     return text

@@ -298,7 +298,8 @@ def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int =
     sitl_out, _ = sitl.communicate(timeout=60)
     found = {name: re.search(pattern, pilot_out) for name, pattern in (
         ("ticks", r"(\d+) ticks to t"), ("error_cm", r"([\d.]+) cm from the setpoint"),
-        ("received", r"(\d+) messages received"), ("malformed", r"(\d+) malformed dropped"))}
+        ("received", r"(\d+) messages received"), ("malformed", r"(\d+) malformed dropped"),
+        ("incomplete", r"(\d+) datagrams without a whole message"))}
     position = re.search(r"final position ([^;]+);", pilot_out)
     late = re.search(r"(\d+) frames without an answer in time", sitl_out)
     return {"returncode": pilot.returncode, "fired": fuzzer.sent, "fired_s": fired_s,
@@ -319,7 +320,8 @@ def run(args: argparse.Namespace) -> int:
         for kind, count in result["fired"].items():
             print(f"  {kind:<28} {count:>10,}")
         print(f"  autopilot: exit {result['returncode']}, {result['received']:.0f} messages parsed (and refused or "
-              f"ignored), {result['malformed']:.0f} malformed dropped")
+              f"ignored), {result['malformed']:.0f} malformed dropped, {result['incomplete']:.0f} datagrams without a "
+              "whole message")
         print(f"  control: {result['ticks']:.0f} ticks, {result['late_frames']} frames whose command came late; hover error "
               f"at the end {result['error_cm']:.1f} cm")
         return 0

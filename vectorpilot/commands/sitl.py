@@ -82,7 +82,10 @@ def run(args: argparse.Namespace) -> int:
     from sitl.server import SimServer
     from vectorpilot.vehicle import load_vehicle
 
+    import signal
+
     faults = simulator_faults(args)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # a clean stop: the counters are still printed
     server = SimServer(load_vehicle(args.vehicle), faults=faults.vehicle, link=faults.link, gust=faults.gust,
                        noise=faults.sensors, seed=args.seed, host=args.host, port=args.port,
                        lockstep=not args.realtime, speed=args.speed)
@@ -102,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"sitl: real time: {counters.late_frames} frames without an answer in time; frame lateness "
               f"p50 {statistics.median(late) * 1e3:.3f} ms, p99 {late[int(0.99 * (len(late) - 1))] * 1e3:.3f} ms, "
               f"max {late[-1] * 1e3:.3f} ms", flush=True)
+        if counters.safed_at_s:
+            print(f"sitl: the autopilot went silent: motors cut at t = {', '.join(f'{t:.2f}' for t in counters.safed_at_s)} s",
+                  flush=True)
         if counters.late_times_s:
             shown = ", ".join(f"{t:.2f}" for t in counters.late_times_s[:10])
             print(f"sitl: late frames at t = {shown}{' ...' if len(counters.late_times_s) > 10 else ''} s", flush=True)
