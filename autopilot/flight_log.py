@@ -24,7 +24,7 @@ from pathlib import Path
 import orjson
 from mcap.writer import CompressionType, Writer
 
-CHUNK_BYTES = 256 * 1024
+CHUNK_BYTES = 128 * 1024  # about 0.9 s of flight: a crash loses at most that
 POSE_PERIOD_NS = 40_000_000  # 25 Hz is smooth in Foxglove's 3D panel and saves two thirds of the encoding
 
 _VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}

@@ -151,3 +151,33 @@ def test_recorded_telemetry_streams_out_as_live_mavlink(logs):
     sender.join()
     assert sent[0] > 100 and sum(kinds.values()) >= 0.98 * sent[0]  # UDP: a rare drop on a loaded machine
     assert kinds["HEARTBEAT"] > 5 and kinds["ATTITUDE"] > 50 and kinds.get("MISSION_ITEM_REACHED", 0) >= 2
+
+
+def test_a_killed_autopilot_leaves_a_log_readable_to_within_a_second_of_the_kill(tmp_path):
+    import re
+    import time
+
+    from vectorpilot.commands.fly import launch
+    from vectorpilot.groundlink import GroundLink
+    from vectorpilot.missionfile import load_mission
+
+    processes = launch(tmp_path, "quadcopter")
+    try:
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link.wait_armable()
+        link.upload(load_mission(MISSIONS / "survey.plan").items)
+        link.arm()
+        link.start_mission()
+        time.sleep(1.5)
+        processes.autopilot.kill()  # SIGKILL: no chance to close the log
+        processes.autopilot.wait()
+        time.sleep(0.5)
+        processes.sitl.terminate()
+        processes.sitl.wait(timeout=10)
+    finally:
+        processes.stop()
+    served = int(re.search(r"served (\d+) frames", (tmp_path / "sitl.log").read_text()).group(1))
+    record = load_log(processes.log_path)
+    assert not record.complete and "did not close it" in record.note or "truncated" in record.note
+    last = record.topic("/tick")[-1]["time_s"]
+    assert served * 0.01 - last <= 1.0, (served, last)

@@ -92,7 +92,6 @@ def launch(out: Path, vehicle: str = "tiltrotor", *, controller: str = "policy",
 
 
 def run(args: argparse.Namespace) -> int:
-    from autopilot.flight_log import read_messages
     from vectorpilot.groundlink import GroundError, GroundLink
     from vectorpilot.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH
     from vectorpilot.missionfile import MissionFileError, load_mission
@@ -146,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
         processes.stop()
     wall = time.monotonic() - started
     if log_path.exists():
-        print(summarise(read_messages(log_path, ["/tick"]), log_path, len(items), wall), flush=True)
+        print(summary_line(log_path, len(items), wall), flush=True)
     if not completed:
         print(f"fly: FAILED: {problem}", file=sys.stderr)
         return 1
@@ -154,27 +153,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def summarise(ticks, log_path: Path, total_items: int, wall_s: float) -> str:
-    import numpy as np
+def summary_line(log_path: Path, total_items: int, wall_s: float) -> str:
+    """The flight in one paragraph, from its log (`vectorpilot replay` gives the whole story)."""
+    from autopilot.flight_log import SUMMARY_TOPICS, load_log
+    from replay.summary import summarise
 
-    errors, controllers, switches, armed_times, last, previous = [], {}, 0, [], None, None
-    for _topic, _time, tick in ticks:
-        last = tick
-        if tick["armed"]:
-            armed_times.append(tick["time_s"])
-        if tick["setpoint"] is not None and tick["controller"] != "idle":
-            position = np.asarray(tick["state"]["position_m"])
-            errors.append(float(np.linalg.norm(position - np.asarray(tick["setpoint"]["position_m"]))))
-        controllers[tick["controller"]] = controllers.get(tick["controller"], 0) + 1
-        if previous is not None and tick["controller"] != previous and "idle" not in (previous, tick["controller"]):
-            switches += 1
-        previous = tick["controller"]
-    if last is None:
+    s = summarise(load_log(log_path, SUMMARY_TOPICS))
+    if not s.ticks:
         return f"fly: the log {log_path} has no ticks"
-    flown = sum(n for c, n in controllers.items() if c != "idle")
-    shares = ", ".join(f"{c} {100 * n / flown:.0f}%" for c, n in controllers.items() if c != "idle" and flown)
-    flight = (armed_times[-1] - armed_times[0]) if armed_times else 0.0
-    return (f"fly: summary: {last['mission']['reached']}/{total_items} items reached; flight time {flight:.1f} s simulated "
-            f"in {wall_s:.1f} s wall ({last['time_s'] / max(wall_s, 1e-9):.1f}x real time overall); tracking error "
-            f"mean {np.mean(errors) if errors else 0:.2f} m, max {max(errors) if errors else 0:.2f} m (setpoint = carrot); "
-            f"controllers: {shares or 'none'}; {switches} controller switches; log {log_path}")
+    shares = ", ".join(f"{c} {share:.0%}" for c, share in s.controller_share.items()) or "none"
+    simulated = s.duration_s + 0.01
+    return (f"fly: summary: {len(s.reached)}/{total_items} items reached; flight time {s.flight_s:.1f} s simulated "
+            f"in {wall_s:.1f} s wall ({simulated / max(wall_s, 1e-9):.1f}x real time overall); tracking error mean "
+            f"{s.tracking_mean_m:.2f} m, max {s.tracking_max_m:.2f} m (setpoint = carrot); controllers: {shares}; "
+            f"{s.switches} controller switches; log {log_path} (`vectorpilot replay {log_path}` for the whole story)")
