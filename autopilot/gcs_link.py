@@ -11,6 +11,7 @@ from __future__ import annotations
 import socket
 from typing import Callable
 
+from vectorpilot import signing
 from vectorpilot.simlink import new_mavlink, parse_datagram
 
 GCS_PORT = 14550
@@ -22,7 +23,7 @@ MAX_DATAGRAMS_PER_POLL = 64
 class GcsLink:
     def __init__(self, system_id: int, component_id: int, bind: tuple[str, int] = ("127.0.0.1", GCS_BIND_PORT),
                  targets: list[tuple[str, int]] | None = None,
-                 on_traffic: Callable[[str, object], None] | None = None):
+                 on_traffic: Callable[[str, object], None] | None = None, signing_key: bytes | None = None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(bind)
         self.sock.setblocking(False)
@@ -36,6 +37,10 @@ class GcsLink:
         self.malformed = 0
         self.incomplete = 0
         self.received = 0
+        self.rejected_unsigned = 0   # with a key: unsigned, badly signed or replayed messages that would change state
+        if signing_key is not None:
+            signing.enable(self.mav, signing_key)
+            signing.enable(self.rx, signing_key, allow_unsigned=lambda msg_id: msg_id in signing.READ_ONLY)
 
     def receive(self, now: float) -> list[tuple[object, tuple]]:
         """Every message waiting on the socket, with its sender's address; malformed ones counted and dropped."""
@@ -56,7 +61,13 @@ class GcsLink:
                 self.incomplete += 1   # a truncated packet or noise without a packet start
             for msg in messages:
                 if msg.get_type() == "BAD_DATA":
-                    self.malformed += 1
+                    if "signature" in str(getattr(msg, "reason", "")):
+                        self.rejected_unsigned += 1
+                    else:
+                        self.malformed += 1
+                    continue
+                if msg.get_type() == "SETUP_SIGNING":
+                    self.rejected_unsigned += 1  # keys are not set over the air, and never logged
                     continue
                 self.peers[sender] = now
                 self.received += 1

@@ -65,6 +65,7 @@ class AutopilotOptions:
     realtime: bool = False                   # enforce the policy's compute deadline
     estimator: str = "truth"                 # "truth" (the simulator's state) or "sensors" (autopilot.estimator)
     log_metadata: dict = dataclasses.field(default_factory=dict)  # written into the log (e.g. the sitl's faults)
+    signing_key: bytes | None = None         # MAVLink 2 signing on the ground link
     frame_timeout_s: float = 5.0             # wall seconds without a frame that end the flight
     first_frame_timeout_s: float = 30.0
     battery_capacity_ah: float = 2.2
@@ -89,7 +90,7 @@ class Autopilot:
                     "estimator": opts.estimator, "realtime": str(opts.realtime), **opts.log_metadata}
         self.log = FlightLog(opts.log_path, metadata) if opts.log_path else None
         self.gcs = GcsLink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID, opts.gcs_bind, opts.gcs_targets,
-                           on_traffic=self.log.mavlink if self.log else None)
+                           on_traffic=self.log.mavlink if self.log else None, signing_key=opts.signing_key)
         self.mav = self.gcs.mav
         self.store = MissionStore(opts.state_dir)
         self.parameters = ParameterTable(opts.state_dir)
@@ -132,6 +133,7 @@ class Autopilot:
         self._dt = params.timestep_s
         self.first_frame_wall: float | None = None
         self.sim_link_lost = False
+        self._rejected_reported, self._rejected_said_wall = 0, 0.0
         self._speed = 1.0   # observed simulated seconds per wall second
         self.last_frame_wall: float | None = None
 
@@ -429,6 +431,10 @@ class Autopilot:
         self.mission.notes.clear()
         if self.frame is not None:
             self._check_failsafes(now)
+        if self.gcs.rejected_unsigned > self._rejected_reported and now - self._rejected_said_wall > 5.0:
+            self.say(f"rejected {self.gcs.rejected_unsigned - self._rejected_reported} messages without a valid signature",
+                     mavlink.MAV_SEVERITY_WARNING)
+            self._rejected_reported, self._rejected_said_wall = self.gcs.rejected_unsigned, now
         if self.frame is not None and now - self._last_heartbeat_wall > 1.0:
             self._last_heartbeat_wall = now
             self.gcs.send(STREAMS[mavlink.MAVLINK_MSG_ID_HEARTBEAT][0](self.mav, self.status()))

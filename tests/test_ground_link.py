@@ -1,6 +1,7 @@
 """The autopilot's ground link with a real process: protocol answers, hostile input, the gcs tool."""
 
 import math
+import re
 import socket
 import subprocess
 import sys
@@ -172,3 +173,62 @@ def test_hostile_datagrams_do_not_disturb_a_hovering_autopilot(tmp_path):
     assert result["final_position"] == quiet["final_position"]  # lockstep: the flight is bit for bit the unfuzzed one
     assert result["malformed"] > 5_000 and result["received"] > 1_000, result["pilot"]
     assert sum(result["fired"].values()) == 20_000
+
+
+def test_with_a_signing_key_only_signed_messages_command_and_replays_are_refused(tmp_path):
+    from vectorpilot import signing
+    from vectorpilot.commands.fly import free_port
+
+    key_file = tmp_path / "key"
+    key = signing.write_key(key_file)
+    watcher_port = free_port()
+    processes = launch(tmp_path, "quadcopter", autopilot_args=[f"--signing-key={key_file}"], extra_gcs_ports=[watcher_port])
+    try:
+        signed = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}", signing_key=key)
+        stranger = GroundLink(f"udpin:127.0.0.1:{watcher_port}")  # can watch ...
+        signed.upload(load_mission(MISSIONS / "hover.plan").items)
+        assert signed.set_parameter("MPC_XY_CRUISE", 2.0) == pytest.approx(2.0)
+        assert len(stranger.download()) == 3                        # ... and read ...
+        with pytest.raises(GroundError):
+            stranger.set_parameter("MPC_XY_CRUISE", 4.0)            # ... but not command
+        with pytest.raises(GroundError):
+            stranger.arm()
+        # a signed packet captured off the air and sent again later is refused (its timestamp is not newer)
+        recorder = new_signed_encoder(key)
+        captured = recorder.param_set_encode(1, 1, b"MPC_XY_CRUISE", 1.0, mavlink.MAV_PARAM_TYPE_REAL32).pack(recorder)
+        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        address = next(iter(signed.conn.clients))
+        raw.sendto(captured, address)
+        time.sleep(0.3)
+        assert signed.set_parameter("MPC_XY_CRUISE", 3.0) == pytest.approx(3.0)
+        raw.sendto(captured, address)  # the replay
+        time.sleep(0.3)
+        signed.mav.param_request_read_send(1, 1, b"MPC_XY_CRUISE", -1)
+        value = signed.recv(["PARAM_VALUE"], 2.0)
+        assert value.param_value == pytest.approx(3.0)
+    finally:
+        processes.stop()
+    summary = (tmp_path / "autopilot.log").read_text()
+    rejected = int(re.search(r"(\d+) rejected for want of a valid signature", summary).group(1))
+    assert rejected >= 3
+
+
+def new_signed_encoder(key):
+    from vectorpilot import signing
+    from vectorpilot.simlink import new_mavlink
+
+    mav = new_mavlink(250, 190)
+    signing.enable(mav, key)
+    return mav
+
+
+def test_a_signing_key_readable_by_others_is_refused(tmp_path):
+    from vectorpilot import signing
+
+    key_file = tmp_path / "key"
+    signing.write_key(key_file)
+    key_file.chmod(0o644)
+    result = subprocess.run([sys.executable, "-m", "autopilot", "--signing-key", str(key_file), "--gcs-bind", "127.0.0.1:0"],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "readable by others" in result.stderr and "chmod 600" in result.stderr

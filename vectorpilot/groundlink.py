@@ -8,11 +8,13 @@ refusal or timeout is a `GroundError` that says what the vehicle answered.
 
 from __future__ import annotations
 
+import os
 import time
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from vectorpilot import signing
 from vectorpilot.mission import MissionItem, item_from_message, item_message
 from vectorpilot.modes import FlightMode, base_mode
 
@@ -31,9 +33,12 @@ def mission_result_name(code: int) -> str:
 
 
 class GroundLink:
-    def __init__(self, url: str = "udpin:127.0.0.1:14550", timeout_s: float = 30.0):
+    def __init__(self, url: str = "udpin:127.0.0.1:14550", timeout_s: float = 30.0, signing_key: bytes | None = None):
+        os.environ["MAVLINK20"] = "1"  # pymavlink picks MAVLink 1 unless told; signing needs 2, as every current tool speaks
         self.conn = mavutil.mavlink_connection(url, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID,
                                                dialect="common", autoreconnect=True)
+        if signing_key is not None:
+            signing.enable(self.conn.mav, signing_key)
         self.target = (1, 1)
         self.statustext: list[str] = []
         self._chunks: dict[int, dict[int, str]] = {}

@@ -42,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimator", choices=["truth", "sensors"], default="truth",
                         help="truth: the simulator's state (the paper's assumption, default); sensors: a complementary "
                         "filter on the IMU, magnetometer, barometer and GPS")
+    parser.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing on the ground link: a 32-byte key "
+                        "(raw or hex) readable by its owner only; unsigned messages may then only read")
     parser.add_argument("--log-meta", action="append", default=[], metavar="KEY=VALUE",
                         help="a note for the flight log's metadata, e.g. the simulator's faults (repeatable)")
     parser.add_argument("--realtime", action="store_true", help="the simulator runs in real time: enforce the policy's deadline")
@@ -56,8 +58,16 @@ def run(args: argparse.Namespace) -> int:
     from autopilot.loop import Autopilot, AutopilotOptions
     from vectorpilot.vehicle import load_vehicle
 
+    from vectorpilot.signing import SigningError, load_key
+
     params = load_vehicle(args.vehicle)
-    options = AutopilotOptions(controller=args.controller, policy_path=args.policy, sim_host=args.sim_host,
+    try:
+        key = load_key(args.signing_key) if args.signing_key else None
+    except SigningError as exc:
+        from vectorpilot.config import ConfigError
+
+        raise ConfigError(str(exc)) from None
+    options = AutopilotOptions(signing_key=key, controller=args.controller, policy_path=args.policy, sim_host=args.sim_host,
                                sim_port=args.sim_port, gcs_bind=args.gcs_bind, gcs_targets=args.gcs_target,
                                state_dir=args.state_dir, log_path=args.log, realtime=args.realtime, estimator=args.estimator,
                                frame_timeout_s=args.timeout, log_metadata=_metadata(args.log_meta))
@@ -111,7 +121,8 @@ def summary(pilot, hover: np.ndarray | None) -> str:
     if hover is not None:
         text += f"; {float(np.linalg.norm(s.position_m - hover)) * 100:.1f} cm from the setpoint"
     text += (f"; ground link: {pilot.gcs.received} messages received, {pilot.gcs.malformed} malformed dropped, "
-             f"{pilot.gcs.incomplete} datagrams without a whole message")
+             f"{pilot.gcs.incomplete} datagrams without a whole message, {pilot.gcs.rejected_unsigned} rejected "
+             "for want of a valid signature")
     if pilot.log:
         text += f"; log {pilot.log.path}"
     return text

@@ -21,6 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("argument", nargs="?", help="the mission file (upload, download) or the mode name (mode)")
     parser.add_argument("--connect", default="udpin:127.0.0.1:14550",
                         help="pymavlink connection string (default udpin:127.0.0.1:14550, where the autopilot sends)")
+    parser.add_argument("--signing-key", metavar="FILE", help="sign what this tool sends (MAVLink 2 signing)")
     parser.add_argument("--force", action="store_true", help="arm/disarm without the vehicle's checks")
     parser.add_argument("--for", dest="duration", type=float, help="watch: stop after this many seconds")
     parser.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for the vehicle's heartbeat")
@@ -29,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from vectorpilot.groundlink import GroundError, GroundLink
     from vectorpilot.missionfile import MissionFile, MissionFileError, load_mission, save_mission
+    from vectorpilot.signing import SigningError, load_key
 
     needs_argument = {"upload": "a mission file", "mode": "a mode name"}
     if args.action in needs_argument and not args.argument:
@@ -36,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         mission = load_mission(args.argument) if args.action == "upload" else None
-        link = GroundLink(args.connect, timeout_s=args.timeout)
+        key = load_key(args.signing_key) if args.signing_key else None
+        link = GroundLink(args.connect, timeout_s=args.timeout, signing_key=key)
         if args.action == "upload":
             link.upload(mission.items)
             print(f"uploaded {len(mission.items)} items")
@@ -63,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
             print("mission started")
         else:
             watch(link, args.duration)
-    except (GroundError, MissionFileError) as exc:
+    except (GroundError, MissionFileError, SigningError) as exc:
         print(f"gcs {args.action}: {exc}", file=sys.stderr)
         return 1
     return 0
