@@ -82,10 +82,11 @@ class LinkFaults:
     loss_probability: float = param(0.0, lo=0.0, hi=0.9, doc="chance that a datagram is dropped")
     duplicate_probability: float = param(0.0, lo=0.0, hi=1.0, doc="chance that a datagram is sent twice")
     delay_ms: float = param(0.0, unit="ms", lo=0.0, hi=1000.0, doc="extra latency of every datagram")
+    jitter_ms: float = param(0.0, unit="ms", lo=0.0, hi=1000.0, doc="uniform extra latency on top, per datagram: reorders them")
 
     @property
     def enabled(self) -> bool:
-        return self.loss_probability > 0 or self.duplicate_probability > 0 or self.delay_ms > 0
+        return self.loss_probability > 0 or self.duplicate_probability > 0 or self.delay_ms > 0 or self.jitter_ms > 0
 
 
 @dataclasses.dataclass(frozen=True)

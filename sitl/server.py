@@ -8,7 +8,8 @@ current frame when no answer came within `resend_s`, for a lost packet. Answers 
 older frames (stale or duplicated) are dropped and counted.
 
 Real time (`lockstep=False`): frames go out on the wall clock scaled by `speed`, and the
-vehicle keeps flying on the last command when a packet is late; the lateness of every frame
+vehicle keeps flying on the last command when a packet is late (a late answer to an older
+frame is flown too, if nothing newer has come: link latency does not ground the vehicle); the lateness of every frame
 against its wall-clock due time is recorded. After 0.5 s of simulated time without a
 command the autopilot is taken for gone and the motors are cut.
 
@@ -48,6 +49,7 @@ class LinkCounters:
     malformed: int = 0
     resends: int = 0
     peer_changes: int = 0
+    late_applied: int = 0        # real time: answers to an older frame, flown because nothing newer had come
     link_dropped: int = 0        # datagrams the link-fault model dropped
     link_duplicated: int = 0
     late_frames: int = 0         # real time: frames whose answer had not come when the next was due
@@ -92,7 +94,7 @@ class SimServer:
         self.sensors = SensorModel(noise, np.random.default_rng([seed, 3]), self.origin.altitude_m)
         self._link_rng = np.random.default_rng([seed, 2])
         self._outbox: list[tuple[float, bytes]] = []   # delayed datagrams: (wall time due, data)
-        self._answered = True
+        self._last_answered = -1
 
     def frame(self) -> SensorFrame:
         d = self.data
@@ -125,9 +127,11 @@ class SimServer:
                 return
             copies = 2 if self._link_rng.random() < link.duplicate_probability else 1
             self.counters.link_duplicated += copies - 1
-            if link.delay_ms > 0:
-                due = time.monotonic() + link.delay_ms * 1e-3
-                self._outbox.extend([(due, data)] * copies)
+            if link.delay_ms > 0 or link.jitter_ms > 0:
+                for _ in range(copies):
+                    due = time.monotonic() + (link.delay_ms + link.jitter_ms * self._link_rng.random()) * 1e-3
+                    self._outbox.append((due, data))
+                self._outbox.sort(key=lambda entry: entry[0])
                 return
             for _ in range(copies - 1):
                 self.sock.sendto(data, self.peer)
@@ -201,13 +205,20 @@ class SimServer:
                 except SimLinkError:
                     self.counters.malformed += 1
                     continue
-                if answered != self.time_usec:
+                if self.lockstep and answered != self.time_usec:
                     self.counters.stale_dropped += 1
                     continue
+                if not self.lockstep and not self._last_answered < answered <= self.time_usec:
+                    self.counters.stale_dropped += 1  # real time: older than one already applied, or from the future
+                    continue
+                self._last_answered = answered
                 self._thrust[0] = command.thrust_n
                 if self._tilt_rate is not None:
                     self._tilt_rate[0] = command.tilt_rate_rads
                 self.counters.commands_applied += 1
+                if answered != self.time_usec:
+                    self.counters.late_applied += 1
+                    continue  # a late answer is flown; the answer to this frame may still come
                 return True
 
     def run(self, duration_s: float) -> LinkCounters:
@@ -216,7 +227,6 @@ class SimServer:
         while self.peer is None:
             self._receive(0.1)
         wall_start = time.monotonic()
-        last_command_usec = 0
         while self.time_usec < end_usec:
             self._send_frame()
             if self.lockstep:
@@ -225,17 +235,15 @@ class SimServer:
                     self._send_frame()
             else:
                 due = wall_start + (self.time_usec + self.period_usec) * 1e-6 / self.speed
-                if self._receive(max(0.0, due - time.monotonic())):
-                    last_command_usec = self.time_usec
-                else:
+                if not self._receive(max(0.0, due - time.monotonic())):
                     self.counters.late_frames += 1
                     self.counters.late_times_s.append(self.time_usec * 1e-6)
-                    if self.counters.commands_applied and self.time_usec - last_command_usec >= SILENCE_SAFE_USEC \
-                            and self._thrust.any():
-                        self._thrust[:] = 0.0  # the autopilot is gone: motors off, servos still
-                        if self._tilt_rate is not None:
-                            self._tilt_rate[:] = 0.0
-                        self.counters.safed_at_s.append(self.time_usec * 1e-6)
+                silent = self._last_answered >= 0 and self.time_usec - self._last_answered >= SILENCE_SAFE_USEC
+                if silent and self._thrust.any():
+                    self._thrust[:] = 0.0  # the autopilot is gone: motors off, servos still
+                    if self._tilt_rate is not None:
+                        self._tilt_rate[:] = 0.0
+                    self.counters.safed_at_s.append(self.time_usec * 1e-6)
                 sleep = due - time.monotonic()
                 if sleep > 0:
                     time.sleep(sleep)

@@ -255,3 +255,18 @@ def test_a_lost_simulator_is_reported_within_half_a_second_and_a_lost_autopilot_
         assert time.monotonic() - killed < 1.0, text.text
     finally:
         processes.stop()
+
+
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_a_mission_completes_over_a_lossy_late_duplicating_reordering_sim_link(tmp_path, clock):
+    link_faults = ["--sitl-arg=--loss=0.05", "--sitl-arg=--duplicate=0.05", "--sitl-arg=--delay-ms=20",
+                   "--sitl-arg=--jitter-ms=10"]
+    timing = ["--sitl-arg=--realtime", "--autopilot-arg=--realtime"] if clock == "realtime" else []
+    # lockstep waits out every delayed frame (20 ms a tick): the short mission keeps the test short
+    mission = "square.plan" if clock == "realtime" else "hover.plan"
+    result, messages = fly(tmp_path, str(MISSIONS / mission), "--vehicle", "quadcopter", *link_faults, *timing)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert re.search(r"(\d+)/\1 items reached", result.stdout), result.stdout
+    sitl = (tmp_path / "sitl.log").read_text()
+    dropped = int(re.search(r"link dropped (\d+)", sitl).group(1))
+    assert dropped > 20, sitl

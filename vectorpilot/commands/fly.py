@@ -61,8 +61,12 @@ class Processes:
         except subprocess.TimeoutExpired:
             self.autopilot.kill()
             self.autopilot.wait()
-        self.sitl.kill()
-        self.sitl.wait()
+        self.sitl.terminate()  # sitl prints its link counters on SIGTERM
+        try:
+            self.sitl.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.sitl.kill()
+            self.sitl.wait()
 
 
 def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int], *, controller: str = "policy",

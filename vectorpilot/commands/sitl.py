@@ -43,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     faults.add_argument("--loss", type=float, metavar="P", help="link: chance a datagram is lost (both ways)")
     faults.add_argument("--duplicate", type=float, metavar="P", help="link: chance a frame is sent twice")
     faults.add_argument("--delay-ms", type=float, metavar="MS", help="link: extra latency of every frame")
+    faults.add_argument("--jitter-ms", type=float, metavar="MS", help="link: uniform extra latency per frame (reorders)")
     faults.add_argument("--sensor-noise", choices=["none", "typical"], help="white noise on IMU, magnetometer, "
                         "barometer and GPS: none (default) or typical (sitl/sensors.py)")
     faults.add_argument("--gps-noise", type=float, metavar="M", help="HIL_GPS position noise, m")
@@ -67,7 +68,7 @@ def simulator_faults(args: argparse.Namespace):
         if value is not None:
             vehicle[key] = list(value) if isinstance(value, (list, tuple)) else value
     for key, value in (("loss_probability", args.loss), ("duplicate_probability", args.duplicate),
-                       ("delay_ms", args.delay_ms)):
+                       ("delay_ms", args.delay_ms), ("jitter_ms", args.jitter_ms)):
         if value is not None:
             link[key] = value
     if args.gust is not None:
@@ -99,14 +100,16 @@ def run(args: argparse.Namespace) -> int:
         server.close()
     print(f"sitl: served {counters.frames_sent} frames, applied {counters.commands_applied} commands, "
           f"dropped {counters.stale_dropped} stale and {counters.malformed} malformed, resent {counters.resends}, "
-          f"link dropped {counters.link_dropped} and duplicated {counters.link_duplicated}", flush=True)
+          f"link dropped {counters.link_dropped} and duplicated {counters.link_duplicated}"
+          + (f", {counters.late_applied} late answers flown" if counters.late_applied else ""), flush=True)
     if counters.lateness_s:
         late = sorted(counters.lateness_s)
         print(f"sitl: real time: {counters.late_frames} frames without an answer in time; frame lateness "
               f"p50 {statistics.median(late) * 1e3:.3f} ms, p99 {late[int(0.99 * (len(late) - 1))] * 1e3:.3f} ms, "
               f"max {late[-1] * 1e3:.3f} ms", flush=True)
         if counters.safed_at_s:
-            print(f"sitl: the autopilot went silent: motors cut at t = {', '.join(f'{t:.2f}' for t in counters.safed_at_s)} s",
+            shown = ", ".join(f"{t:.2f}" for t in counters.safed_at_s[:10])
+            print(f"sitl: the autopilot went silent: motors cut at t = {shown}{' ...' if len(counters.safed_at_s) > 10 else ''} s",
                   flush=True)
         if counters.late_times_s:
             shown = ", ".join(f"{t:.2f}" for t in counters.late_times_s[:10])
