@@ -30,6 +30,7 @@ from autopilot.commands import CommandHandler
 from autopilot.control.pid import CascadedPID
 from autopilot.estimator import SensorEstimator
 from autopilot.failsafe import Failsafe
+from autopilot.health import ActuatorHealth
 from autopilot.control.policy import PolicyController, PolicyError, NumpyActor, shipped_policy
 from autopilot.flight_log import ERROR, INFO, WARNING, FlightLog
 from autopilot.gcs_link import GCS_BIND_PORT, GcsLink
@@ -86,6 +87,8 @@ class Autopilot:
         self.supervisor = Supervisor(self.policy, self.pid, Envelope(), clock=time.perf_counter if opts.realtime else None)
         self.navigator = Navigator(NavigatorSettings(), self.origin)
         self.failsafe = Failsafe()
+        self.health = ActuatorHealth(params)
+        self.actuator_failure_action = 0   # COM_ACT_FAIL_ACT: 0 warn, 1 hold, 2 land, 3 return
         metadata = {"vehicle": params.kind, "controller": opts.controller, "policy": str(opts.policy_path or "shipped"),
                     "estimator": opts.estimator, "realtime": str(opts.realtime), **opts.log_metadata}
         self.log = FlightLog(opts.log_path, metadata) if opts.log_path else None
@@ -194,6 +197,9 @@ class Autopilot:
         table.add("COM_LOW_BAT_ACT", lambda: float(self.failsafe.settings.battery_action),
                   lambda v: setattr(self.failsafe.settings, "battery_action", int(v)), 0, 3,
                   "battery: 0 warn, 2 land at critical, 3 return at low and land at critical", integer=True)
+        table.add("COM_ACT_FAIL_ACT", lambda: float(self.actuator_failure_action),
+                  lambda v: setattr(self, "actuator_failure_action", int(v)), 0, 3,
+                  "a motor that does not deliver: 0 warn, 1 hold, 2 land, 3 return", integer=True)
         fence = lambda: self.failsafe.settings.fence  # noqa: E731
         table.add_field("GF_MAX_HOR_DIST", fence, "max_horizontal_m", 0.0, 2000.0, "geofence radius around home, m (0 off)")
         table.add_field("GF_MAX_VER_DIST", fence, "max_altitude_m", 0.0, 120.0, "geofence ceiling above home, m (0 off)")
@@ -308,6 +314,14 @@ class Autopilot:
         self._mission_events(guidance)
         if guidance.landed_now:
             self.say("landed")
+        flying = self.armed and not self.navigator.landed
+        for finding in self.health.update(command, self.frame.state, self._dt, flying):
+            action = {1: FlightMode.HOLD, 2: FlightMode.LAND, 3: FlightMode.RTL}.get(self.actuator_failure_action)
+            if finding.actuator.startswith("motor") and action is not None and flying:
+                self.say(f"actuator failure: {finding.message}: {action.name}", mavlink.MAV_SEVERITY_CRITICAL)
+                self.set_mode(action)
+            else:
+                self.say(f"actuator failure: {finding.message}; flying on", mavlink.MAV_SEVERITY_CRITICAL)
         self._check_failsafes(time.monotonic())
         if self.log:
             self._log_tick(self.frame, self._last_command)

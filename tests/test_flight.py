@@ -40,6 +40,8 @@ def test_the_demo_mission_completes_on_the_rl_actor(tmp_path, vehicle):
     assert ticks[-1]["mission"]["finished"] and ticks[-1]["landed"] and not ticks[-1]["armed"]
     assert flown_by(ticks)["policy"] > 0.7  # the PID only lifts off and touches down
     assert all(t["reason"].startswith("height") for t in ticks if t["controller"] == "pid")
+    events = [m["message"] for topic, _, m in messages if topic == "/events"]
+    assert not [e for e in events if "actuator failure" in e]  # healthy motors are not reported
 
 
 def wait_for(link, predicate, timeout_s, types=("MISSION_ITEM_REACHED", "STATUSTEXT", "HEARTBEAT")):
@@ -270,3 +272,13 @@ def test_a_mission_completes_over_a_lossy_late_duplicating_reordering_sim_link(t
     sitl = (tmp_path / "sitl.log").read_text()
     dropped = int(re.search(r"link dropped (\d+)", sitl).group(1))
     assert dropped > 20, sitl
+
+
+def test_a_weak_motor_is_reported_and_the_vehicle_flies_on(tmp_path):
+    result, messages = fly(tmp_path, str(MISSIONS / "square.plan"), "--sitl-arg=--motor-scale=1,1,0.6,1")
+    assert result.returncode == 0, result.stdout + result.stderr
+    events = [m["message"] for topic, _, m in messages if topic == "/events"]
+    reports = [e for e in events if e.startswith("actuator failure: motor back gives")]
+    assert len(reports) == 1 and "flying on" in reports[0]
+    share = int(re.search(r"gives (\d+)%", reports[0]).group(1))
+    assert 50 <= share <= 70
