@@ -26,7 +26,9 @@ from vectorpilot.vehicle import VEHICLES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("what", choices=["env", "inference", "lockstep", "realtime", "replay", "fuzz"], help="what to measure")
+    parser.add_argument("what", choices=["env", "inference", "lockstep", "realtime", "replay", "fuzz", "load"],
+                        help="what to measure")
+    parser.add_argument("--rate", type=float, default=10_000.0, help="load: the flooding ground station's messages/s")
     parser.add_argument("--frames", type=int, default=1_000_000, help="fuzz: hostile datagrams to fire (default 1,000,000)")
     parser.add_argument("--log", help="replay: the flight log to read (default: record a 10-minute hover first)")
     parser.add_argument("--repeats", type=int, default=5, help="measurements per figure; the median is printed")
@@ -308,8 +310,102 @@ def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int =
             "final_position": position.group(1) if position else None}
 
 
+def _flood(port: int, rate_hz: float, stop, counts: dict) -> None:
+    """A ground station gone wild: valid requests at `rate_hz` to the autopilot it hears on `port`."""
+    import socket
+
+    from vectorpilot.simlink import new_mavlink, parse_datagram
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    sock.settimeout(5.0)
+    mav = new_mavlink(200, 190)
+    autopilot = sock.recvfrom(65535)[1]  # its first telemetry says where it is
+    sock.setblocking(False)
+    requests = [mav.param_request_read_encode(1, 1, b"MPC_XY_CRUISE", -1), mav.mission_request_list_encode(1, 1, 0),
+                mav.heartbeat_encode(6, 8, 0, 0, 4),
+                mav.command_long_encode(1, 1, 512, 0, 33, 0, 0, 0, 0, 0, 0)]  # REQUEST_MESSAGE GLOBAL_POSITION_INT
+    start, sent = time.perf_counter(), 0
+    while not stop.is_set():
+        due = start + sent / rate_hz
+        if time.perf_counter() < due:
+            time.sleep(max(0.0, min(0.001, due - time.perf_counter())))
+            continue
+        sock.sendto(requests[sent % len(requests)].pack(mav), autopilot)
+        sent += 1
+        try:
+            while True:
+                for msg in parse_datagram(mav, sock.recvfrom(65535)[0]):
+                    counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+        except (BlockingIOError, ConnectionRefusedError):
+            pass
+    counts["_sent"] = sent
+    counts["_seconds"] = time.perf_counter() - start
+
+
+def load_flight(rate_hz: float, folder) -> dict:
+    """The square mission in real time, with or without a flooding ground station beside the real one."""
+    import re
+    import threading
+    from pathlib import Path
+
+    from vectorpilot.commands.fly import free_port, launch
+    from vectorpilot.groundlink import GroundLink
+    from vectorpilot.missionfile import load_mission
+
+    flood_port = free_port()
+    mission = load_mission(Path(__file__).resolve().parents[2] / "missions" / "square.plan").items
+    processes = launch(Path(folder), "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"],
+                       extra_gcs_ports=[flood_port])
+    stop, counts = threading.Event(), {}
+    flooder = threading.Thread(target=_flood, args=(flood_port, rate_hz, stop, counts)) if rate_hz else None
+    completed, started = False, time.monotonic()
+    try:
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        if flooder:
+            flooder.start()
+        link.wait_armable()
+        link.upload(mission)
+        link.arm()
+        link.start_mission()
+        telemetry, deadline = 0, time.monotonic() + 120
+        while time.monotonic() < deadline:
+            msg = link.recv(None, 1.0)
+            if msg is None:
+                continue
+            telemetry += 1
+            if msg.get_type() == "MISSION_ITEM_REACHED" and msg.seq == len(mission) - 1:
+                completed = True
+                break
+    finally:
+        stop.set()
+        if flooder:
+            flooder.join()
+        processes.stop()
+    sitl = (Path(folder) / "sitl.log").read_text()
+    late = re.search(r"(\d+) frames without an answer in time; frame lateness p50 ([\d.]+) ms, p99 ([\d.]+) ms", sitl)
+    served = re.search(r"served (\d+) frames", sitl)
+    return {"completed": completed, "seconds": time.monotonic() - started, "telemetry": telemetry,
+            "late": int(late.group(1)), "p50": float(late.group(2)), "p99": float(late.group(3)),
+            "frames": int(served.group(1)), "flood": counts}
+
+
 def run(args: argparse.Namespace) -> int:
     vehicles = args.vehicle or list(VEHICLES)
+    if args.what == "load":
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as quiet_dir, tempfile.TemporaryDirectory() as loud_dir:
+            quiet = load_flight(0.0, quiet_dir)
+            loud = load_flight(args.rate, loud_dir)
+        sent, seconds = loud["flood"].get("_sent", 0), loud["flood"].get("_seconds", 1.0)
+        print(f"real-time square mission (quadcopter), beside a ground station flooding {sent / seconds:,.0f} valid "
+              f"requests/s ({sent:,} in {seconds:.0f} s; it got {sum(v for k, v in loud['flood'].items() if not k.startswith('_')):,} answers)")
+        print(f"{'':<10} {'completed':>9} {'frames':>7} {'late':>5} {'p50 ms':>7} {'p99 ms':>7} {'telemetry msgs':>15}")
+        for name, r in (("unloaded", quiet), ("flooded", loud)):
+            print(f"{name:<10} {str(r['completed']):>9} {r['frames']:>7} {r['late']:>5} {r['p50']:>7.3f} {r['p99']:>7.3f} "
+                  f"{r['telemetry']:>15,}")
+        return 0
     if args.what == "fuzz":
         import tempfile
 
