@@ -17,7 +17,7 @@ from vectorpilot.simlink import new_mavlink, parse_datagram
 GCS_PORT = 14550
 API_PORT = 14540
 GCS_BIND_PORT = 18570
-MAX_DATAGRAMS_PER_POLL = 64
+MAX_DATAGRAMS_PER_POLL = 32  # per call: the control loop comes back between batches
 
 
 class GcsLink:

@@ -506,10 +506,10 @@ class Autopilot:
             # flying: poll briefly for the next frame before sleeping in select()
             frame = self.sim.poll_frame(SPIN_S) if self.frame is not None else None
             readable = [] if frame is not None else select.select(sockets, [], [], 0.05)[0]
-            if self.gcs.sock in readable or now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
-                self.serve_ground(time.monotonic())
             if frame is None and self.sim.sock in readable:
                 frame = self.sim.poll_frame()
+            if frame is None and (self.gcs.sock in readable or now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S):
+                self.serve_ground(time.monotonic())  # the ground link waits while a frame is due: control first
             if frame is not None:
                 if self.sim.resets and self.frame is not None and frame.time_usec <= self.frame.time_usec:
                     self._simulator_reset()
@@ -527,8 +527,16 @@ class Autopilot:
                 command = self.tick(frame)
                 self.sim.send(frame.time_usec, command, self.armed)
                 self.after_tick()
+                if self.gcs_backlog_due(time.monotonic()):
+                    self.serve_ground(time.monotonic())  # between frames: a bounded batch of ground messages
                 if stop_after_s is not None and frame.state.time_s >= stop_after_s:
                     return 0
+
+    def gcs_backlog_due(self, now: float) -> bool:
+        """Serve the ground link after a tick when its timers are due or messages wait (non-blocking check)."""
+        if now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
+            return True
+        return bool(select.select([self.gcs.sock], [], [], 0)[0])
 
     def _link_loss_wall_s(self) -> float:
         """0.5 s of simulated time at the observed speed-up, in wall seconds (never under 0.25 s: a busy machine stalls that long)."""
