@@ -45,6 +45,7 @@ from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.messages import ActuatorCommand, Setpoint
 from vectorpilot.mission import check_item
 from vectorpilot.modes import FlightMode
+from vectorpilot.rotations import tilt_cosine
 from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame
 from vectorpilot.vehicle import VehicleParams
 
@@ -81,7 +82,6 @@ class Autopilot:
         self.options = opts = options or AutopilotOptions()
         self.origin = GeodeticOrigin()
         self.messages: list[tuple[int, str]] = []    # statustexts waiting to be sent
-        self.events: list[str] = []                  # everything said, for the summary
         self.pid = CascadedPID(params)
         self.policy = self._load_policy(opts)
         self.supervisor = Supervisor(self.policy, self.pid, Envelope(), clock=time.perf_counter if opts.realtime else None)
@@ -122,8 +122,6 @@ class Autopilot:
         self.controller, self.reason = "idle", ""
         self.ticks = 0
         self.ticks_by_controller = {"policy": 0, "pid": 0, "idle": 0}
-        self.tracking_error_sum = 0.0
-        self.tracking_error_max = 0.0
         self.used_ah = 0.0
         self.current_a = 0.0
         self.reached: list[int] = []
@@ -218,7 +216,6 @@ class Autopilot:
     def say(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
         """A STATUSTEXT for the ground tools, and an event in the log."""
         self.messages.append((severity, text))
-        self.events.append(text)
         if getattr(self, "log", None):
             level = ERROR if severity <= mavlink.MAV_SEVERITY_ERROR else WARNING if severity <= mavlink.MAV_SEVERITY_WARNING else INFO
             self.log.event(text, level)
@@ -256,8 +253,7 @@ class Autopilot:
             return "not landed"
         if float(np.linalg.norm(s.velocity_mps)) > 0.5:
             return "vehicle is moving"
-        w, x, y, _ = s.quaternion_wxyz
-        if 1.0 - 2.0 * (x * x + y * y) < 0.866:
+        if tilt_cosine(s.quaternion_wxyz) < 0.866:
             return "vehicle is tilted more than 30 deg"
         return None
 
@@ -301,14 +297,10 @@ class Autopilot:
     def after_tick(self) -> None:
         """The tick's bookkeeping, run after its command went out, while the simulator steps."""
         guidance, command = self._guidance, self._last_command
-        if self.controller != "idle":
-            if self._switched:
-                self._switched = False
-                self.say(f"{self.controller.upper()} flies" + (f": {self.reason}" if self.reason else ""),
-                         mavlink.MAV_SEVERITY_WARNING if self.controller != POLICY and self.policy else mavlink.MAV_SEVERITY_INFO)
-            error = float(np.linalg.norm(self.state.position_m - guidance.setpoint.position_m))
-            self.tracking_error_sum += error
-            self.tracking_error_max = max(self.tracking_error_max, error)
+        if self.controller != "idle" and self._switched:
+            self._switched = False
+            self.say(f"{self.controller.upper()} flies" + (f": {self.reason}" if self.reason else ""),
+                     mavlink.MAV_SEVERITY_WARNING if self.controller != POLICY and self.policy else mavlink.MAV_SEVERITY_INFO)
         self.ticks_by_controller[self.controller] += 1
         self._battery(command, self._dt)
         self._mission_events(guidance)

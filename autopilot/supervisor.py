@@ -19,6 +19,7 @@ from typing import Callable
 import numpy as np
 
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
+from vectorpilot.rotations import tilt_cosine
 
 POLICY, PID = "policy", "pid"
 
@@ -42,9 +43,7 @@ class Envelope:
         speed = float(np.linalg.norm(state.velocity_mps))
         if speed > self.speed_mps * fraction:
             return f"speed {speed:.2f} m/s beyond {self.speed_mps * fraction:.2f} m/s"
-        w, x, y, _ = state.quaternion_wxyz
-        up = 1.0 - 2.0 * (x * x + y * y)  # body z . world z
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, up))))
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, tilt_cosine(state.quaternion_wxyz)))))
         if tilt > self.tilt_deg * fraction:
             return f"tilt {tilt:.0f} deg beyond {self.tilt_deg * fraction:.0f} deg"
         rate = float(np.linalg.norm(state.angular_velocity_rads))

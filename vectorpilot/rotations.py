@@ -57,6 +57,12 @@ def euler_to_quat(euler: np.ndarray) -> np.ndarray:
     ], axis=-1)
 
 
+def tilt_cosine(quat: np.ndarray) -> float:
+    """Cosine of the angle between body z and world z (1 = level), from a (w, x, y, z) quaternion."""
+    _w, x, y, _z = quat
+    return float(1.0 - 2.0 * (x * x + y * y))
+
+
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b of (..., 4) quaternions."""
     a = np.asarray(a, dtype=np.float64)

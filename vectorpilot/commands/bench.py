@@ -20,6 +20,8 @@ import argparse
 import statistics
 import time
 
+from pathlib import Path
+
 import numpy as np
 
 from vectorpilot.vehicle import VEHICLES
@@ -168,8 +170,9 @@ def measure_ping_pong(seconds: float) -> float:
     return rate
 
 
-def _pair(vehicle: str, simulated_s: float, realtime: bool, folder) -> tuple[str, str]:
-    """Run sitl and a hovering autopilot (logging on) for `simulated_s`; both processes' outputs."""
+def _hover_processes(vehicle: str, simulated_s: float, realtime: bool, folder, ground_port: int = 0,
+                     log: bool = True):
+    """sitl and an autopilot that arms and hovers at (0, 0, 2), both with piped output."""
     import subprocess
     import sys
 
@@ -179,19 +182,29 @@ def _pair(vehicle: str, simulated_s: float, realtime: bool, folder) -> tuple[str
     mode = ["--realtime"] if realtime else []
     sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(port),
                              "--duration", str(simulated_s), *mode], stdout=subprocess.PIPE, text=True)
-    pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port),
-                            "--hover", "0", "0", "2", "--timeout", "2", "--gcs-bind", "127.0.0.1:0",
-                            "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder),
-                            "--log", str(folder / "bench.mcap"), *mode],
-                           capture_output=True, text=True, timeout=simulated_s * 2 + 120)
+    logging = ["--log", str(Path(folder) / "bench.mcap")] if log else []
+    pilot = subprocess.Popen([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port),
+                              "--hover", "0", "0", "2", "--timeout", "2", "--gcs-bind", f"127.0.0.1:{ground_port}",
+                              "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder), *logging, *mode],
+                             stdout=subprocess.PIPE, text=True)
+    return sitl, pilot
+
+
+def _finish(sitl, pilot, timeout_s: float) -> tuple[str, str]:
+    """Both processes' outputs once the flight has ended."""
+    pilot_out, _ = pilot.communicate(timeout=timeout_s)
     sitl_out, _ = sitl.communicate(timeout=60)
-    return pilot.stdout, sitl_out
+    return pilot_out, sitl_out
+
+
+def _pair(vehicle: str, simulated_s: float, realtime: bool, folder) -> tuple[str, str]:
+    """Run sitl and a hovering autopilot (logging on) for `simulated_s`; both processes' outputs."""
+    return _finish(*_hover_processes(vehicle, simulated_s, realtime, folder), simulated_s * 2 + 120)
 
 
 def measure_lockstep(vehicle: str, simulated_s: float) -> float:
     import re
     import tempfile
-    from pathlib import Path
 
     with tempfile.TemporaryDirectory() as folder:
         pilot, _ = _pair(vehicle, simulated_s, False, Path(folder))
@@ -215,7 +228,6 @@ def run_realtime(vehicle: str, seconds: float) -> None:
     import re
     import tempfile
     import threading
-    from pathlib import Path
 
     bare: list[float] = []
     sleeper = threading.Thread(target=_sleep_loop_lateness, args=(seconds, 0.01, bare))
@@ -240,7 +252,6 @@ def run_realtime(vehicle: str, seconds: float) -> None:
 
 def run_replay(log: str | None, seconds: float, repeats: int) -> None:
     import tempfile
-    from pathlib import Path
 
     from mcap.reader import make_reader
 
@@ -276,28 +287,19 @@ def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int =
     """Hover with sitl and autopilot while `frames` hostile datagrams hit the ground link."""
     import re
     import socket
-    import subprocess
-    import sys
 
     from vectorpilot.commands.fly import free_port
     from vectorpilot.fuzz import Fuzzer
 
-    sim_port, ground_port = free_port(), free_port()
-    mode = ["--realtime"] if realtime else []
-    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", "tiltrotor", "--port", str(sim_port),
-                             "--duration", str(seconds), *mode], stdout=subprocess.PIPE, text=True)
-    pilot = subprocess.Popen([sys.executable, "-m", "autopilot", "--vehicle", "tiltrotor", "--sim-port", str(sim_port),
-                              "--hover", "0", "0", "2", "--timeout", "2", "--gcs-bind", f"127.0.0.1:{ground_port}",
-                              "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder), *mode],
-                             stdout=subprocess.PIPE, text=True)
+    ground_port = free_port()
+    sitl, pilot = _hover_processes("tiltrotor", seconds, realtime, folder, ground_port, log=False)
     fuzzer, sock = Fuzzer(seed), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     time.sleep(1.0)
     start = time.perf_counter()
     for _ in range(frames):
         sock.sendto(fuzzer.datagram(), ("127.0.0.1", ground_port))
     fired_s = time.perf_counter() - start
-    pilot_out, _ = pilot.communicate(timeout=seconds * 3 + 300)
-    sitl_out, _ = sitl.communicate(timeout=60)
+    pilot_out, sitl_out = _finish(sitl, pilot, seconds * 3 + 300)
     found = {name: re.search(pattern, pilot_out) for name, pattern in (
         ("ticks", r"(\d+) ticks to t"), ("error_cm", r"([\d.]+) cm from the setpoint"),
         ("received", r"(\d+) messages received"), ("malformed", r"(\d+) malformed dropped"),
@@ -347,7 +349,6 @@ def load_flight(rate_hz: float, folder) -> dict:
     """The square mission in real time, with or without a flooding ground station beside the real one."""
     import re
     import threading
-    from pathlib import Path
 
     from vectorpilot.commands.fly import free_port, launch
     from vectorpilot.groundlink import GroundLink
