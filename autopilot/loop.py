@@ -197,7 +197,7 @@ class Autopilot:
                   "battery: 0 warn, 2 land at critical, 3 return at low and land at critical", integer=True)
         table.add("COM_ACT_FAIL_ACT", lambda: float(self.actuator_failure_action),
                   lambda v: setattr(self, "actuator_failure_action", int(v)), 0, 3,
-                  "a motor that does not deliver: 0 warn, 1 hold, 2 land, 3 return", integer=True)
+                  "an actuator that does not deliver but leaves a control margin: 0 warn, 1 hold, 2 land, 3 return", integer=True)
         fence = lambda: self.failsafe.settings.fence  # noqa: E731
         table.add_field("GF_MAX_HOR_DIST", fence, "max_horizontal_m", 0.0, 2000.0, "geofence radius around home, m (0 off)")
         table.add_field("GF_MAX_VER_DIST", fence, "max_altitude_m", 0.0, 120.0, "geofence ceiling above home, m (0 off)")
@@ -306,10 +306,20 @@ class Autopilot:
         self._mission_events(guidance)
         if guidance.landed_now:
             self.say("landed")
-        flying = self.armed and not self.navigator.landed
-        for finding in self.health.update(command, self.frame.state, self._dt, flying):
+        airborne = self.armed and not self.navigator.landed
+        for finding in self.health.update(command, self.frame.state, self._dt, armed=self.armed, airborne=airborne):
             action = {1: FlightMode.HOLD, 2: FlightMode.LAND, 3: FlightMode.RTL}.get(self.actuator_failure_action)
-            if finding.actuator.startswith("motor") and action is not None and flying:
+            if finding.motor is not None:
+                self.pid.degrade_motor(finding.motor, finding.share)
+            if not finding.can_fly_on:
+                self.supervisor.actuator_fault = f"{finding.actuator} failed"
+            if not finding.can_fly_on and not airborne:
+                self.say(f"actuator failure: {finding.message}; no control margin: disarming", mavlink.MAV_SEVERITY_EMERGENCY)
+                self.arm(False)
+            elif not finding.can_fly_on:
+                self.say(f"actuator failure: {finding.message}; no control margin left: LAND", mavlink.MAV_SEVERITY_EMERGENCY)
+                self.set_mode(FlightMode.LAND)
+            elif action is not None:
                 self.say(f"actuator failure: {finding.message}: {action.name}", mavlink.MAV_SEVERITY_CRITICAL)
                 self.set_mode(action)
             else:

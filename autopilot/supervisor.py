@@ -73,6 +73,7 @@ class Supervisor:
         self.deadline_s = deadline_s
         self.clock = clock
         self.operator_pid = False
+        self.actuator_fault: str | None = None   # the policy never trained with it: the PID flies
         self.active = PID
         self.reason = "starting" if policy is not None else "no policy loaded"
         self._clear_s = 0.0
@@ -114,4 +115,6 @@ class Supervisor:
             return "no policy loaded"
         if self.operator_pid:
             return "operator request"
+        if self.actuator_fault:
+            return self.actuator_fault
         return self.envelope.violation(state, setpoint, ground_m)

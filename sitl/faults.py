@@ -7,6 +7,9 @@ otherwise keeps executing the last command it accepted (0 rad/s after a reset).
 Motor fault: a rotor whose thrust is scaled by `motor_thrust_scale` (0.5 = half
 thrust, 0 = dead motor).
 
+Both start at `faults_from_s` of simulated time in the simulator process (0: from the
+start), so a failure can strike in flight.
+
 Wind: a force on the core, world frame: a constant mean plus a gust that is an
 Ornstein-Uhlenbeck process with standard deviation `gust_std_n` and correlation
 time `gust_time_constant_s`.
@@ -33,6 +36,7 @@ class FaultConfig:
     servo_accept_probability: float = param(0.4, lo=0.0, hi=1.0, doc="chance per control step that a faulty servo takes the new command")
     motor_thrust_scale: tuple[float, ...] = param((1.0, 1.0, 1.0, 1.0), lo=0.0, hi=1.0, length=4,
                                                   doc="thrust multiplier per rotor: 1 healthy, 0 dead")
+    faults_from_s: float = param(0.0, unit="s", lo=0.0, hi=1e6, doc="sitl: simulated time at which the servo and motor faults begin")
     wind_mean_n: tuple[float, ...] = param((0.0, 0.0, 0.0), unit="N", lo=-100.0, hi=100.0, length=3,
                                            doc="steady wind force on the core, world frame")
     gust_std_n: float = param(0.0, unit="N", lo=0.0, hi=100.0, doc="standard deviation of the gust force per axis")

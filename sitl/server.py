@@ -68,6 +68,9 @@ class SimServer:
                  gps_period_s: float = 0.1):
         self.params = params
         self.vehicle = VehicleBatch(params, 1, faults=faults, rngs=[np.random.default_rng(seed)])
+        self._pending_faults = faults if faults.faults_from_s > 0 else None
+        if self._pending_faults:
+            self.vehicle.set_faults(0, faulty_servos=(), motor_thrust_scale=(1.0, 1.0, 1.0, 1.0))
         self.vehicle.reset(0, position_m=start_position_m, rotor_thrust_n=0.0)
         self.model, self.data = self.vehicle.model, self.vehicle.datas[0]
         mujoco.mj_forward(self.model, self.data)
@@ -145,6 +148,9 @@ class SimServer:
         return self._outbox[0][0] - now if self._outbox else float("inf")
 
     def _step(self) -> None:
+        if self._pending_faults and self.time_usec * 1e-6 >= self._pending_faults.faults_from_s:
+            f, self._pending_faults = self._pending_faults, None
+            self.vehicle.set_faults(0, faulty_servos=f.faulty_servos, motor_thrust_scale=f.motor_thrust_scale)
         if self.gust.duration_s > 0:
             self.vehicle.push_n[0] = self.gust.force_at(self.time_usec * 1e-6)
         self.vehicle.step(self._thrust, self._tilt_rate, self.substeps)

@@ -282,3 +282,30 @@ def test_a_weak_motor_is_reported_and_the_vehicle_flies_on(tmp_path):
     assert len(reports) == 1 and "flying on" in reports[0]
     share = int(re.search(r"gives (\d+)%", reports[0]).group(1))
     assert 50 <= share <= 70
+
+
+def test_a_faulty_tilt_servo_is_reported_and_the_mission_completes(tmp_path):
+    result, messages = fly(tmp_path, str(MISSIONS / "square.plan"), "--vehicle", "tiltrotor",
+                           "--sitl-arg=--faulty-servo=front")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "fly: autopilot: actuator failure: tilt servo front ignores" in result.stdout
+    events = [m["message"] for topic, _, m in messages if topic == "/events"]
+    reports = [e for e in events if e.startswith("actuator failure")]
+    assert len(reports) == 1 and reports[0].startswith("actuator failure: tilt servo front") and "flying on" in reports[0]
+
+
+def test_a_motor_failing_in_flight_without_a_control_margin_lands_the_vehicle_under_control(tmp_path):
+    result, messages = fly(tmp_path, str(MISSIONS / "square.plan"), "--vehicle", "quadcopter", "--timeout", "60",
+                           "--sitl-arg=--motor-scale=1,1,0.3,1", "--sitl-arg=--faults-from=4")
+    assert result.returncode == 1 and "the vehicle disarmed after" in result.stderr, result.stdout + result.stderr
+    events = [(m["message"]) for topic, _, m in messages if topic == "/events"]
+    assert any(e.startswith("actuator failure: motor back gives") and e.endswith("no control margin left: LAND")
+               for e in events), events
+    assert events.index("mode LAND") < events.index("landed")
+    ticks = ticks_of(messages)
+    failed_at = next(t["time_s"] for t in ticks if t["mode"] == "LAND")
+    assert 4.0 < failed_at < 4.6  # found within 0.6 s of the failure
+    touchdown = next(t for t in ticks if t["time_s"] > failed_at and t["landed"])
+    assert abs(touchdown["state"]["velocity_mps"][2]) < 1.0
+    w, x, y, z = ticks[-1]["state"]["quaternion_wxyz"]
+    assert 1.0 - 2.0 * (x * x + y * y) > 0.9  # upright on the ground: landed, not crashed

@@ -41,6 +41,7 @@ class GroundLink:
             signing.enable(self.conn.mav, signing_key)
         self.target = (1, 1)
         self.statustext: list[str] = []
+        self.alerts: list[str] = []          # the texts of severity CRITICAL or worse
         self._chunks: dict[int, dict[int, str]] = {}
         heartbeat = self.conn.wait_heartbeat(timeout=timeout_s)
         if heartbeat is None:
@@ -72,12 +73,16 @@ class GroundLink:
     def _statustext(self, msg) -> None:
         """Keep each text whole: MAVLink 2 splits long ones into 50-character chunks sharing an id."""
         if not msg.id:
-            self.statustext.append(msg.text)
-            return
-        parts = self._chunks.setdefault(msg.id, {})
-        parts[msg.chunk_seq] = msg.text
-        if len(msg.text) < 50:
-            self.statustext.append("".join(parts[i] for i in sorted(self._chunks.pop(msg.id))))
+            text = msg.text
+        else:
+            parts = self._chunks.setdefault(msg.id, {})
+            parts[msg.chunk_seq] = msg.text
+            if len(msg.text) == 50:
+                return
+            text = "".join(parts[i] for i in sorted(self._chunks.pop(msg.id)))
+        self.statustext.append(text)
+        if msg.severity <= mavutil.mavlink.MAV_SEVERITY_CRITICAL:
+            self.alerts.append(text)
 
     def heartbeat(self) -> None:
         self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)

@@ -41,6 +41,9 @@ def wrench_matrix(params: VehicleParams, tilt_rad: np.ndarray) -> np.ndarray:
 class Mixer:
     """Thrusts that realise (collective Fz, roll, pitch, yaw torque) within [F_min, F_max].
 
+    Works in delivered thrust; a motor known to deliver only a share of its command is
+    given the most it can reach and commanded that much more.
+
     A weighted least-squares fit with the rotor limits as box constraints. The weights
     rank what matters when the rotors cannot do it all: roll and pitch torque first,
     collective thrust next, yaw last. Unsaturated demands (the usual case) take one
@@ -51,6 +54,7 @@ class Mixer:
     def __init__(self, params: VehicleParams, weights=(1.0, 10.0, 10.0, 3.0), sweeps: int = 40):
         self.params = params
         self.sweeps = sweeps
+        self.motor_share = np.ones(4)  # thrust delivered per newton commanded; lowered for a motor found degraded
         arm = params.arm_length_m
         # Torque rows divided by the arm turn them into forces, so weights compare like with like.
         self._row_scale = np.sqrt(np.asarray(weights)) * np.array([1.0, 1 / arm, 1 / arm, 1 / arm])
@@ -60,23 +64,24 @@ class Mixer:
         rows = wrench_matrix(p, tilt_rad)[[2, 3, 4, 5]] * self._row_scale[:, None]
         demand = np.array([thrust_z_n, *torque_nm]) * self._row_scale
         thrust = np.linalg.lstsq(rows, demand, rcond=None)[0]
-        lo, hi = p.thrust_min_n, p.thrust_max_n
-        if thrust.min() >= lo and thrust.max() <= hi:
-            return thrust
+        top = self.motor_share * p.thrust_max_n
+        lo, hi = p.thrust_min_n, top.tolist()
+        if thrust.min() >= lo and np.all(thrust <= top):
+            return thrust / self.motor_share
         gram = (rows.T @ rows).tolist()
         target = (rows.T @ demand).tolist()
-        f = np.clip(thrust, lo, hi).tolist()
+        f = np.clip(thrust, lo, top).tolist()
         for _ in range(self.sweeps):
             moved = 0.0
             for i in range(4):
                 row = gram[i]
                 gradient = row[0] * f[0] + row[1] * f[1] + row[2] * f[2] + row[3] * f[3] - target[i]
-                new = min(max(f[i] - gradient / row[i], lo), hi)
+                new = min(max(f[i] - gradient / row[i], lo), hi[i])
                 moved = max(moved, abs(new - f[i]))
                 f[i] = new
             if moved < 1e-6:
                 break
-        return np.array(f)
+        return np.array(f) / self.motor_share
 
 
 def tilt_targets(params: VehicleParams, lateral_force_n: np.ndarray, yaw_torque_nm: float,

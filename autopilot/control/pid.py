@@ -72,6 +72,10 @@ class CascadedPID:
         self.inertia = np.asarray(params.inertia_kgm2)
         self.reset()
 
+    def degrade_motor(self, index: int, share: float) -> None:
+        """Allocate around a motor that delivers only `share` of what it is commanded."""
+        self.mixer.motor_share[index] = min(max(share, 0.05), 1.0)
+
     def reset(self) -> None:
         self._velocity_integral = np.zeros(3)
         self._rate_integral = np.zeros(3)

@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"fly: mission uploaded ({len(items)} items, acknowledged)", flush=True)
         link.arm(True)
         link.start_mission()
-        reached, armed, last_beat = set(), True, 0.0
+        reached, armed, was_armed, alerts, last_beat = set(), True, False, 0, 0.0
         while time.monotonic() - started < args.timeout:
             if pilot.poll() is not None or sitl.poll() is not None:
                 problem = "a process stopped during the flight (see the process logs)"
@@ -138,8 +138,15 @@ def run(args: argparse.Namespace) -> int:
                 print(f"fly: reached item {msg.seq} ({items[msg.seq].name}) {len(reached)}/{len(items)}", flush=True)
             elif msg.get_type() == "HEARTBEAT":
                 armed = bool(msg.base_mode & 128)
+                was_armed |= armed
+            for text in link.alerts[alerts:]:
+                print(f"fly: autopilot: {text}", flush=True)
+            alerts = len(link.alerts)
             if len(reached) == len(items) and (armed is False or not ends_landed):
                 completed = True
+                break
+            if was_armed and not armed:
+                problem = f"the vehicle disarmed after {len(reached)} of {len(items)} items"
                 break
         else:
             problem = f"the mission did not complete within {args.timeout:g} s"

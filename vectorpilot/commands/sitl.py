@@ -37,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     faults.add_argument("--faults", metavar="YAML", help="a fault file: vehicle / link / gust sections")
     faults.add_argument("--faulty-servo", action="append", choices=ROTORS, help="a tilt servo with the paper's fault (repeatable)")
     faults.add_argument("--motor-scale", type=_floats(4), metavar="F,L,B,R", help="thrust multiplier per rotor, 0 = dead")
+    faults.add_argument("--faults-from", type=float, metavar="T", help="the servo and motor faults begin at T s (default 0)")
     faults.add_argument("--wind", type=_floats(3), metavar="FX,FY,FZ", help="steady wind force, N, world ENU")
     faults.add_argument("--gust-std", type=float, metavar="N", help="random gust standard deviation, N")
     faults.add_argument("--gust", type=_floats(5), metavar="T,DURATION,FX,FY,FZ", help="a scripted push: at T s for DURATION s")
@@ -64,7 +65,7 @@ def simulator_faults(args: argparse.Namespace):
     if args.gps_noise is not None:
         sensors["gps_m"] = args.gps_noise
     for key, value in (("faulty_servos", args.faulty_servo), ("motor_thrust_scale", args.motor_scale),
-                       ("wind_mean_n", args.wind), ("gust_std_n", args.gust_std)):
+                       ("wind_mean_n", args.wind), ("gust_std_n", args.gust_std), ("faults_from_s", args.faults_from)):
         if value is not None:
             vehicle[key] = list(value) if isinstance(value, (list, tuple)) else value
     for key, value in (("loss_probability", args.loss), ("duplicate_probability", args.duplicate),
