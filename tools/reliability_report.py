@@ -54,6 +54,14 @@ ROWS = {
         ("a 30 N push for 0.5 s", "1", "the PID while outside the envelope; the mission", "nothing"),
     "tests/test_flight.py::test_a_weak_motor_is_reported_and_the_vehicle_flies_on":
         ("a motor at 60% thrust", "1", "the report (share delivered); the mission", "nothing"),
+    "tests/test_flight.py::test_a_faulty_tilt_servo_is_reported_and_the_mission_completes":
+        ("the paper's servo fault on the front tilt servo (takes 40% of its commands)", "1",
+         "the report naming the servo; the mission", "nothing"),
+    "tests/test_flight.py::test_a_motor_failing_in_flight_without_a_control_margin_lands_the_vehicle_under_control":
+        ("a motor dropping to 30% thrust in flight (quadcopter)", "1",
+         "found within 0.6 s; the PID allocates around it and lands upright below 1 m/s", "the mission (by design)"),
+    "tests/test_health.py::test_healthy_servos_are_not_blamed_when_frames_come_late":
+        ("every 2nd or 3rd command arriving late (held), policy and PID", "4 flights of 8 s", "no servo blamed", "nothing"),
     "tests/test_ground_link.py::test_with_a_signing_key_only_signed_messages_command_and_replays_are_refused":
         ("unsigned commands and parameter writes, a replayed signed packet", "4", "all refused and counted; signed ones obeyed", "nothing"),
     "tests/test_ground_link.py::test_a_signing_key_readable_by_others_is_refused":

@@ -47,6 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-meta", action="append", default=[], metavar="KEY=VALUE",
                         help="a note for the flight log's metadata, e.g. the simulator's faults (repeatable)")
     parser.add_argument("--realtime", action="store_true", help="the simulator runs in real time: enforce the policy's deadline")
+    parser.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                        help="ask for SCHED_FIFO at priority N (1-99; needs CAP_SYS_NICE; default off)")
     parser.add_argument("--hover", type=float, nargs=3, metavar=("X", "Y", "Z"),
                         help="arm at once and hold this point, metres, x east, y north, z up")
     parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
@@ -56,9 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from autopilot.loop import Autopilot, AutopilotOptions
-    from vectorpilot.vehicle import load_vehicle
-
+    from vectorpilot.realtime import prepare_loop
     from vectorpilot.signing import SigningError, load_key
+    from vectorpilot.vehicle import load_vehicle
 
     params = load_vehicle(args.vehicle)
     try:
@@ -79,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
     print("autopilot: tasks: " + "; ".join(f"{name} {rate}" for name, rate in pilot.task_table()), flush=True)
     for severity, text in pilot.messages:
         print(f"autopilot: {text}", flush=True)
+    for note in prepare_loop(args.rt_priority):
+        print(f"autopilot: {note}", flush=True)
     if args.hover:
         pilot.scripted_hover = np.asarray(args.hover, dtype=float)
     code = 0

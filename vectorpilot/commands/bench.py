@@ -37,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, help="length of each measurement (env 1 s of wall time, "
                         "lockstep 20 s simulated, realtime 300 s)")
     parser.add_argument("--num-envs", type=int, default=64, help="vehicles in the vectorised environment")
+    parser.add_argument("--rt-priority", type=int, default=0, metavar="N", help="realtime: run both processes SCHED_FIFO at N")
     parser.add_argument("--vehicle", choices=VEHICLES, action="append", help="measure only this vehicle (repeatable)")
 
 
@@ -171,7 +172,7 @@ def measure_ping_pong(seconds: float) -> float:
 
 
 def _hover_processes(vehicle: str, simulated_s: float, realtime: bool, folder, ground_port: int = 0,
-                     log: bool = True):
+                     log: bool = True, rt_priority: int = 0):
     """sitl and an autopilot that arms and hovers at (0, 0, 2), both with piped output."""
     import subprocess
     import sys
@@ -179,7 +180,7 @@ def _hover_processes(vehicle: str, simulated_s: float, realtime: bool, folder, g
     from vectorpilot.commands.fly import free_port
 
     port = free_port()
-    mode = ["--realtime"] if realtime else []
+    mode = (["--realtime"] if realtime else []) + (["--rt-priority", str(rt_priority)] if rt_priority else [])
     sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(port),
                              "--duration", str(simulated_s), *mode], stdout=subprocess.PIPE, text=True)
     logging = ["--log", str(Path(folder) / "bench.mcap")] if log else []
@@ -197,9 +198,9 @@ def _finish(sitl, pilot, timeout_s: float) -> tuple[str, str]:
     return pilot_out, sitl_out
 
 
-def _pair(vehicle: str, simulated_s: float, realtime: bool, folder) -> tuple[str, str]:
+def _pair(vehicle: str, simulated_s: float, realtime: bool, folder, rt_priority: int = 0) -> tuple[str, str]:
     """Run sitl and a hovering autopilot (logging on) for `simulated_s`; both processes' outputs."""
-    return _finish(*_hover_processes(vehicle, simulated_s, realtime, folder), simulated_s * 2 + 120)
+    return _finish(*_hover_processes(vehicle, simulated_s, realtime, folder, rt_priority=rt_priority), simulated_s * 2 + 120)
 
 
 def measure_lockstep(vehicle: str, simulated_s: float) -> float:
@@ -224,7 +225,7 @@ def _sleep_loop_lateness(seconds: float, period_s: float, out: list) -> None:
         out.append(time.monotonic() - due)
 
 
-def run_realtime(vehicle: str, seconds: float) -> None:
+def run_realtime(vehicle: str, seconds: float, rt_priority: int = 0) -> None:
     import re
     import tempfile
     import threading
@@ -233,13 +234,17 @@ def run_realtime(vehicle: str, seconds: float) -> None:
     sleeper = threading.Thread(target=_sleep_loop_lateness, args=(seconds, 0.01, bare))
     sleeper.start()
     with tempfile.TemporaryDirectory() as folder:
-        pilot, sitl = _pair(vehicle, seconds, True, Path(folder))
+        pilot, sitl = _pair(vehicle, seconds, True, Path(folder), rt_priority)
     sleeper.join()
     bare_ms = np.array(bare) * 1e3
     late = re.search(r"(\d+) frames without an answer in time; frame lateness p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+)", sitl)
     ticks = re.search(r"(\d+) ticks to t", pilot)
     misses = re.search(r"(\d+) deadline misses", pilot)
-    print(f"real time at 100 Hz for {seconds:g} s, {vehicle}, logging on")
+    print(f"real time at 100 Hz for {seconds:g} s, {vehicle}, logging on"
+          + (f", SCHED_FIFO {rt_priority} asked" if rt_priority else ""))
+    scheduling = re.search(r"scheduling: (.*)", pilot)
+    if scheduling:
+        print(f"  autopilot {scheduling.group(1)}")
     print(f"  sitl + autopilot: {ticks.group(1) if ticks else '?'} ticks; {late.group(1)} frames whose command was late "
           f"(missed ticks); policy deadline misses {misses.group(1) if misses else '?'}")
     print(f"  frame lateness    p50 {float(late.group(2)):.3f} ms  p99 {float(late.group(3)):.3f} ms  max {float(late.group(4)):.3f} ms")
@@ -438,7 +443,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.what == "realtime":
         for vehicle in vehicles:
-            run_realtime(vehicle, args.seconds or 300.0)
+            run_realtime(vehicle, args.seconds or 300.0, args.rt_priority)
         return 0
     args.seconds = args.seconds or 1.0
     if args.what == "inference":

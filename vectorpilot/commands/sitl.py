@@ -33,6 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds to serve (default 60)")
     parser.add_argument("--realtime", action="store_true", help="pace by the wall clock instead of lockstep")
     parser.add_argument("--speed", type=float, default=1.0, help="real-time speed factor (default 1)")
+    parser.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                        help="ask for SCHED_FIFO at priority N (1-99; needs CAP_SYS_NICE; default off)")
     faults = parser.add_argument_group("faults (all off by default)")
     faults.add_argument("--faults", metavar="YAML", help="a fault file: vehicle / link / gust sections")
     faults.add_argument("--faulty-servo", action="append", choices=ROTORS, help="a tilt servo with the paper's fault (repeatable)")
@@ -81,10 +83,11 @@ def simulator_faults(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     import statistics
 
-    from sitl.server import SimServer
-    from vectorpilot.vehicle import load_vehicle
-
     import signal
+
+    from sitl.server import SimServer
+    from vectorpilot.realtime import prepare_loop
+    from vectorpilot.vehicle import load_vehicle
 
     faults = simulator_faults(args)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # a clean stop: the counters are still printed
@@ -93,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
                        lockstep=not args.realtime, speed=args.speed)
     print(f"sitl: {server.params.kind} on udp {server.address[0]}:{server.address[1]}, "
           f"{'real time x%g' % args.speed if args.realtime else 'lockstep'}; waiting for the autopilot", flush=True)
+    for note in prepare_loop(args.rt_priority):
+        print(f"sitl: {note}", flush=True)
     try:
         counters = server.run(args.duration)
     except KeyboardInterrupt:
