@@ -105,6 +105,18 @@ def test_mixer_is_exact_when_nothing_saturates(params):
     np.testing.assert_allclose(wrench_matrix(params, tilt)[2:] @ thrust, [16.0, 0.1, -0.2, 0.05], atol=1e-9)
 
 
+def test_mixer_commands_a_degraded_motor_up_to_what_it_can_still_deliver(params):
+    mixer = Mixer(params)
+    mixer.motor_share[2] = 0.3
+    tilt = np.zeros(4)
+    hover = mixer.allocate(params.mass_kg * 9.81, np.zeros(3), tilt)
+    delivered = hover * mixer.motor_share
+    np.testing.assert_allclose(wrench_matrix(params, tilt)[2:] @ delivered, [params.mass_kg * 9.81, 0, 0, 0], atol=1e-6)
+    assert hover[2] == pytest.approx(delivered[2] / 0.3)
+    pitched = mixer.allocate(params.mass_kg * 9.81, np.array([0.0, -0.5, 0.0]), tilt) * mixer.motor_share
+    assert pitched[2] <= 0.3 * params.thrust_max_n + 1e-9  # never asked for more than it has
+
+
 def test_gains_load_from_yaml_and_reject_bad_fields(tmp_path):
     assert isinstance(load_gains("tiltrotor"), PIDGains)
     path = tmp_path / "gains.yaml"
