@@ -2,6 +2,13 @@
 # 100 Hz control, a 1 s horizon (gamma 0.99), big minibatches, and a standard deviation
 # decayed from 0.4 to 0.1 over the run: with a learned log-std the policy stays noisy
 # and settles 0.15-0.8 m off the goal.
+# Two departures from the paper's task, both only in training (evaluation keeps the paper's
+# starts and reward): a goal bonus of 5 per step within 0.2 m (the released code gave 15
+# within 0.087 m), because without it the policy often settled 0.2-0.7 m above the goal,
+# where exploration noise was least likely to drop it out of the cube (quadcopter seed 3:
+# 8 of 200 starts reached; with the bonus 198); and starting attitudes within +-75 deg
+# instead of +-60 deg, so that the paper's hardest starts lie inside the training set
+# (they were most of the remaining failures).
 total_steps: 3000000
 num_envs: 64
 num_steps: 128
@@ -22,5 +29,8 @@ final_sigma: 0.1
 reward_scale: 0.1
 control_substeps: 1
 so3_episodes: 500
+train_attitude_max_rad: 1.309
 hidden: 64
 checkpoint_every: 50
+goal_bonus: 5.0
+goal_bonus_radius_m: 0.2
