@@ -122,3 +122,55 @@ def fly_waypoints(params: VehicleParams, controller, waypoints, *, seed: int = 0
         command = controller.update(state, setpoint, params.timestep_s)
         batch.vehicles.step(command.thrust_n[None], command.tilt_rate_rads[None] if params.has_tilt else None)
     return {"position_m": np.array(path), "reached_steps": np.array(reached), "waypoints": np.asarray(waypoints)}
+
+
+SELECTION_SEEDS = range(10_000, 10_200)   # choose the shipped seed on these starts...
+REPORT_SEEDS = range(0, 200)              # ...and report on these, which played no part in choosing
+
+
+def hover_scores(runs: dict[int, dict[str, Path]], processes: int = 2, selection=SELECTION_SEEDS,
+                 report=REPORT_SEEDS) -> list[dict]:
+    """Issue 3's hover target for every seed's quadcopter and Developmental-NN: starts
+    reached within 0.2 m from the paper's training distribution (goal (0, 0, 5)), on a
+    selection set and on a separate reporting set."""
+    import functools
+
+    from autopilot.control import make_controller
+    from vectorpilot.vehicle import load_vehicle
+
+    rows = []
+    for seed, dirs in sorted(runs.items()):
+        for vehicle, key in (("quadcopter", "quadcopter"), ("tiltrotor", "developmental")):
+            path = dirs[key] / "policy.npz"
+            if not path.exists():
+                continue
+            params = load_vehicle(vehicle)
+            factory = functools.partial(make_controller, params, "policy", str(path))
+            row = {"seed": seed, "vehicle": vehicle}
+            for name, seeds in (("selection", selection), ("report", report)):
+                results = run_trials(params, HoverTask(), factory, seeds, processes=processes)
+                row[f"{name}_reached"] = sum(r.reached for r in results)
+                row[f"{name}_of"] = len(results)
+                if name == "report":
+                    row["report_left_cube"] = sum(r.left_bounds for r in results)
+                    finals = [r.final_distance_m for r in results if not r.left_bounds]
+                    row["report_median_final_m"] = float(np.median(finals)) if finals else float("nan")
+            rows.append(row)
+    return rows
+
+
+def write_hover(rows: list[dict], out: Path) -> Path:
+    path = out / "hover.csv"
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def best_seed(rows: list[dict]) -> int:
+    """The seed whose weaker vehicle reaches the most selection starts (ties: the lower seed)."""
+    worst = {}
+    for row in rows:
+        worst[row["seed"]] = min(worst.get(row["seed"], row["selection_reached"]), row["selection_reached"])
+    return min(worst, key=lambda s: (-worst[s], s))

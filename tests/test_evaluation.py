@@ -6,7 +6,7 @@ import numpy as np
 
 from autopilot.control.carrot import carrot
 from autopilot.control.pid import CascadedPID
-from learn.evaluate import ABLATION_SEED0, fault_ablation, fly_waypoints, write_ablation
+from learn.evaluate import ABLATION_SEED0, best_seed, fault_ablation, fly_waypoints, hover_scores, write_ablation
 from learn.trials import faulty_servos_for, run_trial
 from learn.task import HoverTask
 from vectorpilot.vehicle import load_vehicle
@@ -47,3 +47,22 @@ def test_pid_flies_far_waypoints_through_the_carrot():
     assert len(flight["reached_steps"]) == 3
     step = np.diff(flight["position_m"], axis=0)
     assert np.linalg.norm(step, axis=1).max() < 0.1  # no jumps: a continuous flight at 100 Hz
+
+
+def test_hover_scores_every_seed_and_the_shipped_seed_is_chosen_on_the_selection_starts_only(tmp_path):
+    import shutil
+
+    from autopilot.control.policy import shipped_policy
+    from learn.experiment import run_dirs
+
+    dirs = run_dirs(tmp_path, 0)
+    for key, vehicle in (("quadcopter", "quadcopter"), ("developmental", "tiltrotor")):
+        dirs[key].mkdir(parents=True)
+        shutil.copyfile(shipped_policy(vehicle), dirs[key] / "policy.npz")
+    rows = hover_scores({0: dirs}, processes=1, selection=range(100, 103), report=range(3))
+    assert [(r["seed"], r["vehicle"], r["selection_of"], r["report_of"]) for r in rows] == \
+        [(0, "quadcopter", 3, 3), (0, "tiltrotor", 3, 3)]
+    assert all(0 <= r["report_reached"] <= 3 for r in rows)
+    table = [{"seed": 0, "selection_reached": 199, "report_reached": 100}, {"seed": 0, "selection_reached": 150, "report_reached": 200},
+             {"seed": 1, "selection_reached": 190, "report_reached": 0}, {"seed": 1, "selection_reached": 191, "report_reached": 0}]
+    assert best_seed(table) == 1  # the weaker vehicle decides, and the report set never does

@@ -23,7 +23,9 @@ WAYPOINTS = [(0.0, 0.0, 3.0), (3.0, 0.0, 3.0), (3.0, 3.0, 4.0), (0.0, 3.0, 4.0),
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder of `vectorpilot experiment` runs")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    parser.add_argument("--policy-seed", type=int, default=0, help="seed whose policies fly (b)-(d)")
+    parser.add_argument("--policy-seed", default="best",
+                        help="seed whose policies fly (b)-(d): a number, or best (default): the seed whose weaker "
+                             "vehicle hovers best on the selection starts (the reported hover starts play no part)")
     parser.add_argument("--trials", type=int, default=100, help="trials per ablation column (default 100)")
     parser.add_argument("--processes", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("results"))
@@ -36,10 +38,12 @@ def run(args: argparse.Namespace) -> int:
 
     from autopilot.control.pid import CascadedPID
     from autopilot.control.policy import NumpyActor, PolicyController
-    from learn.evaluate import fault_ablation, fly_waypoints, reward_curves, steps_to_fraction, write_ablation
+    from learn.evaluate import (best_seed, fault_ablation, fly_waypoints, hover_scores, reward_curves, steps_to_fraction,
+                                write_ablation, write_hover)
     from learn.experiment import run_dirs
     from learn.task import HoverTask
     from learn.trials import run_trial
+    from vectorpilot.config import ConfigError
     from vectorpilot.plotting import plot_flight
     from vectorpilot.vehicle import load_vehicle
 
@@ -64,7 +68,26 @@ def run(args: argparse.Namespace) -> int:
             print(f"(a) {method}: 90% of final reward after {speed[method]['mean']:,.0f} +- {speed[method]['std']:,.0f} steps "
                   f"({len(steps)} seeds)")
         summary["steps_to_90_percent"] = speed
-    chosen = dirs[args.policy_seed] if args.policy_seed in dirs else run_dirs(args.runs, args.policy_seed)
+    hover = hover_scores({s: d for s, d in dirs.items()}, processes=args.processes)
+    if hover:
+        write_hover(hover, out)
+        summary["hover"] = hover
+        for row in hover:
+            print(f"    hover seed {row['seed']} {row['vehicle']:<10} selection {row['selection_reached']}/{row['selection_of']}  "
+                  f"report {row['report_reached']}/{row['report_of']} (left the cube {row['report_left_cube']}, "
+                  f"final {row['report_median_final_m'] * 100:.1f} cm)")
+    if args.policy_seed == "best":
+        if not hover:
+            raise ConfigError(f"--policy-seed best: no trained policies under {args.runs}")
+        policy_seed = best_seed(hover)
+    else:
+        try:
+            policy_seed = int(args.policy_seed)
+        except ValueError:
+            raise ConfigError(f"--policy-seed {args.policy_seed!r}: expected a number or best") from None
+    summary["policy_seed"] = policy_seed
+    print(f"    policies of seed {policy_seed} fly (b)-(d)")
+    chosen = dirs[policy_seed] if policy_seed in dirs else run_dirs(args.runs, policy_seed)
     controllers = {"PID": functools.partial(CascadedPID, tilt)}
     for name, key in (("Developmental-NN", "developmental"), ("Conventional-NN", "conventional")):
         path = chosen[key] / "policy.npz"
