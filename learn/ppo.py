@@ -58,6 +58,8 @@ class PPOConfig:
     goal_bonus: float = param(0.0, lo=0.0, hi=1e6, doc="HoverTask.goal_bonus during training (0 = the paper's reward)")
     goal_bonus_radius_m: float = param(0.0866, unit="m", lo=0.0, hi=1.0, doc="HoverTask.goal_bonus_radius_m during training (released code: 0.0866)")
     train_bound_m: float = param(1.5, unit="m", lo=1.1, hi=3.0, doc="HoverTask.bound_half_width_m during training (1.5 = the paper's 3 m cube)")
+    train_max_steps: int = param(1500, lo=10, hi=10**6, doc="HoverTask.max_steps during training: shorter episodes reset "
+                                 "more often, so more of the data is recovery from a start (truncation is bootstrapped)")
     train_start_half_width_m: float = param(1.0, unit="m", lo=0.0, hi=2.9, doc="HoverTask.start_half_width_m during training (1.0 = the paper's 2 m cube)")
     train_attitude_max_rad: float = param(math.pi / 3, unit="rad", lo=0.0, hi=math.pi, doc="HoverTask.start_attitude_max_rad during training (pi/3 = the paper's starts)")
     hidden: int = param(64, lo=4, hi=4096, doc="width of A1, A2, C1, C2 and M1")
@@ -136,7 +138,8 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
     rng = np.random.default_rng(seed)
     task = HoverTask(control_substeps=cfg.control_substeps, so3_episodes=math.ceil(cfg.so3_episodes / cfg.num_envs),
                      goal_bonus=cfg.goal_bonus, goal_bonus_radius_m=cfg.goal_bonus_radius_m, bound_half_width_m=cfg.train_bound_m,
-                     start_attitude_max_rad=cfg.train_attitude_max_rad, start_half_width_m=cfg.train_start_half_width_m)
+                     start_attitude_max_rad=cfg.train_attitude_max_rad, start_half_width_m=cfg.train_start_half_width_m,
+                     max_steps=cfg.train_max_steps)
     envs = HoverVecEnv(cfg.num_envs, params, task=task)
     agent = agent if agent is not None else Agent(params.has_tilt, cfg)
     trainable = [p for p in agent.parameters() if p.requires_grad]

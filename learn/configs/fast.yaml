@@ -8,7 +8,11 @@
 # where exploration noise was least likely to drop it out of the cube (quadcopter seed 3:
 # 8 of 200 starts reached; with the bonus 198); and starting attitudes within +-75 deg
 # instead of +-60 deg, so that the paper's hardest starts lie inside the training set
-# (they were most of the remaining failures).
+# (they were most of the remaining failures). Training episodes are 3 s (300 steps, the
+# truncation bootstrapped from the critic) rather than 15 s: five times as many starts, so
+# more of the data is recovery rather than hovering (tilt-rotor seeds 0 and 1: 192 and 188
+# of 200 starts reached with 15 s episodes, 196 and 198 with 3 s; 1.5 s episodes broke
+# the precision: 28-30).
 total_steps: 3000000
 num_envs: 64
 num_steps: 128
@@ -34,3 +38,4 @@ hidden: 64
 checkpoint_every: 50
 goal_bonus: 5.0
 goal_bonus_radius_m: 0.2
+train_max_steps: 300
