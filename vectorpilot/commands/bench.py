@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, help="length of each measurement (env 1 s of wall time, "
                         "lockstep 20 s simulated, realtime 300 s)")
     parser.add_argument("--num-envs", type=int, default=64, help="vehicles in the vectorised environment")
-    parser.add_argument("--rt-priority", type=int, default=0, metavar="N", help="realtime: run both processes SCHED_FIFO at N")
+    parser.add_argument("--rt-priority", type=int, default=0, metavar="N", help="realtime, load: run both processes SCHED_FIFO at N")
     parser.add_argument("--vehicle", choices=VEHICLES, action="append", help="measure only this vehicle (repeatable)")
 
 
@@ -350,7 +350,7 @@ def _flood(port: int, rate_hz: float, stop, counts: dict) -> None:
     counts["_seconds"] = time.perf_counter() - start
 
 
-def load_flight(rate_hz: float, folder) -> dict:
+def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
     """The square mission in real time, with or without a flooding ground station beside the real one."""
     import re
     import threading
@@ -361,7 +361,8 @@ def load_flight(rate_hz: float, folder) -> dict:
 
     flood_port = free_port()
     mission = load_mission(Path(__file__).resolve().parents[2] / "missions" / "square.plan").items
-    processes = launch(Path(folder), "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"],
+    realtime = ["--realtime"] + (["--rt-priority", str(rt_priority)] if rt_priority else [])
+    processes = launch(Path(folder), "quadcopter", sitl_args=realtime, autopilot_args=realtime,
                        extra_gcs_ports=[flood_port])
     stop, counts = threading.Event(), {}
     flooder = threading.Thread(target=_flood, args=(flood_port, rate_hz, stop, counts)) if rate_hz else None
@@ -402,8 +403,8 @@ def run(args: argparse.Namespace) -> int:
         import tempfile
 
         with tempfile.TemporaryDirectory() as quiet_dir, tempfile.TemporaryDirectory() as loud_dir:
-            quiet = load_flight(0.0, quiet_dir)
-            loud = load_flight(args.rate, loud_dir)
+            quiet = load_flight(0.0, quiet_dir, args.rt_priority)
+            loud = load_flight(args.rate, loud_dir, args.rt_priority)
         sent, seconds = loud["flood"].get("_sent", 0), loud["flood"].get("_seconds", 1.0)
         print(f"real-time square mission (quadcopter), beside a ground station flooding {sent / seconds:,.0f} valid "
               f"requests/s ({sent:,} in {seconds:.0f} s; it got {sum(v for k, v in loud['flood'].items() if not k.startswith('_')):,} answers)")
