@@ -40,7 +40,7 @@ from autopilot.navigator import Navigator, NavigatorSettings
 from autopilot.parameters import ParameterError, ParameterTable
 from autopilot.simclient import AUTOPILOT_COMPONENT_ID, AUTOPILOT_SYSTEM_ID, SimClient
 from autopilot.supervisor import POLICY, Envelope, Supervisor
-from autopilot.telemetry import STREAMS, VehicleStatus
+from autopilot.telemetry import STREAMS, VehicleStatus, encode_mission_current
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.messages import ActuatorCommand, Setpoint
 from vectorpilot.mission import check_item
@@ -378,7 +378,7 @@ class Autopilot:
         return mavlink.MISSION_STATE_PAUSED if nav.current > 0 else mavlink.MISSION_STATE_NOT_STARTED
 
     def _mission_current(self):
-        return self.mav.mission_current_encode(self.navigator.current, len(self.navigator.items), self._mission_state(), 0)
+        return encode_mission_current(self.mav, self.navigator.current, len(self.navigator.items), self._mission_state())
 
     def status(self) -> VehicleStatus:
         state = self.state  # what the autopilot believes, as PX4 reports its estimate

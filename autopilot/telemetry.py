@@ -147,8 +147,13 @@ def extended_sys_state(mav, s: VehicleStatus):
     return mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
 
 
+def encode_mission_current(mav, seq: int, total: int, state: int):
+    """MISSION_CURRENT, the one encoding for the stream and for the event-driven sends."""
+    return mav.mission_current_encode(seq, total, state, 0)
+
+
 def mission_current(mav, s: VehicleStatus):
-    return mav.mission_current_encode(s.mission_seq, s.mission_total, s.mission_state, 0)
+    return encode_mission_current(mav, s.mission_seq, s.mission_total, s.mission_state)
 
 
 def autopilot_version(mav, s: VehicleStatus):
