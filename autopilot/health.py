@@ -109,13 +109,13 @@ class ActuatorHealth:
                                     share=float(self._share[i])))
         return findings
 
-    def _servos(self, command: ActuatorCommand, state: VehicleState, dt: float, flying: bool) -> list[Finding]:
+    def _servos(self, command: ActuatorCommand, state: VehicleState, dt: float, airborne: bool) -> list[Finding]:
         p, tilt = self.params, np.asarray(state.tilt_rad, dtype=float)
         findings = []
         if self._sent is not None:
             sent_tilt, sent_rate = self._sent
             ran = self._servo.applied_rate(tilt - sent_tilt, dt)
-            if flying and self._previous_rate is not None:
+            if airborne and self._previous_rate is not None:
                 change = np.abs(sent_rate - self._previous_rate)
                 excited = change > SERVO_EXCITATION_RADS
                 ignored = np.abs(ran - sent_rate) > 0.5 * change
@@ -136,6 +136,7 @@ class ActuatorHealth:
             self._previous_rate = sent_rate
         # The rate the simulator will run: limited by the servo and by its end stops.
         rate = np.clip(command.tilt_rate_rads, -p.tilt_rate_max_rads, p.tilt_rate_max_rads)
-        rate = np.clip(rate, (-p.tilt_range_rad - tilt) / dt, (p.tilt_range_rad - tilt) / dt)
+        lower, upper = p.servo_end_stops(tilt, dt)
+        rate = np.minimum(np.maximum(rate, lower), upper)
         self._sent = (tilt, rate)
         return findings

@@ -128,11 +128,21 @@ SELECTION_SEEDS = range(10_000, 10_200)   # choose the shipped seed on these sta
 REPORT_SEEDS = range(0, 200)              # ...and report on these, which played no part in choosing
 
 
+def hover_score(params: VehicleParams, make_controller, seeds, processes: int = 2) -> dict:
+    """The hover target on `seeds` of the paper's training start distribution (goal (0, 0, 5)):
+    starts reached within 0.2 m inside 1500 steps, starts that left the cube, and the median
+    final distance of the rest. `make_controller` must be picklable."""
+    results = run_trials(params, HoverTask(), make_controller, seeds, processes=processes)
+    finals = [r.final_distance_m for r in results if not r.left_bounds]
+    return {"reached": sum(r.reached for r in results), "of": len(results),
+            "left_cube": sum(r.left_bounds for r in results),
+            "median_final_m": float(np.median(finals)) if finals else float("nan")}
+
+
 def hover_scores(runs: dict[int, dict[str, Path]], processes: int = 2, selection=SELECTION_SEEDS,
                  report=REPORT_SEEDS) -> list[dict]:
-    """Issue 3's hover target for every seed's quadcopter and Developmental-NN: starts
-    reached within 0.2 m from the paper's training distribution (goal (0, 0, 5)), on a
-    selection set and on a separate reporting set."""
+    """`hover_score` for every seed's quadcopter and Developmental-NN, on a selection set and
+    on a separate reporting set."""
     import functools
 
     from autopilot.control import make_controller
@@ -146,16 +156,12 @@ def hover_scores(runs: dict[int, dict[str, Path]], processes: int = 2, selection
                 continue
             params = load_vehicle(vehicle)
             factory = functools.partial(make_controller, params, "policy", str(path))
-            row = {"seed": seed, "vehicle": vehicle}
-            for name, seeds in (("selection", selection), ("report", report)):
-                results = run_trials(params, HoverTask(), factory, seeds, processes=processes)
-                row[f"{name}_reached"] = sum(r.reached for r in results)
-                row[f"{name}_of"] = len(results)
-                if name == "report":
-                    row["report_left_cube"] = sum(r.left_bounds for r in results)
-                    finals = [r.final_distance_m for r in results if not r.left_bounds]
-                    row["report_median_final_m"] = float(np.median(finals)) if finals else float("nan")
-            rows.append(row)
+            chosen_on = hover_score(params, factory, selection, processes)
+            reported = hover_score(params, factory, report, processes)
+            rows.append({"seed": seed, "vehicle": vehicle, "selection_reached": chosen_on["reached"],
+                         "selection_of": chosen_on["of"], "report_reached": reported["reached"],
+                         "report_of": reported["of"], "report_left_cube": reported["left_cube"],
+                         "report_median_final_m": reported["median_final_m"]})
     return rows
 
 

@@ -169,10 +169,7 @@ class VehicleBatch:
                 self.held_tilt_rate[:] = rate
             # The servo's end stops: never command a rate that would carry a tilt past its
             # range within this control period (the hinge limit catches what is left).
-            period = substeps * p.timestep_s
-            tilt = self.qpos[:, TILT]
-            upper = (p.tilt_range_rad - tilt) / period
-            lower = (-p.tilt_range_rad - tilt) / period
+            lower, upper = p.servo_end_stops(self.qpos[:, TILT], substeps * p.timestep_s)
             ctrl[:, 4:8] = np.minimum(np.maximum(self.held_tilt_rate, lower), upper)
         if not np.all(np.isfinite(ctrl)):
             raise ValueError("actuator commands must be finite")

@@ -12,6 +12,7 @@ from autopilot.flight_log import read_messages
 from vectorpilot.commands.fly import free_port, launch, start_autopilot
 from vectorpilot.groundlink import GroundLink
 from vectorpilot.missionfile import load_mission
+from vectorpilot.rotations import tilt_cosine
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
@@ -307,5 +308,4 @@ def test_a_motor_failing_in_flight_without_a_control_margin_lands_the_vehicle_un
     assert 4.0 < failed_at < 4.6  # found within 0.6 s of the failure
     touchdown = next(t for t in ticks if t["time_s"] > failed_at and t["landed"])
     assert abs(touchdown["state"]["velocity_mps"][2]) < 1.0
-    w, x, y, z = ticks[-1]["state"]["quaternion_wxyz"]
-    assert 1.0 - 2.0 * (x * x + y * y) > 0.9  # upright on the ground: landed, not crashed
+    assert tilt_cosine(ticks[-1]["state"]["quaternion_wxyz"]) > 0.9  # upright on the ground: landed, not crashed

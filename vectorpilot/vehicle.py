@@ -71,6 +71,11 @@ class VehicleParams:
         """F_h = m g / 4, equation (5) of the paper: the centre of the thrust action range."""
         return self.mass_kg * GRAVITY_MPS2 / 4.0
 
+    def servo_end_stops(self, tilt_rad, period_s: float):
+        """(slowest, fastest) tilt rate that keeps each servo inside its range for one control
+        period from `tilt_rad`: the simulator's end stops, which the health monitor mirrors."""
+        return (-self.tilt_range_rad - tilt_rad) / period_s, (self.tilt_range_rad - tilt_rad) / period_s
+
     @property
     def core_mass_kg(self) -> float:
         return self.mass_kg - 4 * self.rotor_mass_kg

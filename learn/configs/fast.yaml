@@ -2,14 +2,14 @@
 # 100 Hz control, a 1 s horizon (gamma 0.99), big minibatches, and a standard deviation
 # decayed from 0.4 to 0.1 over the run: with a learned log-std the policy stays noisy
 # and settles 0.15-0.8 m off the goal.
-# Two departures from the paper's task, both only in training (evaluation keeps the paper's
+# Three departures from the paper's task, all only in training (evaluation keeps the paper's
 # starts and reward): a goal bonus of 5 per step within 0.2 m (the released code gave 15
 # within 0.087 m), because without it the policy often settled 0.2-0.7 m above the goal,
 # where exploration noise was least likely to drop it out of the cube (quadcopter seed 3:
-# 8 of 200 starts reached; with the bonus 198); and starting attitudes within +-75 deg
+# 8 of 200 starts reached; with the bonus 198); starting attitudes within +-75 deg
 # instead of +-60 deg, so that the paper's hardest starts lie inside the training set
-# (they were most of the remaining failures). Training episodes are 3 s (300 steps, the
-# truncation bootstrapped from the critic) rather than 15 s: five times as many starts, so
+# (they were most of the remaining failures); and training episodes of 3 s (300 steps, the
+# truncation bootstrapped from the critic) rather than 15 s, five times as many starts, so
 # more of the data is recovery rather than hovering (tilt-rotor seeds 0 and 1: 192 and 188
 # of 200 starts reached with 15 s episodes, 196 and 198 with 3 s; 1.5 s episodes broke
 # the precision: 28-30).

@@ -171,6 +171,11 @@ def measure_ping_pong(seconds: float) -> float:
     return rate
 
 
+def _realtime_flags(rt_priority: int) -> list[str]:
+    """sitl's and autopilot's flags for a real-time run, with SCHED_FIFO when asked."""
+    return ["--realtime", *(["--rt-priority", str(rt_priority)] if rt_priority else [])]
+
+
 def _hover_processes(vehicle: str, simulated_s: float, realtime: bool, folder, ground_port: int = 0,
                      log: bool = True, rt_priority: int = 0):
     """sitl and an autopilot that arms and hovers at (0, 0, 2), both with piped output."""
@@ -180,7 +185,7 @@ def _hover_processes(vehicle: str, simulated_s: float, realtime: bool, folder, g
     from vectorpilot.commands.fly import free_port
 
     port = free_port()
-    mode = (["--realtime"] if realtime else []) + (["--rt-priority", str(rt_priority)] if rt_priority else [])
+    mode = _realtime_flags(rt_priority) if realtime else []
     sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(port),
                              "--duration", str(simulated_s), *mode], stdout=subprocess.PIPE, text=True)
     logging = ["--log", str(Path(folder) / "bench.mcap")] if log else []
@@ -361,7 +366,7 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
 
     flood_port = free_port()
     mission = load_mission(Path(__file__).resolve().parents[2] / "missions" / "square.plan").items
-    realtime = ["--realtime"] + (["--rt-priority", str(rt_priority)] if rt_priority else [])
+    realtime = _realtime_flags(rt_priority)
     processes = launch(Path(folder), "quadcopter", sitl_args=realtime, autopilot_args=realtime,
                        extra_gcs_ports=[flood_port])
     stop, counts = threading.Event(), {}

@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"(a) {method}: 90% of final reward after {speed[method]['mean']:,.0f} +- {speed[method]['std']:,.0f} steps "
                   f"({len(steps)} seeds)")
         summary["steps_to_90_percent"] = speed
-    hover = hover_scores({s: d for s, d in dirs.items()}, processes=args.processes)
+    hover = hover_scores(dirs, processes=args.processes)
     if hover:
         write_hover(hover, out)
         summary["hover"] = hover

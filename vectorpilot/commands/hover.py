@@ -85,16 +85,12 @@ def score(params, args: argparse.Namespace) -> int:
     import functools
 
     from autopilot.control import make_controller
+    from learn.evaluate import hover_score
     from learn.task import HoverTask
-    from learn.trials import run_trials
 
-    task = HoverTask()
     factory = functools.partial(make_controller, params, args.controller, args.policy)
-    results = run_trials(params, task, factory, range(args.trials), processes=args.processes)
-    reached = sum(r.reached for r in results)
-    left = sum(r.left_bounds for r in results)
-    finals = np.array([r.final_distance_m for r in results if not r.left_bounds])
-    print(f"{params.kind} {args.controller} {args.policy or '(shipped)'}: reached {task.success_radius_m} m in "
-          f"{reached}/{args.trials} training starts; left the cube {left}; final distance median "
-          f"{np.median(finals) * 100 if finals.size else float('nan'):.1f} cm")
+    result = hover_score(params, factory, range(args.trials), args.processes)
+    print(f"{params.kind} {args.controller} {args.policy or '(shipped)'}: reached {HoverTask().success_radius_m} m in "
+          f"{result['reached']}/{result['of']} training starts; left the cube {result['left_cube']}; final distance "
+          f"median {result['median_final_m'] * 100:.1f} cm")
     return 0
