@@ -4,12 +4,19 @@ Like PX4 SITL it sends to 127.0.0.1:14550 (ground stations) and 127.0.0.1:14540 
 from one bound port, and answers any peer that talks to it. Datagrams that do not parse
 are counted and dropped; a peer that went away (ICMP port unreachable) is not an error.
 Every message in and out goes to `on_traffic` (the flight log).
+
+A flood from one sender must not starve the others, or the control loop: datagrams are
+taken off the socket into a queue per sender (at most `MAX_READS_PER_CALL` a call; a sender
+more than `PEER_QUEUE` datagrams ahead loses its oldest, counted as shed) and served one
+per sender in turn until the caller's time is up.
 """
 
 from __future__ import annotations
 
 import socket
-from typing import Callable
+import time
+from collections import deque
+from typing import Callable, Iterator
 
 from vectorpilot import signing
 from vectorpilot.simlink import new_mavlink, parse_datagram
@@ -17,7 +24,9 @@ from vectorpilot.simlink import new_mavlink, parse_datagram
 GCS_PORT = 14550
 API_PORT = 14540
 GCS_BIND_PORT = 18570
-MAX_DATAGRAMS_PER_POLL = 32  # per call: the control loop comes back between batches
+MAX_READS_PER_CALL = 256   # datagrams taken off the socket per call: reading is bounded too
+PEER_QUEUE = 64            # datagrams waiting per sender; beyond that the sender's oldest are shed
+MAX_QUEUED = 1024          # datagrams waiting in all; beyond that new ones are shed
 
 
 class GcsLink:
@@ -38,43 +47,70 @@ class GcsLink:
         self.incomplete = 0
         self.received = 0
         self.rejected_unsigned = 0   # with a key: unsigned, badly signed or replayed messages that would change state
+        self.shed = 0                # datagrams dropped unread because their sender was too far ahead
+        self._queues: dict[tuple, deque] = {}
+        self.queued = 0
         if signing_key is not None:
             signing.enable(self.mav, signing_key)
             signing.enable(self.rx, signing_key, allow_unsigned=lambda msg_id: msg_id in signing.READ_ONLY)
 
-    def receive(self, now: float) -> list[tuple[object, tuple]]:
-        """Every message waiting on the socket, with its sender's address; malformed ones counted and dropped."""
-        out = []
-        for _ in range(MAX_DATAGRAMS_PER_POLL):
+    def _take_from_socket(self) -> None:
+        for _ in range(MAX_READS_PER_CALL):
             try:
                 data, sender = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
-                break
+                return
             except ConnectionRefusedError:
                 continue
-            try:
-                messages = parse_datagram(self.rx, data)
-            except Exception:  # noqa: BLE001 - a hostile datagram must not stop the autopilot
-                self.malformed += 1
+            if self.queued >= MAX_QUEUED:
+                self.shed += 1
                 continue
-            if not messages:
-                self.incomplete += 1   # a truncated packet or noise without a packet start
-            for msg in messages:
-                if msg.get_type() == "BAD_DATA":
-                    if "signature" in str(getattr(msg, "reason", "")):
-                        self.rejected_unsigned += 1
-                    else:
-                        self.malformed += 1
-                    continue
-                if msg.get_type() == "SETUP_SIGNING":
-                    self.rejected_unsigned += 1  # keys are not set over the air, and never logged
-                    continue
-                self.peers[sender] = now
-                self.received += 1
-                if self.on_traffic:
-                    self.on_traffic("in", msg)
-                out.append((msg, sender))
-        return out
+            queue = self._queues.setdefault(sender, deque())
+            if len(queue) >= PEER_QUEUE:
+                queue.popleft()
+                self.shed += 1
+                self.queued -= 1
+            queue.append(data)
+            self.queued += 1
+
+    def receive(self, now: float, until: float | None = None) -> Iterator[tuple[object, tuple]]:
+        """The messages waiting, with their senders' addresses, one datagram per sender in turn,
+        until time.monotonic() reaches `until`; malformed ones counted and dropped."""
+        self._take_from_socket()
+        while self._queues:
+            for sender in list(self._queues):
+                if until is not None and time.monotonic() >= until:
+                    return
+                queue = self._queues[sender]
+                data = queue.popleft()
+                self.queued -= 1
+                if not queue:
+                    del self._queues[sender]
+                yield from self._parse(data, sender, now)
+
+    def _parse(self, data: bytes, sender: tuple, now: float) -> Iterator[tuple[object, tuple]]:
+        try:
+            messages = parse_datagram(self.rx, data)
+        except Exception:  # noqa: BLE001 - a hostile datagram must not stop the autopilot
+            self.malformed += 1
+            return
+        if not messages:
+            self.incomplete += 1   # a truncated packet or noise without a packet start
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                if "signature" in str(getattr(msg, "reason", "")):
+                    self.rejected_unsigned += 1
+                else:
+                    self.malformed += 1
+                continue
+            if msg.get_type() == "SETUP_SIGNING":
+                self.rejected_unsigned += 1  # keys are not set over the air, and never logged
+                continue
+            self.peers[sender] = now
+            self.received += 1
+            if self.on_traffic:
+                self.on_traffic("in", msg)
+            yield msg, sender
 
     def destinations(self) -> list[tuple]:
         return list(dict.fromkeys([*self.targets, *self.peers]))

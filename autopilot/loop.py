@@ -47,11 +47,15 @@ from vectorpilot.mission import check_item
 from vectorpilot.modes import FlightMode
 from vectorpilot.rotations import tilt_cosine
 from vectorpilot.simlink import SIM_HOST, SIM_PORT, SensorFrame
+from vectorpilot.timing import TickDeadlines, TimeBudget
 from vectorpilot.vehicle import VehicleParams
 
 STATUSTEXT_CHARS = 50
 MISSION_TIMEOUT_POLL_S = 0.05
 SPIN_S = 0.0003  # in lockstep the next frame is a few hundred microseconds away: poll, then sleep
+GROUND_SHARE = 0.25    # the ground link may use a quarter of the loop's wall time, averaged ...
+GROUND_BURST_S = 0.005  # ... and at most 5 ms at once: a flooding ground station cannot starve control
+GROUND_SLICE_S = 0.001  # once it has used its time, it waits for this much again before serving
 
 
 @dataclasses.dataclass
@@ -121,6 +125,8 @@ class Autopilot:
         self.setpoint: Setpoint | None = None
         self.controller, self.reason = "idle", ""
         self.ticks = 0
+        self.deadlines = TickDeadlines()  # real time: ticks whose command went out after the next frame came
+        self.ground_budget = TimeBudget(GROUND_SHARE, GROUND_BURST_S, time.monotonic())
         self.ticks_by_controller = {"policy": 0, "pid": 0, "idle": 0}
         self.used_ah = 0.0
         self.current_a = 0.0
@@ -432,12 +438,16 @@ class Autopilot:
 
     # -- the ground link ---------------------------------------------------------------
     def serve_ground(self, now: float) -> None:
-        for msg, sender in self.gcs.receive(now):
-            try:
-                self._handle_ground_message(msg, sender, now)
-            except Exception as exc:  # noqa: BLE001 - one bad message must never stop the flight
-                self.gcs.malformed += 1
-                self.say(f"ignored a {msg.get_type()}: {type(exc).__name__}: {exc}", mavlink.MAV_SEVERITY_WARNING)
+        """Ground messages for as long as the ground link's time budget allows, then its timers."""
+        credit = self.ground_budget.available(now)
+        if credit > 0:
+            for msg, sender in self.gcs.receive(now, until=now + credit):
+                try:
+                    self._handle_ground_message(msg, sender, now)
+                except Exception as exc:  # noqa: BLE001 - one bad message must never stop the flight
+                    self.gcs.malformed += 1
+                    self.say(f"ignored a {msg.get_type()}: {type(exc).__name__}: {exc}", mavlink.MAV_SEVERITY_WARNING)
+            self.ground_budget.spend(time.monotonic() - now, time.monotonic())
         if now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
             self._last_mission_poll = now
             for reply, address in self.mission.poll(now):
@@ -488,8 +498,7 @@ class Autopilot:
     def run(self, stop_after_s: float | None = None) -> int:
         """Fly until the simulator stops sending frames (or `stop_after_s` of simulated time)."""
         start = time.monotonic()
-        last_frame_wall = start
-        sockets = [self.sim.sock, self.gcs.sock]
+        last_frame_wall, just_answered = start, False
         while True:
             now = time.monotonic()
             if self.frame is None:
@@ -505,12 +514,14 @@ class Autopilot:
                 self.sim_link_lost = True
                 self.say(f"simulator link lost: no frame for {now - last_frame_wall:.2f} s", mavlink.MAV_SEVERITY_CRITICAL)
                 self.serve_ground(now)
-            # flying: poll briefly for the next frame before sleeping in select()
-            frame = self.sim.poll_frame(SPIN_S) if self.frame is not None else None
-            readable = [] if frame is not None else select.select(sockets, [], [], 0.05)[0]
+            # just answered: poll briefly for the next frame (lockstep's comes in a few hundred µs) before sleeping in select()
+            frame = self.sim.poll_frame(SPIN_S if just_answered else 0.0) if self.frame is not None else None
+            just_answered = False
+            readable = [] if frame is not None else self._wait_for_input(now)
             if frame is None and self.sim.sock in readable:
                 frame = self.sim.poll_frame()
-            if frame is None and (self.gcs.sock in readable or now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S):
+            if frame is None and (self.gcs.sock in readable or self.gcs.queued or
+                                  now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S):
                 self.serve_ground(time.monotonic())  # the ground link waits while a frame is due: control first
             if frame is not None:
                 if self.sim.resets and self.frame is not None and frame.time_usec <= self.frame.time_usec:
@@ -526,19 +537,35 @@ class Autopilot:
                 if self.first_frame_wall is None:
                     self.first_frame_wall = last_frame_wall
                 self.last_frame_wall = last_frame_wall
+                self.deadlines.frame_arrived(self.sim.first_arrival_s, self.sim.passed_over)
                 command = self.tick(frame)
                 self.sim.send(frame.time_usec, command, self.armed)
+                self.deadlines.command_sent(self.sim.arrival_s, time.monotonic())
+                just_answered = True
                 self.after_tick()
                 if self.gcs_backlog_due(time.monotonic()):
                     self.serve_ground(time.monotonic())  # between frames: a bounded batch of ground messages
                 if stop_after_s is not None and frame.state.time_s >= stop_after_s:
                     return 0
 
+    def _wait_for_input(self, now: float) -> list:
+        """Sleep until a frame comes, or ground messages can be served (they wait on the socket
+        or in the link's queues, and the ground link has time left); the sockets readable."""
+        wait = self.ground_budget.wait_s(now, GROUND_SLICE_S if self.ground_budget.credit_s <= 0 else 0.0)
+        if wait > 0:
+            return select.select([self.sim.sock], [], [], min(wait, 0.05))[0]
+        if self.gcs.queued:
+            return select.select([self.sim.sock], [], [], 0)[0]
+        return select.select([self.sim.sock, self.gcs.sock], [], [], 0.05)[0]
+
     def gcs_backlog_due(self, now: float) -> bool:
-        """Serve the ground link after a tick when its timers are due or messages wait (non-blocking check)."""
+        """Serve the ground link after a tick when its timers are due, or messages wait and it has
+        time left (non-blocking check)."""
         if now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
             return True
-        return bool(select.select([self.gcs.sock], [], [], 0)[0])
+        if self.ground_budget.wait_s(now) > 0:
+            return False
+        return bool(self.gcs.queued or select.select([self.gcs.sock], [], [], 0)[0])
 
     def _link_loss_wall_s(self) -> float:
         """0.5 s of simulated time at the observed speed-up, in wall seconds (never under 0.25 s: a busy machine stalls that long)."""
@@ -548,6 +575,7 @@ class Autopilot:
         self.say("simulator time went backwards: treating it as a restart", mavlink.MAV_SEVERITY_WARNING)
         self.arm(False)
         self.frame = None
+        self.deadlines.reset()
         if self.estimator is not None:
             self.estimator = SensorEstimator(self.origin)
         self.navigator.landed = True

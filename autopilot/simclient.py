@@ -8,6 +8,7 @@ import time
 from pymavlink.dialects.v20 import common as mavlink
 
 from vectorpilot.messages import ActuatorCommand
+from vectorpilot.timing import poll_stamped, recv_stamped, stamp_arrivals
 from vectorpilot.simlink import (SIM_HOST, SIM_PORT, GpsFix, SensorFrame, SensorFrameAssembler, SimLinkError, decode_gps,
                                  encode_command, new_mavlink, parse_datagram)
 from vectorpilot.vehicle import VehicleParams
@@ -35,6 +36,10 @@ class SimClient:
         self.resets = 0
         self.gps: GpsFix | None = None  # the last HIL_GPS fix
         self.last_time_usec = -1
+        self.arrival_s = 0.0        # when the datagram of the frame last returned arrived (monotonic)
+        self.first_arrival_s = 0.0  # when the first frame of that poll arrived: later ones passed it over
+        self.passed_over = 0
+        stamp_arrivals(self.sock)
 
     def hello(self) -> None:
         """Tell the simulator where we are (it answers the first peer that talks to it)."""
@@ -58,33 +63,31 @@ class SimClient:
         self.sock.settimeout(timeout_s)
         while True:
             try:
-                data, _ = self.sock.recvfrom(65535)
+                data, _, arrival = recv_stamped(self.sock)
             except socket.timeout:
                 return None
             frame = self._parse(data)
             if frame is not None:
+                self.arrival_s = self.first_arrival_s = arrival
+                self.passed_over = 0
                 return frame
 
     def poll_frame(self, spin_s: float = 0.0) -> SensorFrame | None:
         """The newest complete frame waiting on the socket, polling for up to `spin_s` without sleeping.
 
         Polling a little before sleeping in select() keeps the core awake for the lockstep
-        answer (about 0.3 ms away), which saves the wake-up latency of two processes per tick."""
-        self.sock.setblocking(False)
-        newest = None
+        answer (about 0.3 ms away), which saves the wake-up latency of two processes per tick.
+        Older frames drained on the way are counted in `passed_over` (ticks the loop missed)."""
+        newest, count = None, 0
         give_up = time.perf_counter() + spin_s
-        while True:
-            try:
-                data, _ = self.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                if newest is not None or time.perf_counter() >= give_up:
-                    return newest
-                continue
-            except ConnectionRefusedError:
-                continue
-            frame = self._parse(data)
+        while (received := poll_stamped(self.sock, 0.0 if newest is not None else give_up - time.perf_counter())) is not None:
+            frame = self._parse(received[0])
             if frame is not None:
-                newest = frame
+                if newest is None:
+                    self.first_arrival_s = received[2]
+                newest, count, self.arrival_s = frame, count + 1, received[2]
+        self.passed_over = max(count - 1, 0)
+        return newest
 
     def _parse(self, data: bytes) -> SensorFrame | None:
         frame = None

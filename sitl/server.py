@@ -30,6 +30,7 @@ import numpy as np
 from sitl.faults import FaultConfig, LinkFaults, ScriptedGust
 from sitl.physics import VehicleBatch
 from sitl.sensors import SensorModel, SensorNoise
+from vectorpilot.timing import DurationHistogram, poll_stamped, recv_stamped, stamp_arrivals
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.simlink import (SIM_HOST, SIM_PORT, SensorFrame, SimLinkError, decode_command, encode_gps,
                                  encode_sensor_frame, new_mavlink, parse_datagram)
@@ -52,10 +53,11 @@ class LinkCounters:
     late_applied: int = 0        # real time: answers to an older frame, flown because nothing newer had come
     link_dropped: int = 0        # datagrams the link-fault model dropped
     link_duplicated: int = 0
-    late_frames: int = 0         # real time: frames whose answer had not come when the next was due
+    late_frames: int = 0         # real time: frames whose answer had not arrived when the next frame was due
     late_times_s: list = dataclasses.field(default_factory=list)  # real time: the simulated times of those frames
     safed_at_s: list = dataclasses.field(default_factory=list)  # real time: when a silent autopilot got its motors cut
-    lateness_s: list = dataclasses.field(default_factory=list)  # real time: send time minus due time
+    lateness: DurationHistogram = dataclasses.field(default_factory=DurationHistogram)  # real time: send time minus due time
+    answer_delay: DurationHistogram = dataclasses.field(default_factory=DurationHistogram)  # frame sent to its answer's arrival
 
 
 class SimServer:
@@ -98,6 +100,9 @@ class SimServer:
         self._link_rng = np.random.default_rng([seed, 2])
         self._outbox: list[tuple[float, bytes]] = []   # delayed datagrams: (wall time due, data)
         self._last_answered = -1
+        self._datagram: bytes | None = None   # the current frame, encoded
+        self._sent_at = 0.0                   # when it last went out (monotonic)
+        stamp_arrivals(self.sock)
 
     def frame(self) -> SensorFrame:
         d = self.data
@@ -109,17 +114,24 @@ class SimServer:
                            angular_rate_rads=reading.angular_rate_rads, magnetic_field_gauss=reading.magnetic_field_gauss,
                            pressure_hpa=reading.pressure_hpa)
 
-    def _send_frame(self) -> None:
-        if self.peer is None:
-            return
+    def _frame_datagram(self) -> bytes:
+        """The current frame's messages in one datagram (one send, one wake-up of the autopilot),
+        built once per step: a resent frame is the same bytes, its sensor noise drawn once."""
         frame = self.frame()
-        # the frame's messages in one datagram: one send, one wake-up of the autopilot
         packets = encode_sensor_frame(self.mav, frame)
         if (self.time_usec // self.period_usec) % self.gps_every == 0:
             noisy = frame.state.position_m + self._gps_rng.normal(0.0, self.gps_noise_m, 3) if self.gps_noise_m else frame.state.position_m
             packets.append(encode_gps(self.mav, self.time_usec, self.origin.to_geodetic(noisy), frame.state.velocity_mps,
                                       self.gps_noise_m))
-        self._transmit(b"".join(packets))
+        return b"".join(packets)
+
+    def _send_frame(self) -> None:
+        if self.peer is None:
+            return
+        if self._datagram is None:
+            self._datagram = self._frame_datagram()
+        self._sent_at = time.monotonic()
+        self._transmit(self._datagram)
         self.counters.frames_sent += 1
 
     def _transmit(self, data: bytes) -> None:
@@ -156,40 +168,36 @@ class SimServer:
         self.vehicle.step(self._thrust, self._tilt_rate, self.substeps)
         mujoco.mj_forward(self.model, self.data)  # sensors of the new state
         self.time_usec += self.period_usec
+        self._datagram = None
 
-    def _poll(self, spin_s: float):
-        """A datagram if one comes within `spin_s`, polling without sleeping: in lockstep the answer
-        is a few hundred microseconds away, and staying awake saves two wake-ups per tick."""
-        self.sock.setblocking(False)
-        give_up = time.perf_counter() + spin_s
-        while True:
-            try:
-                return self.sock.recvfrom(65535)
-            except (BlockingIOError, ConnectionRefusedError):
-                if time.perf_counter() >= give_up:
-                    return None
+    def _next_datagram(self, wait_s: float):
+        """The next datagram within `wait_s` (what has already arrived is read even when the wait
+        is over), with its kernel arrival time; None if none came. In lockstep the answer is a few
+        hundred microseconds away: poll for it before sleeping, which saves two wake-ups per tick."""
+        received = poll_stamped(self.sock, min(SPIN_S, wait_s) if self.lockstep else 0.0)
+        if received is not None or wait_s <= 0:
+            return received
+        self.sock.settimeout(wait_s)
+        try:
+            return recv_stamped(self.sock)
+        except (socket.timeout, BlockingIOError, ConnectionRefusedError):
+            return None  # ConnectionRefused: the autopilot went away; it may come back
 
     def _receive(self, timeout_s: float) -> bool:
-        """Wait up to `timeout_s` for the command answering the current frame; apply it if it comes."""
+        """Wait up to `timeout_s` for the command answering the current frame; apply it if it comes.
+        True when it arrived within the time (by the kernel's stamp, so a stall of this process
+        after it arrived does not make it late)."""
         deadline = time.monotonic() + timeout_s
         while True:
-            remaining = deadline - time.monotonic()
+            wait = deadline - time.monotonic()
             if self._outbox:
-                remaining = min(remaining, self._release_delayed())
-            if remaining <= 0:
+                wait = min(wait, self._release_delayed())
+            received = self._next_datagram(max(wait, 0.0))
+            if received is None:
                 if time.monotonic() >= deadline:
                     return False
                 continue
-            received = self._poll(SPIN_S) if self.lockstep else None
-            if received is None:
-                self.sock.settimeout(remaining)
-                try:
-                    received = self.sock.recvfrom(65535)
-                except (socket.timeout, BlockingIOError):
-                    continue
-                except ConnectionRefusedError:
-                    continue  # the autopilot went away; it may come back
-            data, sender = received
+            data, sender, arrival = received
             if self.peer is None:
                 self.peer = sender
             if self.link.loss_probability and self._link_rng.random() < self.link.loss_probability:
@@ -225,37 +233,50 @@ class SimServer:
                 if answered != self.time_usec:
                     self.counters.late_applied += 1
                     continue  # a late answer is flown; the answer to this frame may still come
-                return True
+                self.counters.answer_delay.add(arrival - self._sent_at)
+                return self.lockstep or arrival <= deadline
 
     def run(self, duration_s: float) -> LinkCounters:
-        """Serve until `duration_s` of simulated time has passed."""
+        """Serve until `duration_s` of simulated time has passed.
+
+        In real time the answer is awaited until the next frame is due; the step and the next
+        frame are computed as soon as it comes, so the next frame leaves on time. A frame this
+        process sent late (it was itself descheduled) still gives the autopilot a whole period
+        to answer: the simulator catches up at the pace of the answers, rather than flying a row
+        of old commands for its own stall. After a late answer the schedule rules again, so a
+        silent or slow autopilot cannot slow the simulator down."""
         end_usec = int(duration_s * 1e6)
         while self.peer is None:
             self._receive(0.1)
-        wall_start = time.monotonic()
+        wall_start, previous_late = time.monotonic(), False
         while self.time_usec < end_usec:
-            self._send_frame()
             if self.lockstep:
+                self._send_frame()
                 while not self._receive(self.resend_s if self.counters.commands_applied else 0.1):
                     self.counters.resends += 1
                     self._send_frame()
-            else:
-                due = wall_start + (self.time_usec + self.period_usec) * 1e-6 / self.speed
-                if not self._receive(max(0.0, due - time.monotonic())):
-                    self.counters.late_frames += 1
-                    self.counters.late_times_s.append(self.time_usec * 1e-6)
-                silent = self._last_answered >= 0 and self.time_usec - self._last_answered >= SILENCE_SAFE_USEC
-                if silent and self._thrust.any():
-                    self._thrust[:] = 0.0  # the autopilot is gone: motors off, servos still
-                    if self._tilt_rate is not None:
-                        self._tilt_rate[:] = 0.0
-                    self.counters.safed_at_s.append(self.time_usec * 1e-6)
-                sleep = due - time.monotonic()
-                if sleep > 0:
-                    time.sleep(sleep)
+                self._step()
+                continue
+            due = wall_start + (self.time_usec + self.period_usec) * 1e-6 / self.speed
+            if self.time_usec > 0:
+                send_at = wall_start + self.time_usec * 1e-6 / self.speed
+                if send_at > time.monotonic():
+                    time.sleep(send_at - time.monotonic())
+                self.counters.lateness.add(time.monotonic() - send_at)
+            self._send_frame()
+            deadline = due if previous_late else max(due, self._sent_at + self.period_usec * 1e-6 / self.speed)
+            previous_late = not self._receive(max(0.0, deadline - time.monotonic()))
+            if previous_late:
+                self.counters.late_frames += 1
+                self.counters.late_times_s.append(self.time_usec * 1e-6)
+            silent = self._last_answered >= 0 and self.time_usec - self._last_answered >= SILENCE_SAFE_USEC
+            if silent and self._thrust.any():
+                self._thrust[:] = 0.0  # the autopilot is gone: motors off, servos still
+                if self._tilt_rate is not None:
+                    self._tilt_rate[:] = 0.0
+                self.counters.safed_at_s.append(self.time_usec * 1e-6)
             self._step()
-            if not self.lockstep:
-                self.counters.lateness_s.append(time.monotonic() - (wall_start + self.time_usec * 1e-6 / self.speed))
+            self._datagram = self._frame_datagram()
         return self.counters
 
     def close(self) -> None:

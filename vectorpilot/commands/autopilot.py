@@ -122,11 +122,14 @@ def summary(pilot, hover: np.ndarray | None) -> str:
     if pilot.first_frame_wall is not None and pilot.ticks > 1:
         wall = pilot.last_frame_wall - pilot.first_frame_wall
         text += f"; {wall:.2f} s wall from the first frame to the last ({(pilot.ticks - 1) / max(wall, 1e-9):.0f} ticks/s)"
+    d = pilot.deadlines
+    text += (f"; control ticks: {d.missed} missed ({d.skipped} frames passed over for a newer one), "
+             f"frame-to-command {d.response.describe_ms()}")
     if hover is not None:
         text += f"; {float(np.linalg.norm(s.position_m - hover)) * 100:.1f} cm from the setpoint"
     text += (f"; ground link: {pilot.gcs.received} messages received, {pilot.gcs.malformed} malformed dropped, "
              f"{pilot.gcs.incomplete} datagrams without a whole message, {pilot.gcs.rejected_unsigned} rejected "
-             "for want of a valid signature")
+             f"for want of a valid signature, {pilot.gcs.shed} shed from senders further ahead than it serves")
     if pilot.log:
         text += f"; log {pilot.log.path}"
     return text

@@ -33,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=10_000.0, help="load: the flooding ground station's messages/s")
     parser.add_argument("--frames", type=int, default=1_000_000, help="fuzz: hostile datagrams to fire (default 1,000,000)")
     parser.add_argument("--log", help="replay: the flight log to read (default: record a 10-minute hover first)")
-    parser.add_argument("--repeats", type=int, default=5, help="measurements per figure; the median is printed")
+    parser.add_argument("--repeats", type=int, help="measurements per figure; the median is printed (default 5; "
+                        "replay 3; load 3 pairs of runs, each printed)")
     parser.add_argument("--seconds", type=float, help="length of each measurement (env 1 s of wall time, "
                         "lockstep 20 s simulated, realtime 300 s)")
     parser.add_argument("--num-envs", type=int, default=64, help="vehicles in the vectorised environment")
@@ -220,6 +221,27 @@ def measure_lockstep(vehicle: str, simulated_s: float) -> float:
     return float(found.group(1))
 
 
+_MS = r"p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms"
+
+
+def control_timing(pilot_out: str, sitl_out: str) -> dict:
+    """Both processes' view of a real-time run: the simulator's late frames, how late it sent its
+    frames, how long answers took to arrive; the autopilot's missed ticks and its frame-to-command time."""
+    import re
+
+    def ms(pattern: str, text: str) -> tuple[float, float, float]:
+        found = re.search(pattern + _MS, text)
+        return tuple(float(v) for v in found.groups()) if found else (float("nan"),) * 3
+
+    late = re.search(r"(\d+) frames without an answer in time", sitl_out)
+    missed = re.search(r"control ticks: (\d+) missed \((\d+) frames passed over", pilot_out)
+    late_at = re.search(r"late frames at t = (.*)", sitl_out)
+    return {"late_frames": int(late.group(1)) if late else None, "late_at": late_at.group(1) if late_at else "",
+            "send_lateness_ms": ms(r"frame lateness ", sitl_out), "answer_ms": ms(r"frame sent to answer arrived ", sitl_out),
+            "missed_ticks": int(missed.group(1)) if missed else None, "passed_over": int(missed.group(2)) if missed else None,
+            "response_ms": ms(r"frame-to-command ", pilot_out)}
+
+
 def _sleep_loop_lateness(seconds: float, period_s: float, out: list) -> None:
     start = time.monotonic()
     for tick in range(1, int(seconds / period_s) + 1):
@@ -242,7 +264,7 @@ def run_realtime(vehicle: str, seconds: float, rt_priority: int = 0) -> None:
         pilot, sitl = _pair(vehicle, seconds, True, Path(folder), rt_priority)
     sleeper.join()
     bare_ms = np.array(bare) * 1e3
-    late = re.search(r"(\d+) frames without an answer in time; frame lateness p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+)", sitl)
+    timing = control_timing(pilot, sitl)
     ticks = re.search(r"(\d+) ticks to t", pilot)
     misses = re.search(r"(\d+) deadline misses", pilot)
     print(f"real time at 100 Hz for {seconds:g} s, {vehicle}, logging on"
@@ -250,14 +272,17 @@ def run_realtime(vehicle: str, seconds: float, rt_priority: int = 0) -> None:
     scheduling = re.search(r"scheduling: (.*)", pilot)
     if scheduling:
         print(f"  autopilot {scheduling.group(1)}")
-    print(f"  sitl + autopilot: {ticks.group(1) if ticks else '?'} ticks; {late.group(1)} frames whose command was late "
-          f"(missed ticks); policy deadline misses {misses.group(1) if misses else '?'}")
-    print(f"  frame lateness    p50 {float(late.group(2)):.3f} ms  p99 {float(late.group(3)):.3f} ms  max {float(late.group(4)):.3f} ms")
-    late_at = re.search(r"late frames at t = (.*)", sitl)
-    if late_at:
-        print(f"  late frames at simulated t = {late_at.group(1)}")
-    print(f"  bare sleep loop   p50 {np.percentile(bare_ms, 50):.3f} ms  p99 {np.percentile(bare_ms, 99):.3f} ms  "
-          f"max {bare_ms.max():.3f} ms  (same time, same machine)")
+    print(f"  autopilot: {ticks.group(1) if ticks else '?'} ticks, {timing['missed_ticks']} missed "
+          f"({timing['passed_over']} frames passed over); policy deadline misses {misses.group(1) if misses else '?'}")
+    print(f"  sitl: {timing['late_frames']} frames whose answer arrived after the next frame was due")
+    for label, key in (("frame arrived to command sent (autopilot)", "response_ms"),
+                       ("frame sent to answer arrived (sitl)", "answer_ms"), ("frame send lateness (sitl)", "send_lateness_ms")):
+        p50, p99, top = timing[key]
+        print(f"  {label:<42} p50 {p50:.3f} ms  p99 {p99:.3f} ms  max {top:.3f} ms")
+    if timing["late_at"]:
+        print(f"  late frames at simulated t = {timing['late_at']}")
+    print(f"  {'bare sleep loop (same time, same machine)':<42} p50 {np.percentile(bare_ms, 50):.3f} ms  "
+          f"p99 {np.percentile(bare_ms, 99):.3f} ms  max {bare_ms.max():.3f} ms")
 
 
 def run_replay(log: str | None, seconds: float, repeats: int) -> None:
@@ -315,11 +340,21 @@ def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int =
         ("received", r"(\d+) messages received"), ("malformed", r"(\d+) malformed dropped"),
         ("incomplete", r"(\d+) datagrams without a whole message"))}
     position = re.search(r"final position ([^;]+);", pilot_out)
-    late = re.search(r"(\d+) frames without an answer in time", sitl_out)
     return {"returncode": pilot.returncode, "fired": fuzzer.sent, "fired_s": fired_s,
             **{k: float(v.group(1)) if v else None for k, v in found.items()},
-            "late_frames": int(late.group(1)) if late else 0, "pilot": pilot_out,
+            **control_timing(pilot_out, sitl_out), "pilot": pilot_out,
             "final_position": position.group(1) if position else None}
+
+
+def _cpu_seconds(pid: int) -> float:
+    """CPU time (user + system) a running process has used, from /proc (Linux); nan elsewhere."""
+    import os
+
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _flood(port: int, rate_hz: float, stop, counts: dict) -> None:
@@ -393,30 +428,45 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
         stop.set()
         if flooder:
             flooder.join()
+        cpu = {"autopilot": _cpu_seconds(processes.autopilot.pid), "sitl": _cpu_seconds(processes.sitl.pid)}
         processes.stop()
     sitl = (Path(folder) / "sitl.log").read_text()
-    late = re.search(r"(\d+) frames without an answer in time; frame lateness p50 ([\d.]+) ms, p99 ([\d.]+) ms", sitl)
     served = re.search(r"served (\d+) frames", sitl)
     return {"completed": completed, "seconds": time.monotonic() - started, "telemetry": telemetry,
-            "late": int(late.group(1)), "p50": float(late.group(2)), "p99": float(late.group(3)),
-            "frames": int(served.group(1)), "flood": counts}
+            **control_timing((Path(folder) / "autopilot.log").read_text(), sitl),
+            "frames": int(served.group(1)), "flood": counts, "cpu_s": cpu}
 
 
 def run(args: argparse.Namespace) -> int:
     vehicles = args.vehicle or list(VEHICLES)
+    args.repeats = args.repeats or {"replay": 3, "load": 3}.get(args.what, 5)
     if args.what == "load":
         import tempfile
 
-        with tempfile.TemporaryDirectory() as quiet_dir, tempfile.TemporaryDirectory() as loud_dir:
-            quiet = load_flight(0.0, quiet_dir, args.rt_priority)
-            loud = load_flight(args.rate, loud_dir, args.rt_priority)
-        sent, seconds = loud["flood"].get("_sent", 0), loud["flood"].get("_seconds", 1.0)
-        print(f"real-time square mission (quadcopter), beside a ground station flooding {sent / seconds:,.0f} valid "
-              f"requests/s ({sent:,} in {seconds:.0f} s; it got {sum(v for k, v in loud['flood'].items() if not k.startswith('_')):,} answers)")
-        print(f"{'':<10} {'completed':>9} {'frames':>7} {'late':>5} {'p50 ms':>7} {'p99 ms':>7} {'telemetry msgs':>15}")
-        for name, r in (("unloaded", quiet), ("flooded", loud)):
-            print(f"{name:<10} {str(r['completed']):>9} {r['frames']:>7} {r['late']:>5} {r['p50']:>7.3f} {r['p99']:>7.3f} "
-                  f"{r['telemetry']:>15,}")
+        pairs = []
+        for _ in range(args.repeats):
+            with tempfile.TemporaryDirectory() as quiet_dir, tempfile.TemporaryDirectory() as loud_dir:
+                pairs.append((load_flight(0.0, quiet_dir, args.rt_priority), load_flight(args.rate, loud_dir, args.rt_priority)))
+        sent = sum(loud["flood"].get("_sent", 0) for _, loud in pairs)
+        seconds = sum(loud["flood"].get("_seconds", 1.0) for _, loud in pairs)
+        answers = sum(v for _, loud in pairs for k, v in loud["flood"].items() if not k.startswith("_"))
+        print(f"real-time square mission (quadcopter), unloaded and then beside a ground station flooding "
+              f"{sent / seconds:,.0f} valid requests/s ({sent:,} in {seconds:.0f} s; it got {answers:,} answers); "
+              f"{args.repeats} pairs of runs")
+        print(f"{'':<9} {'completed':>9} {'frames':>6} {'missed ticks':>12} {'sitl late':>9} {'response p99/max ms':>19} "
+              f"{'send late p99/max ms':>20} {'autopilot cpu':>13} {'telemetry':>9}")
+        for pair in pairs:
+            for name, r in zip(("unloaded", "flooded"), pair):
+                response, send = r["response_ms"], r["send_lateness_ms"]
+                busy = r["cpu_s"]["autopilot"] / max(r["seconds"], 1e-9)
+                print(f"{name:<9} {str(r['completed']):>9} {r['frames']:>6} {r['missed_ticks']:>12} {r['late_frames']:>9} "
+                      f"{f'{response[1]:.2f} / {response[2]:.2f}':>19} {f'{send[1]:.2f} / {send[2]:.2f}':>20} "
+                      f"{busy:>12.0%} {r['telemetry']:>9,}")
+        for index, name in enumerate(("unloaded", "flooded")):
+            runs = [pair[index] for pair in pairs]
+            print(f"{name}: {sum(r['completed'] for r in runs)} of {len(runs)} missions completed; "
+                  f"{sum(r['missed_ticks'] for r in runs)} ticks missed by the autopilot and "
+                  f"{sum(r['late_frames'] for r in runs)} frames answered late at sitl, of {sum(r['frames'] for r in runs):,}")
         return 0
     if args.what == "fuzz":
         import tempfile
@@ -430,11 +480,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"  autopilot: exit {result['returncode']}, {result['received']:.0f} messages parsed (and refused or "
               f"ignored), {result['malformed']:.0f} malformed dropped, {result['incomplete']:.0f} datagrams without a "
               "whole message")
-        print(f"  control: {result['ticks']:.0f} ticks, {result['late_frames']} frames whose command came late; hover error "
+        print(f"  control: {result['ticks']:.0f} ticks, {result['missed_ticks']} missed by the autopilot, "
+              f"{result['late_frames']} frames whose answer reached sitl late; hover error "
               f"at the end {result['error_cm']:.1f} cm")
         return 0
     if args.what == "replay":
-        run_replay(args.log, args.seconds or 600.0, args.repeats if args.repeats != 5 else 3)
+        run_replay(args.log, args.seconds or 600.0, args.repeats)
         return 0
     if args.what == "lockstep":
         simulated = args.seconds or 20.0

@@ -81,8 +81,6 @@ def simulator_faults(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    import statistics
-
     import signal
 
     from sitl.server import SimServer
@@ -108,11 +106,10 @@ def run(args: argparse.Namespace) -> int:
           f"dropped {counters.stale_dropped} stale and {counters.malformed} malformed, resent {counters.resends}, "
           f"link dropped {counters.link_dropped} and duplicated {counters.link_duplicated}"
           + (f", {counters.late_applied} late answers flown" if counters.late_applied else ""), flush=True)
-    if counters.lateness_s:
-        late = sorted(counters.lateness_s)
+    if counters.lateness.count:
         print(f"sitl: real time: {counters.late_frames} frames without an answer in time; frame lateness "
-              f"p50 {statistics.median(late) * 1e3:.3f} ms, p99 {late[int(0.99 * (len(late) - 1))] * 1e3:.3f} ms, "
-              f"max {late[-1] * 1e3:.3f} ms", flush=True)
+              f"{counters.lateness.describe_ms()}; frame sent to answer arrived {counters.answer_delay.describe_ms()}",
+              flush=True)
         if counters.safed_at_s:
             shown = ", ".join(f"{t:.2f}" for t in counters.safed_at_s[:10])
             print(f"sitl: the autopilot went silent: motors cut at t = {shown}{' ...' if len(counters.safed_at_s) > 10 else ''} s",

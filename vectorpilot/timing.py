@@ -1,0 +1,154 @@
+"""Timing a real-time loop over UDP: when a datagram really arrived, and how late ticks ran.
+
+A process that was descheduled when a datagram came would otherwise take the moment it
+read the datagram for the moment it arrived, and blame its peer for its own stall. The
+kernel stamps every datagram as it is queued (SO_TIMESTAMPNS on Linux); `recv_stamped`
+returns that stamp on the monotonic clock, so "did the answer come in time" is decided
+by when it came, not by when the reader woke. Durations go into a fixed histogram, so a
+loop that runs for hours keeps percentiles in constant memory.
+"""
+
+from __future__ import annotations
+
+import socket
+import struct
+import sys
+import time
+
+import numpy as np
+
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux's value; Python does not export the name
+_ANCILLARY_BYTES = socket.CMSG_SPACE(16) if hasattr(socket, "CMSG_SPACE") else 64
+
+
+def stamp_arrivals(sock: socket.socket) -> bool:
+    """Ask the kernel to stamp each datagram this socket receives (Linux); False where it cannot."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    except OSError:
+        return False
+    return True
+
+
+def recv_stamped(sock: socket.socket, size: int = 65535) -> tuple[bytes, tuple, float]:
+    """One datagram, its sender, and when it arrived (time.monotonic() seconds).
+
+    Without a kernel stamp the arrival is the time of reading. The stamp is on the real-time
+    clock; it is moved onto the monotonic one by their offset at the time of reading, and
+    never put later than that time."""
+    if not hasattr(sock, "recvmsg"):
+        data, sender = sock.recvfrom(size)
+        return data, sender, time.monotonic()
+    data, ancillary, _flags, sender = sock.recvmsg(size, _ANCILLARY_BYTES)
+    now = time.monotonic()
+    for level, kind, raw in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= 16:
+            seconds, nanoseconds = struct.unpack("qq", raw[:16])
+            age = time.time() - (seconds + nanoseconds * 1e-9)
+            return data, sender, now - max(age, 0.0)
+    return data, sender, now
+
+
+def poll_stamped(sock: socket.socket, spin_s: float = 0.0) -> tuple[bytes, tuple, float] | None:
+    """The next datagram if one comes within `spin_s`, polling without sleeping (a spinning core
+    answers a datagram a few hundred microseconds away without two wake-ups); None otherwise.
+    The socket is left non-blocking."""
+    sock.setblocking(False)
+    give_up = time.perf_counter() + spin_s
+    while True:
+        try:
+            return recv_stamped(sock)
+        except ConnectionRefusedError:
+            continue  # an ICMP error for an earlier send, consumed by this read
+        except (BlockingIOError, InterruptedError):
+            if time.perf_counter() >= give_up:
+                return None
+
+
+class DurationHistogram:
+    """Durations in 10 µs bins up to 0.1 s (longer ones in the last bin), with the exact maximum."""
+
+    BIN_S = 1e-5
+    BINS = 10_000
+
+    def __init__(self):
+        self.counts = np.zeros(self.BINS, dtype=np.int64)
+        self.count = 0
+        self.max_s = 0.0
+
+    def add(self, seconds: float) -> None:
+        seconds = max(seconds, 0.0)
+        self.counts[min(int(seconds / self.BIN_S), self.BINS - 1)] += 1
+        self.count += 1
+        self.max_s = max(self.max_s, seconds)
+
+    def percentile(self, q: float) -> float:
+        """The upper edge of the bin holding the q-th percentile (0-100); 0 when empty."""
+        if not self.count:
+            return 0.0
+        rank = int(np.ceil(q / 100.0 * self.count))
+        index = int(np.searchsorted(np.cumsum(self.counts), max(rank, 1)))
+        return min((index + 1) * self.BIN_S, self.max_s)
+
+    def describe_ms(self) -> str:
+        return (f"p50 {self.percentile(50) * 1e3:.3f} ms, p99 {self.percentile(99) * 1e3:.3f} ms, "
+                f"max {self.max_s * 1e3:.3f} ms")
+
+
+class TickDeadlines:
+    """A control loop's missed ticks: a tick is missed when the frame for the next tick arrived
+    before this tick's command went out, or when a frame was passed over for a newer one.
+
+    In lockstep the simulator waits for every answer and no tick can be missed; in real time
+    a missed tick is one the vehicle flew on an older command."""
+
+    def __init__(self):
+        self.response = DurationHistogram()   # frame arrival to command sent
+        self.ticks = 0
+        self.missed = 0
+        self.skipped = 0
+        self._last_sent_s: float | None = None
+
+    def frame_arrived(self, earliest_arrival_s: float, passed_over: int = 0) -> None:
+        """A new frame is to be answered; `earliest_arrival_s` is when the first frame newer than the
+        last one answered arrived, `passed_over` how many came before the newest."""
+        if self._last_sent_s is not None and earliest_arrival_s < self._last_sent_s:
+            self.missed += 1
+        self.missed += passed_over
+        self.skipped += passed_over
+
+    def command_sent(self, arrival_s: float, sent_s: float) -> None:
+        self.ticks += 1
+        self.response.add(sent_s - arrival_s)
+        self._last_sent_s = sent_s
+
+    def reset(self) -> None:
+        """A new simulator run: the last command answered a frame of the old one."""
+        self._last_sent_s = None
+
+
+class TimeBudget:
+    """A share of a loop's wall time for less urgent work, as a token bucket: credit accrues at
+    `share` seconds per second up to `burst_s`, and what the work takes is spent from it (it may
+    go below zero: the overrun is paid back before the work runs again)."""
+
+    def __init__(self, share: float, burst_s: float, now: float):
+        self.share, self.burst_s = share, burst_s
+        self.credit_s, self._at = burst_s, now
+
+    def available(self, now: float) -> float:
+        self.credit_s = min(self.burst_s, self.credit_s + max(now - self._at, 0.0) * self.share)
+        self._at = now
+        return self.credit_s
+
+    def spend(self, seconds: float, now: float) -> None:
+        self.available(now)
+        self.credit_s -= seconds
+
+    def wait_s(self, now: float, at_least_s: float = 0.0) -> float:
+        """Seconds until the credit is above `at_least_s` (0 if it is now): waiting for a useful
+        slice rather than the first microsecond of credit saves wake-ups."""
+        credit = self.available(now)
+        return 0.0 if credit > at_least_s else (at_least_s - credit) / self.share + 1e-4
