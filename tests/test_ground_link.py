@@ -1,5 +1,6 @@
 """The autopilot's ground link with a real process: protocol answers, hostile input, the gcs tool."""
 
+import itertools
 import math
 import re
 import socket
@@ -175,6 +176,56 @@ def test_hostile_datagrams_do_not_disturb_a_hovering_autopilot(tmp_path):
     assert sum(result["fired"].values()) == 20_000
 
 
+def flood_in_bursts(port: int, stop, burst: int = 500, every_s: float = 0.05) -> None:
+    """A ground station gone wild: bursts of valid parameter requests to the autopilot it hears on `port`."""
+    from vectorpilot.simlink import new_mavlink
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    sock.settimeout(10.0)
+    autopilot = sock.recvfrom(65535)[1]
+    mav = new_mavlink(201, 190)
+    packet = mav.param_request_read_encode(1, 1, b"MPC_XY_CRUISE", -1).pack(mav)
+    while not stop.is_set():
+        for _ in range(burst):
+            sock.sendto(packet, autopilot)
+        stop.wait(every_s)
+    sock.close()
+
+
+def test_a_flooding_ground_station_is_shed_and_the_others_are_still_served(tmp_path):
+    import threading
+
+    from vectorpilot.commands.fly import free_port
+
+    flood_port, stop = free_port(), threading.Event()
+    processes = launch(tmp_path, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"],
+                       extra_gcs_ports=[flood_port])
+    flooder = threading.Thread(target=flood_in_bursts, args=(flood_port, stop), daemon=True)
+    try:
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        flooder.start()
+        link.wait_armable()
+        link.upload(load_mission(MISSIONS / "hover.plan").items)
+        assert link.set_parameter("MPC_XY_CRUISE", 2.5) == pytest.approx(2.5)
+        link.arm()
+        link.start_mission()
+        deadline, positions, top = time.monotonic() + 10, 0, 0.0
+        while time.monotonic() < deadline and top < 1.5:
+            msg = link.recv(["GLOBAL_POSITION_INT"], 1.0)
+            if msg is not None:
+                positions += 1
+                top = max(top, msg.relative_alt / 1000)
+        assert top >= 1.5 and positions >= 5   # it took off under the flood, and telemetry kept coming
+    finally:
+        stop.set()
+        flooder.join(5)
+        processes.stop()
+    summary = (tmp_path / "autopilot.log").read_text()
+    shed = re.search(r"(\d+) shed from senders further ahead than it serves", summary)
+    assert shed and int(shed.group(1)) > 1000, summary
+
+
 def test_with_a_signing_key_only_signed_messages_command_and_replays_are_refused(tmp_path):
     from vectorpilot import signing
     from vectorpilot.commands.fly import free_port
@@ -232,3 +283,22 @@ def test_a_signing_key_readable_by_others_is_refused(tmp_path):
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert "readable by others" in result.stderr and "chmod 600" in result.stderr
+
+
+def test_one_sender_flooding_the_socket_does_not_delay_another():
+    from autopilot.gcs_link import PEER_QUEUE, GcsLink
+    from vectorpilot.simlink import new_mavlink
+
+    link = GcsLink(1, 1, bind=("127.0.0.1", 0), targets=[])
+    flood, tool = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    flood_mav, tool_mav = new_mavlink(201, 190), new_mavlink(255, 190)
+    for _ in range(200):
+        flood.sendto(flood_mav.param_request_read_encode(1, 1, b"MPC_XY_CRUISE", -1).pack(flood_mav), link.address)
+    tool.sendto(tool_mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(tool_mav), link.address)
+    time.sleep(0.05)
+    served = list(itertools.islice(link.receive(time.monotonic()), 3))
+    assert "COMMAND_LONG" in [msg.get_type() for msg, _ in served]  # the tool is served second, not 201st
+    assert link.shed == 200 - PEER_QUEUE and link.queued == PEER_QUEUE + 1 - 3
+    assert list(link.receive(time.monotonic(), until=time.monotonic())) == []  # no time left: nothing served
+    assert link.queued == PEER_QUEUE + 1 - 3
+    link.close()

@@ -1,22 +1,13 @@
 """sitl and autopilot as real processes on a loopback UDP sim link, in lockstep."""
 
 import re
-import socket
 import subprocess
 import sys
+import tempfile
 
 import pytest
 
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def state_dir():
-    import tempfile
-    return tempfile.mkdtemp(prefix="vp-lockstep-")
+from vectorpilot.commands.fly import free_port
 
 
 def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int = 0, sitl_args=()):
@@ -25,11 +16,12 @@ def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int =
                              "--duration", str(seconds), "--seed", str(seed), *sitl_args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
-                                "--sim-port", str(port), "--hover", "0", "0", "2", "--timeout", "1",
-                                "--gcs-bind", "127.0.0.1:0", "--gcs-target", f"127.0.0.1:{free_port()}",
-                                "--state-dir", str(state_dir())],
-                               capture_output=True, text=True, timeout=120)
+        with tempfile.TemporaryDirectory(prefix="vp-lockstep-") as state:
+            pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
+                                    "--sim-port", str(port), "--hover", "0", "0", "2", "--timeout", "1",
+                                    "--gcs-bind", "127.0.0.1:0", "--gcs-target", f"127.0.0.1:{free_port()}",
+                                    "--state-dir", state],
+                                   capture_output=True, text=True, timeout=120)
         sitl_out, sitl_err = sitl.communicate(timeout=30)
     finally:
         sitl.kill()

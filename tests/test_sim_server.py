@@ -91,3 +91,30 @@ def test_a_hostile_datagram_does_not_stop_the_simulator():
     thread.join(5)
     assert server.counters.commands_applied == 5
     server.close()
+
+
+class StallingServer(SimServer):
+    """A simulator whose process is descheduled for 40 ms once, at 0.3 s."""
+
+    def _step(self) -> None:
+        if self.time_usec == 300_000:
+            time.sleep(0.04)
+        super()._step()
+
+
+def test_a_stall_of_the_simulator_is_not_charged_to_the_autopilot():
+    params = load_vehicle("quadcopter")
+    server = StallingServer(params, port=0, lockstep=False)
+    thread = threading.Thread(target=server.run, args=(0.8,), daemon=True)
+    thread.start()
+    client = SimClient(params, *server.address)
+    hover, setpoint = CascadedPID(params), Setpoint(position_m=np.array([0.0, 0.0, 1.0]))
+    frame = client.connect(10.0)
+    while frame is not None:
+        client.send(frame.time_usec, hover.update(frame.state, setpoint, 0.01))
+        frame = client.receive_frame(0.5)
+    thread.join(5)
+    assert server.counters.lateness.max_s >= 0.03         # the frames after the stall went out late ...
+    assert server.counters.late_frames == 0               # ... and each still got its answer in time
+    assert server.counters.commands_applied == server.counters.frames_sent == 80
+    server.close()

@@ -90,7 +90,7 @@ class DurationHistogram:
             return 0.0
         rank = int(np.ceil(q / 100.0 * self.count))
         index = int(np.searchsorted(np.cumsum(self.counts), max(rank, 1)))
-        return min((index + 1) * self.BIN_S, self.max_s)
+        return self.max_s if index == self.BINS - 1 else min((index + 1) * self.BIN_S, self.max_s)
 
     def describe_ms(self) -> str:
         return (f"p50 {self.percentile(50) * 1e3:.3f} ms, p99 {self.percentile(99) * 1e3:.3f} ms, "
