@@ -539,8 +539,9 @@ class Autopilot:
                 self.last_frame_wall = last_frame_wall
                 self.deadlines.frame_arrived(self.sim.first_arrival_s, self.sim.passed_over)
                 command = self.tick(frame)
+                sent = time.monotonic()  # before the send: a stall after it must not make the command look late
                 self.sim.send(frame.time_usec, command, self.armed)
-                self.deadlines.command_sent(self.sim.arrival_s, time.monotonic())
+                self.deadlines.command_sent(self.sim.arrival_s, sent)
                 just_answered = True
                 self.after_tick()
                 if self.gcs_backlog_due(time.monotonic()):

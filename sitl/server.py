@@ -10,7 +10,8 @@ older frames (stale or duplicated) are dropped and counted.
 Real time (`lockstep=False`): frames go out on the wall clock scaled by `speed`, and the
 vehicle keeps flying on the last command when a packet is late (a late answer to an older
 frame is flown too, if nothing newer has come: link latency does not ground the vehicle); the lateness of every frame
-against its wall-clock due time is recorded. After 0.5 s of simulated time without a
+against its wall-clock due time is recorded, and an answer is on time or late by the kernel's
+stamp of its arrival, not by when this process got round to reading it. After 0.5 s of simulated time without a
 command the autopilot is taken for gone and the motors are cut.
 
 Link faults (`LinkFaults`, seeded): datagrams lost in both directions, frames duplicated or
@@ -54,7 +55,8 @@ class LinkCounters:
     link_dropped: int = 0        # datagrams the link-fault model dropped
     link_duplicated: int = 0
     late_frames: int = 0         # real time: frames whose answer had not arrived when the next frame was due
-    late_times_s: list = dataclasses.field(default_factory=list)  # real time: the simulated times of those frames
+    late_log: list = dataclasses.field(default_factory=list)  # real time, per late frame: (simulated time s, how late
+    # it went out s, its answer's arrival after it went out s or None)
     safed_at_s: list = dataclasses.field(default_factory=list)  # real time: when a silent autopilot got its motors cut
     lateness: DurationHistogram = dataclasses.field(default_factory=DurationHistogram)  # real time: send time minus due time
     answer_delay: DurationHistogram = dataclasses.field(default_factory=DurationHistogram)  # frame sent to its answer's arrival
@@ -102,6 +104,7 @@ class SimServer:
         self._last_answered = -1
         self._datagram: bytes | None = None   # the current frame, encoded
         self._sent_at = 0.0                   # when it last went out (monotonic)
+        self._answer_after: float | None = None  # real time: its answer's arrival after that
         stamp_arrivals(self.sock)
 
     def frame(self) -> SensorFrame:
@@ -233,7 +236,8 @@ class SimServer:
                 if answered != self.time_usec:
                     self.counters.late_applied += 1
                     continue  # a late answer is flown; the answer to this frame may still come
-                self.counters.answer_delay.add(arrival - self._sent_at)
+                self._answer_after = arrival - self._sent_at
+                self.counters.answer_delay.add(self._answer_after)
                 return self.lockstep or arrival <= deadline
 
     def run(self, duration_s: float) -> LinkCounters:
@@ -264,11 +268,13 @@ class SimServer:
                     time.sleep(send_at - time.monotonic())
                 self.counters.lateness.add(time.monotonic() - send_at)
             self._send_frame()
+            self._answer_after = None
             deadline = due if previous_late else max(due, self._sent_at + self.period_usec * 1e-6 / self.speed)
             previous_late = not self._receive(max(0.0, deadline - time.monotonic()))
             if previous_late:
                 self.counters.late_frames += 1
-                self.counters.late_times_s.append(self.time_usec * 1e-6)
+                self.counters.late_log.append((self.time_usec * 1e-6, self._sent_at - (due - self.period_usec * 1e-6 / self.speed),
+                                               self._answer_after))
             silent = self._last_answered >= 0 and self.time_usec - self._last_answered >= SILENCE_SAFE_USEC
             if silent and self._thrust.any():
                 self._thrust[:] = 0.0  # the autopilot is gone: motors off, servos still

@@ -32,6 +32,18 @@ def stamp_arrivals(sock: socket.socket) -> bool:
     return True
 
 
+def _realtime_minus_monotonic() -> float:
+    """The offset between the two clocks, read back to back (again if this process was
+    descheduled between the reads, which would skew it by the stall)."""
+    for _ in range(3):
+        before = time.time()
+        mono = time.monotonic()
+        after = time.time()
+        if after - before < 1e-4:
+            break
+    return (before + after) / 2 - mono
+
+
 def recv_stamped(sock: socket.socket, size: int = 65535) -> tuple[bytes, tuple, float]:
     """One datagram, its sender, and when it arrived (time.monotonic() seconds).
 
@@ -46,8 +58,7 @@ def recv_stamped(sock: socket.socket, size: int = 65535) -> tuple[bytes, tuple, 
     for level, kind, raw in ancillary:
         if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= 16:
             seconds, nanoseconds = struct.unpack("qq", raw[:16])
-            age = time.time() - (seconds + nanoseconds * 1e-9)
-            return data, sender, now - max(age, 0.0)
+            return data, sender, min(now, seconds + nanoseconds * 1e-9 - _realtime_minus_monotonic())
     return data, sender, now
 
 
@@ -109,14 +120,16 @@ class TickDeadlines:
         self.ticks = 0
         self.missed = 0
         self.skipped = 0
+        self.missed_at_s: list[float] = []    # when (monotonic) the frames of the first 1,000 missed ticks arrived
         self._last_sent_s: float | None = None
 
     def frame_arrived(self, earliest_arrival_s: float, passed_over: int = 0) -> None:
         """A new frame is to be answered; `earliest_arrival_s` is when the first frame newer than the
         last one answered arrived, `passed_over` how many came before the newest."""
-        if self._last_sent_s is not None and earliest_arrival_s < self._last_sent_s:
-            self.missed += 1
-        self.missed += passed_over
+        missed = passed_over + (self._last_sent_s is not None and earliest_arrival_s < self._last_sent_s)
+        if missed and len(self.missed_at_s) < 1000:
+            self.missed_at_s.append(earliest_arrival_s)
+        self.missed += missed
         self.skipped += passed_over
 
     def command_sent(self, arrival_s: float, sent_s: float) -> None:

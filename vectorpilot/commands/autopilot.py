@@ -93,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         pilot.close()
     print(summary(pilot, np.asarray(args.hover, dtype=float) if args.hover else None), flush=True)
+    if pilot.deadlines.missed_at_s:
+        print("autopilot: missed ticks at monotonic t = " + " ".join(f"{t:.3f}" for t in pilot.deadlines.missed_at_s), flush=True)
     return code
 
 

@@ -236,34 +236,69 @@ def control_timing(pilot_out: str, sitl_out: str) -> dict:
     late = re.search(r"(\d+) frames without an answer in time", sitl_out)
     missed = re.search(r"control ticks: (\d+) missed \((\d+) frames passed over", pilot_out)
     late_at = re.search(r"late frames at t = (.*)", sitl_out)
+    missed_at = re.search(r"missed ticks at monotonic t = (.*)", pilot_out)
     return {"late_frames": int(late.group(1)) if late else None, "late_at": late_at.group(1) if late_at else "",
             "send_lateness_ms": ms(r"frame lateness ", sitl_out), "answer_ms": ms(r"frame sent to answer arrived ", sitl_out),
             "missed_ticks": int(missed.group(1)) if missed else None, "passed_over": int(missed.group(2)) if missed else None,
-            "response_ms": ms(r"frame-to-command ", pilot_out)}
+            "response_ms": ms(r"frame-to-command ", pilot_out),
+            "missed_at": [float(t) for t in missed_at.group(1).split()] if missed_at else []}
 
 
-def _sleep_loop_lateness(seconds: float, period_s: float, out: list) -> None:
-    start = time.monotonic()
-    for tick in range(1, int(seconds / period_s) + 1):
-        due = start + tick * period_s
-        pause = due - time.monotonic()
-        if pause > 0:
-            time.sleep(pause)
-        out.append(time.monotonic() - due)
+_SLEEP_PROBE = """
+import json, signal, time
+stop = []
+signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
+period, late, stalls, start, tick = 0.01, [], [], time.monotonic(), 0
+while not stop:
+    tick += 1
+    due = start + tick * period
+    if due > time.monotonic():
+        time.sleep(due - time.monotonic())
+    woke = time.monotonic()
+    late.append(woke - due)
+    if woke - due > STALL_S:
+        stalls.append((due, woke))
+    tick = max(tick, int((woke - start) / period))
+print(json.dumps({"late": late, "stalls": stalls}))
+"""
+STALL_S = 0.003  # a bare sleep loop this late: the machine, not the program, stalled
+
+
+class SleepProbe:
+    """A bare 100 Hz sleep loop in its own process, beside a measurement: how late it woke,
+    and when it stalled (monotonic times, comparable across processes)."""
+
+    def __enter__(self):
+        import subprocess
+        import sys
+
+        self.process = subprocess.Popen([sys.executable, "-c", _SLEEP_PROBE.replace("STALL_S", repr(STALL_S))],
+                                        stdout=subprocess.PIPE, text=True)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import json
+
+        self.process.terminate()
+        found = json.loads(self.process.communicate(timeout=30)[0])
+        self.late_ms = np.array(found["late"]) * 1e3
+        self.stalls = [tuple(stall) for stall in found["stalls"]]
+
+    def describe(self) -> str:
+        return (f"p50 {np.percentile(self.late_ms, 50):.3f} ms  p99 {np.percentile(self.late_ms, 99):.3f} ms  "
+                f"max {self.late_ms.max():.3f} ms")
+
+    def explains(self, moments: list[float], margin_s: float = 0.01) -> int:
+        """How many of `moments` (monotonic) fall within `margin_s` of one of the probe's stalls."""
+        return sum(any(due - margin_s <= t <= woke + margin_s for due, woke in self.stalls) for t in moments)
 
 
 def run_realtime(vehicle: str, seconds: float, rt_priority: int = 0) -> None:
     import re
     import tempfile
-    import threading
 
-    bare: list[float] = []
-    sleeper = threading.Thread(target=_sleep_loop_lateness, args=(seconds, 0.01, bare))
-    sleeper.start()
-    with tempfile.TemporaryDirectory() as folder:
+    with tempfile.TemporaryDirectory() as folder, SleepProbe() as probe:
         pilot, sitl = _pair(vehicle, seconds, True, Path(folder), rt_priority)
-    sleeper.join()
-    bare_ms = np.array(bare) * 1e3
     timing = control_timing(pilot, sitl)
     ticks = re.search(r"(\d+) ticks to t", pilot)
     misses = re.search(r"(\d+) deadline misses", pilot)
@@ -273,7 +308,8 @@ def run_realtime(vehicle: str, seconds: float, rt_priority: int = 0) -> None:
     if scheduling:
         print(f"  autopilot {scheduling.group(1)}")
     print(f"  autopilot: {ticks.group(1) if ticks else '?'} ticks, {timing['missed_ticks']} missed "
-          f"({timing['passed_over']} frames passed over); policy deadline misses {misses.group(1) if misses else '?'}")
+          f"({timing['passed_over']} frames passed over; {probe.explains(timing['missed_at'])} of them while the bare "
+          f"sleep loop stalled too); policy deadline misses {misses.group(1) if misses else '?'}")
     print(f"  sitl: {timing['late_frames']} frames whose answer arrived after the next frame was due")
     for label, key in (("frame arrived to command sent (autopilot)", "response_ms"),
                        ("frame sent to answer arrived (sitl)", "answer_ms"), ("frame send lateness (sitl)", "send_lateness_ms")):
@@ -281,8 +317,8 @@ def run_realtime(vehicle: str, seconds: float, rt_priority: int = 0) -> None:
         print(f"  {label:<42} p50 {p50:.3f} ms  p99 {p99:.3f} ms  max {top:.3f} ms")
     if timing["late_at"]:
         print(f"  late frames at simulated t = {timing['late_at']}")
-    print(f"  {'bare sleep loop (same time, same machine)':<42} p50 {np.percentile(bare_ms, 50):.3f} ms  "
-          f"p99 {np.percentile(bare_ms, 99):.3f} ms  max {bare_ms.max():.3f} ms")
+    print(f"  {'bare sleep loop (same time, own process)':<42} {probe.describe()}; "
+          f"{len(probe.stalls)} stalls over {STALL_S * 1e3:g} ms")
 
 
 def run_replay(log: str | None, seconds: float, repeats: int) -> None:
@@ -402,6 +438,7 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
     flood_port = free_port()
     mission = load_mission(Path(__file__).resolve().parents[2] / "missions" / "square.plan").items
     realtime = _realtime_flags(rt_priority)
+    probe = SleepProbe().__enter__()
     processes = launch(Path(folder), "quadcopter", sitl_args=realtime, autopilot_args=realtime,
                        extra_gcs_ports=[flood_port])
     stop, counts = threading.Event(), {}
@@ -429,12 +466,14 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
         if flooder:
             flooder.join()
         cpu = {"autopilot": _cpu_seconds(processes.autopilot.pid), "sitl": _cpu_seconds(processes.sitl.pid)}
-        processes.stop()
+        processes.stop(simulator_first=True)
+        probe.__exit__()
     sitl = (Path(folder) / "sitl.log").read_text()
     served = re.search(r"served (\d+) frames", sitl)
-    return {"completed": completed, "seconds": time.monotonic() - started, "telemetry": telemetry,
-            **control_timing((Path(folder) / "autopilot.log").read_text(), sitl),
-            "frames": int(served.group(1)), "flood": counts, "cpu_s": cpu}
+    timing = control_timing((Path(folder) / "autopilot.log").read_text(), sitl)
+    return {"completed": completed, "seconds": time.monotonic() - started, "telemetry": telemetry, **timing,
+            "frames": int(served.group(1)), "flood": counts, "cpu_s": cpu, "probe_max_ms": float(probe.late_ms.max()),
+            "machine_stalls": len(probe.stalls), "explained": probe.explains(timing["missed_at"])}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -454,18 +493,19 @@ def run(args: argparse.Namespace) -> int:
               f"{sent / seconds:,.0f} valid requests/s ({sent:,} in {seconds:.0f} s; it got {answers:,} answers); "
               f"{args.repeats} pairs of runs")
         print(f"{'':<9} {'completed':>9} {'frames':>6} {'missed ticks':>12} {'sitl late':>9} {'response p99/max ms':>19} "
-              f"{'send late p99/max ms':>20} {'autopilot cpu':>13} {'telemetry':>9}")
+              f"{'send late p99/max ms':>20} {'sleep-loop max ms':>17} {'autopilot cpu':>13} {'telemetry':>9}")
         for pair in pairs:
             for name, r in zip(("unloaded", "flooded"), pair):
                 response, send = r["response_ms"], r["send_lateness_ms"]
                 busy = r["cpu_s"]["autopilot"] / max(r["seconds"], 1e-9)
                 print(f"{name:<9} {str(r['completed']):>9} {r['frames']:>6} {r['missed_ticks']:>12} {r['late_frames']:>9} "
                       f"{f'{response[1]:.2f} / {response[2]:.2f}':>19} {f'{send[1]:.2f} / {send[2]:.2f}':>20} "
-                      f"{busy:>12.0%} {r['telemetry']:>9,}")
+                      f"{r['probe_max_ms']:>17.1f} {busy:>12.0%} {r['telemetry']:>9,}")
         for index, name in enumerate(("unloaded", "flooded")):
             runs = [pair[index] for pair in pairs]
             print(f"{name}: {sum(r['completed'] for r in runs)} of {len(runs)} missions completed; "
-                  f"{sum(r['missed_ticks'] for r in runs)} ticks missed by the autopilot and "
+                  f"{sum(r['missed_ticks'] for r in runs)} ticks missed by the autopilot "
+                  f"({sum(r['explained'] for r in runs)} while a bare sleep loop in its own process stalled too) and "
                   f"{sum(r['late_frames'] for r in runs)} frames answered late at sitl, of {sum(r['frames'] for r in runs):,}")
         return 0
     if args.what == "fuzz":

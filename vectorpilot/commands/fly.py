@@ -53,20 +53,17 @@ class Processes:
     log_path: Path
     state_dir: Path
 
-    def stop(self) -> None:
-        """SIGTERM the autopilot (it closes its log), then end the simulator."""
-        self.autopilot.terminate()
-        try:
-            self.autopilot.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.autopilot.kill()
-            self.autopilot.wait()
-        self.sitl.terminate()  # sitl prints its link counters on SIGTERM
-        try:
-            self.sitl.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.sitl.kill()
-            self.sitl.wait()
+    def stop(self, simulator_first: bool = False) -> None:
+        """SIGTERM the autopilot (it closes its log), then end the simulator; `simulator_first`
+        for a measurement, so the simulator's counters end with the flight, not the teardown."""
+        order = [self.sitl, self.autopilot] if simulator_first else [self.autopilot, self.sitl]
+        for process in order:  # each prints its counters on SIGTERM
+            process.terminate()
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
 
 
 def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int], *, controller: str = "policy",

@@ -114,7 +114,9 @@ def run(args: argparse.Namespace) -> int:
             shown = ", ".join(f"{t:.2f}" for t in counters.safed_at_s[:10])
             print(f"sitl: the autopilot went silent: motors cut at t = {shown}{' ...' if len(counters.safed_at_s) > 10 else ''} s",
                   flush=True)
-        if counters.late_times_s:
-            shown = ", ".join(f"{t:.2f}" for t in counters.late_times_s[:10])
-            print(f"sitl: late frames at t = {shown}{' ...' if len(counters.late_times_s) > 10 else ''} s", flush=True)
+        if counters.late_log:
+            shown = ", ".join(f"{t:.2f} s (sent {sent * 1e3:+.1f} ms, " + (f"answer after {answer * 1e3:.1f} ms)" if answer is not None
+                                                                          else "no answer)")
+                              for t, sent, answer in counters.late_log[:10])
+            print(f"sitl: late frames at t = {shown}{' ...' if len(counters.late_log) > 10 else ''}", flush=True)
     return 0
