@@ -2,12 +2,16 @@
 
 Every command gets an answer: ACCEPTED, DENIED or TEMPORARILY_REJECTED with a STATUSTEXT
 saying why, or UNSUPPORTED for a command this autopilot does not implement - never
-silence. Repeated commands (MAVSDK retries after 0.5 s) are idempotent.
+silence. Repeated commands (MAVSDK retries after 0.5 s) are idempotent. A parameter list
+is queued and sent a few values at a time within the ground link's time budget (as PX4
+streams it), so a request for all of them never holds up a control tick.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -16,6 +20,7 @@ from autopilot.telemetry import ON_REQUEST, STREAMS, autopilot_version
 from vectorpilot.modes import FlightMode
 
 FORCE_ARM_MAGIC = 21196
+PARAMETER_LISTS_QUEUED = 16   # whole parameter lists waiting to be sent, at most
 ACCEPTED, TEMPORARILY_REJECTED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RESULT_DENIED
 UNSUPPORTED, FAILED = mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED
 
@@ -23,6 +28,7 @@ UNSUPPORTED, FAILED = mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED
 class CommandHandler:
     def __init__(self, autopilot):
         self.ap = autopilot
+        self.parameters_to_send: deque[tuple[str, tuple]] = deque()   # (name, address) of PARAM_REQUEST_LISTs
         self.handlers = {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
             mavlink.MAV_CMD_NAV_TAKEOFF: self._takeoff,
@@ -174,6 +180,12 @@ class CommandHandler:
         return self._send(encoder)
 
     # -- parameters ------------------------------------------------------------------
+    def send_queued_parameters(self, until: float) -> None:
+        """Queued PARAM_VALUEs, until time.monotonic() reaches `until`."""
+        while self.parameters_to_send and time.monotonic() < until:
+            name, address = self.parameters_to_send.popleft()
+            self.ap.gcs.send(self._param_value(name), address)
+
     def _param_value(self, name: str):
         table = self.ap.parameters
         return self.ap.mav.param_value_encode(name.encode(), table.get(name).get(), mavlink.MAV_PARAM_TYPE_REAL32,
@@ -183,8 +195,12 @@ class CommandHandler:
         table, ap = self.ap.parameters, self.ap
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":
-            for name in table.names():
-                ap.gcs.send(self._param_value(name), peer[0])
+            address = peer[0]
+            waiting = [entry for entry in self.parameters_to_send if entry[1] != address]  # a repeated request restarts
+            queue = waiting + [(name, address) for name in table.names()]
+            limit = PARAMETER_LISTS_QUEUED * len(table)
+            ap.gcs.shed += max(len(queue) - limit, 0)   # many peers asking at once: the oldest requests go
+            self.parameters_to_send = deque(queue[-limit:])
             return
         name = _param_name(msg.param_id)
         if kind == "PARAM_REQUEST_READ":

@@ -13,7 +13,14 @@ simulator's clock drives it, so a run is deterministic). The tick runs the task 
 
 Between frames the loop serves the ground link: commands, parameters, the mission
 protocol's messages and its timeouts, and a wall-clock heartbeat so ground tools stay
-connected while the simulator is slow or stopped.
+connected while the simulator is slow or stopped. The ground link gets a quarter of the
+loop's wall time (`GROUND_SHARE`, as a token bucket), one datagram per sender in turn, so
+a flooding ground station is shed instead of starving control or the other ground tools
+(ArduPilot's `GCS_MAVLINK::update_receive(max_time_us)` bounds its receive the same way).
+
+Every frame's kernel arrival time is kept: a tick is missed when the next frame arrived
+before its command went out (`vectorpilot.timing.TickDeadlines`), and the summary says how
+many were.
 """
 
 from __future__ import annotations
@@ -132,6 +139,8 @@ class Autopilot:
         self.current_a = 0.0
         self.reached: list[int] = []
         self._last_heartbeat_wall = 0.0
+        self._last_hello_wall = 0.0
+        self._awaiting_frames_since = time.monotonic()
         self._last_mission_poll = 0.0
         self._statustext_id = 0
         self._last_command: ActuatorCommand | None = None
@@ -441,6 +450,7 @@ class Autopilot:
         """Ground messages for as long as the ground link's time budget allows, then its timers."""
         credit = self.ground_budget.available(now)
         if credit > 0:
+            self.commands.send_queued_parameters(until=now + credit)
             for msg, sender in self.gcs.receive(now, until=now + credit):
                 try:
                     self._handle_ground_message(msg, sender, now)
@@ -499,29 +509,30 @@ class Autopilot:
         """Fly until the simulator stops sending frames (or `stop_after_s` of simulated time)."""
         start = time.monotonic()
         last_frame_wall, just_answered = start, False
+        self._awaiting_frames_since = start
         while True:
             now = time.monotonic()
             if self.frame is None:
-                if now - start > self.options.first_frame_timeout_s:
+                if now - self._awaiting_frames_since > self.options.first_frame_timeout_s:
                     self.say("no frames from the simulator", mavlink.MAV_SEVERITY_ERROR)
                     return 1
-                if now - self._last_heartbeat_wall > 0.5:
-                    self.sim.hello()
-                    self._last_heartbeat_wall = now
             elif now - last_frame_wall > self.options.frame_timeout_s:
                 return 0
             elif not self.sim_link_lost and now - last_frame_wall > self._link_loss_wall_s():
                 self.sim_link_lost = True
                 self.say(f"simulator link lost: no frame for {now - last_frame_wall:.2f} s", mavlink.MAV_SEVERITY_CRITICAL)
                 self.serve_ground(now)
+            if (self.frame is None or self.sim_link_lost) and now - self._last_hello_wall > 0.5:
+                self.sim.hello()  # where we are, for a simulator that starts (or restarts) after us
+                self._last_hello_wall = now
             # just answered: poll briefly for the next frame (lockstep's comes in a few hundred µs) before sleeping in select()
             frame = self.sim.poll_frame(SPIN_S if just_answered else 0.0) if self.frame is not None else None
             just_answered = False
             readable = [] if frame is not None else self._wait_for_input(now)
             if frame is None and self.sim.sock in readable:
                 frame = self.sim.poll_frame()
-            if frame is None and (self.gcs.sock in readable or self.gcs.queued or
-                                  now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S):
+            ground_waiting = self.gcs.sock in readable or self.gcs.queued or self.commands.parameters_to_send
+            if frame is None and (ground_waiting or now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S):
                 self.serve_ground(time.monotonic())  # the ground link waits while a frame is due: control first
             if frame is not None:
                 if self.sim.resets and self.frame is not None and frame.time_usec <= self.frame.time_usec:
@@ -530,7 +541,7 @@ class Autopilot:
                 if self.sim_link_lost:
                     self.sim_link_lost = False
                     self.say("simulator link regained", mavlink.MAV_SEVERITY_WARNING)
-                if self.first_frame_wall is not None and self.ticks:
+                if self.first_frame_wall is not None and self.frame is not None:
                     sim_s = frame.state.time_s - self.frame.state.time_s
                     wall_s = max(last_frame_wall - self.last_frame_wall, 1e-6)
                     self._speed = 0.99 * self._speed + 0.01 * min(sim_s / wall_s, 1000.0)
@@ -545,7 +556,7 @@ class Autopilot:
                 just_answered = True
                 self.after_tick()
                 if self.gcs_backlog_due(time.monotonic()):
-                    self.serve_ground(time.monotonic())  # between frames: a bounded batch of ground messages
+                    self.serve_ground(time.monotonic())  # between frames, within the ground link's time budget
                 if stop_after_s is not None and frame.state.time_s >= stop_after_s:
                     return 0
 
@@ -555,7 +566,7 @@ class Autopilot:
         wait = self.ground_budget.wait_s(now, GROUND_SLICE_S if self.ground_budget.credit_s <= 0 else 0.0)
         if wait > 0:
             return select.select([self.sim.sock], [], [], min(wait, 0.05))[0]
-        if self.gcs.queued:
+        if self.gcs.queued or self.commands.parameters_to_send:
             return select.select([self.sim.sock], [], [], 0)[0]
         return select.select([self.sim.sock, self.gcs.sock], [], [], 0.05)[0]
 
@@ -566,7 +577,7 @@ class Autopilot:
             return True
         if self.ground_budget.wait_s(now) > 0:
             return False
-        return bool(self.gcs.queued or select.select([self.gcs.sock], [], [], 0)[0])
+        return bool(self.gcs.queued or self.commands.parameters_to_send or select.select([self.gcs.sock], [], [], 0)[0])
 
     def _link_loss_wall_s(self) -> float:
         """0.5 s of simulated time at the observed speed-up, in wall seconds (never under 0.25 s: a busy machine stalls that long)."""
@@ -577,6 +588,7 @@ class Autopilot:
         self.arm(False)
         self.frame = None
         self.deadlines.reset()
+        self._awaiting_frames_since = time.monotonic()
         if self.estimator is not None:
             self.estimator = SensorEstimator(self.origin)
         self.navigator.landed = True

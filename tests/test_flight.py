@@ -260,6 +260,33 @@ def test_a_lost_simulator_is_reported_within_half_a_second_and_a_lost_autopilot_
         processes.stop()
 
 
+def test_a_restarted_simulator_is_reported_and_the_autopilot_starts_afresh_on_it(tmp_path):
+    processes = launch(tmp_path, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
+    try:
+        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link.wait_armable()
+        link.arm()
+        link.command(22, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))  # NAV_TAKEOFF
+        time.sleep(2.0)
+        processes.sitl.kill()
+        processes.sitl.wait()
+        processes.sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", "quadcopter", "--port",
+                                           str(processes.sim_port), "--duration", "3600", "--realtime"],
+                                          stdout=open(tmp_path / "sitl2.log", "w"), stderr=subprocess.STDOUT)
+        wait_for(link, lambda m: m.get_type() == "STATUSTEXT" and "simulator time went backwards" in m.text, 15)
+        link.wait_armable()                      # disarmed by the reset, on the ground of the new run
+        link.arm()
+        link.command(22, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))
+        top = 0.0
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and top < 1.5:
+            msg = link.recv(["GLOBAL_POSITION_INT"], 1.0)
+            top = max(top, msg.relative_alt / 1000) if msg is not None else top
+        assert top >= 1.5                        # it flies the new simulator, from a fresh estimate
+    finally:
+        processes.stop()
+
+
 @pytest.mark.parametrize("clock", ["lockstep", "realtime"])
 def test_a_mission_completes_over_a_lossy_late_duplicating_reordering_sim_link(tmp_path, clock):
     link_faults = ["--sitl-arg=--loss=0.05", "--sitl-arg=--duplicate=0.05", "--sitl-arg=--delay-ms=20",

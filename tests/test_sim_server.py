@@ -63,7 +63,9 @@ def test_real_time_mode_keeps_the_wall_clock_and_flies_on_the_last_command():
     frame = client.connect(10.0)
     answered = 0
     while frame is not None:
-        if frame.time_usec % 20_000 == 0:  # answer every other frame: the rest fly on the last command
+        # answer every other frame (the rest fly on the last command), and none of the last 0.1 s, so
+        # that no answer can still be on its way when the simulator stops
+        if frame.time_usec % 20_000 == 0 and frame.time_usec < 900_000:
             client.send(frame.time_usec, hover.update(frame.state, Setpoint(position_m=np.array([0.0, 0.0, 1.0])), 0.02))
             answered += 1
         frame = client.receive_frame(0.5)

@@ -38,6 +38,9 @@ ROWS = {
         ("SIGKILL of the autopilot mid-mission", "1", "the log, readable", "at most 1 s of flight before the kill"),
     "tests/test_flight.py::test_an_acknowledged_mission_survives_an_autopilot_restart":
         ("SIGKILL of the autopilot after an acknowledged upload, then a restart", "1", "the mission, item for item; the simulator serves the new process", "nothing"),
+    "tests/test_flight.py::test_a_restarted_simulator_is_reported_and_the_autopilot_starts_afresh_on_it":
+        ("the simulator killed in the air and started again (its time goes back to 0)", "1",
+         "reported; disarmed, estimator reset; armed and flown again on the new simulator", "the flight (by design)"),
     "tests/test_lockstep.py::test_lost_duplicated_and_delayed_packets_do_not_change_a_lockstep_flight":
         ("5% loss both ways, 5% duplication, 1 ms delay on the sim link (lockstep)", "200 frames", "the final state, bit for bit", "nothing"),
     "tests/test_flight.py::test_a_mission_completes_over_a_lossy_late_duplicating_reordering_sim_link[lockstep]":
@@ -62,6 +65,15 @@ ROWS = {
          "found within 0.6 s; the PID allocates around it and lands upright below 1 m/s", "the mission (by design)"),
     "tests/test_health.py::test_healthy_servos_are_not_blamed_when_frames_come_late":
         ("every 2nd or 3rd command arriving late (held), policy and PID", "4 flights of 8 s", "no servo blamed", "nothing"),
+    "tests/test_ground_link.py::test_a_flooding_ground_station_is_shed_and_the_others_are_still_served":
+        ("a second ground station sending bursts of 500 valid requests every 50 ms, real time", "one take-off",
+         "the real tool's upload, parameter write, arming and telemetry; the flood shed (over 1,000 datagrams)",
+         "only the flood's excess (unaccepted)"),
+    "tests/test_ground_link.py::test_one_sender_flooding_the_socket_does_not_delay_another":
+        ("200 queued datagrams from one sender ahead of one from another", "201", "the other served second",
+         "the flooder's oldest 136 (unaccepted)"),
+    "tests/test_sim_server.py::test_a_stall_of_the_simulator_is_not_charged_to_the_autopilot":
+        ("the simulator descheduled for 40 ms in real time", "1", "every frame answered in time; no late frame", "nothing"),
     "tests/test_ground_link.py::test_with_a_signing_key_only_signed_messages_command_and_replays_are_refused":
         ("unsigned commands and parameter writes, a replayed signed packet", "4", "all refused and counted; signed ones obeyed", "nothing"),
     "tests/test_ground_link.py::test_a_signing_key_readable_by_others_is_refused":

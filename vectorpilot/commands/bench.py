@@ -438,36 +438,35 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
     flood_port = free_port()
     mission = load_mission(Path(__file__).resolve().parents[2] / "missions" / "square.plan").items
     realtime = _realtime_flags(rt_priority)
-    probe = SleepProbe().__enter__()
-    processes = launch(Path(folder), "quadcopter", sitl_args=realtime, autopilot_args=realtime,
-                       extra_gcs_ports=[flood_port])
-    stop, counts = threading.Event(), {}
-    flooder = threading.Thread(target=_flood, args=(flood_port, rate_hz, stop, counts)) if rate_hz else None
-    completed, started = False, time.monotonic()
-    try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
-        if flooder:
-            flooder.start()
-        link.wait_armable()
-        link.upload(mission)
-        link.arm()
-        link.start_mission()
-        telemetry, deadline = 0, time.monotonic() + 120
-        while time.monotonic() < deadline:
-            msg = link.recv(None, 1.0)
-            if msg is None:
-                continue
-            telemetry += 1
-            if msg.get_type() == "MISSION_ITEM_REACHED" and msg.seq == len(mission) - 1:
-                completed = True
-                break
-    finally:
-        stop.set()
-        if flooder:
-            flooder.join()
-        cpu = {"autopilot": _cpu_seconds(processes.autopilot.pid), "sitl": _cpu_seconds(processes.sitl.pid)}
-        processes.stop(simulator_first=True)
-        probe.__exit__()
+    with SleepProbe() as probe:
+        processes = launch(Path(folder), "quadcopter", sitl_args=realtime, autopilot_args=realtime,
+                           extra_gcs_ports=[flood_port])
+        stop, counts = threading.Event(), {}
+        flooder = threading.Thread(target=_flood, args=(flood_port, rate_hz, stop, counts)) if rate_hz else None
+        completed, started, telemetry = False, time.monotonic(), 0
+        try:
+            link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+            if flooder:
+                flooder.start()
+            link.wait_armable()
+            link.upload(mission)
+            link.arm()
+            link.start_mission()
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                msg = link.recv(None, 1.0)
+                if msg is None:
+                    continue
+                telemetry += 1
+                if msg.get_type() == "MISSION_ITEM_REACHED" and msg.seq == len(mission) - 1:
+                    completed = True
+                    break
+        finally:
+            stop.set()
+            if flooder:
+                flooder.join()
+            cpu = {"autopilot": _cpu_seconds(processes.autopilot.pid), "sitl": _cpu_seconds(processes.sitl.pid)}
+            processes.stop(simulator_first=True)
     sitl = (Path(folder) / "sitl.log").read_text()
     served = re.search(r"served (\d+) frames", sitl)
     timing = control_timing((Path(folder) / "autopilot.log").read_text(), sitl)
