@@ -374,7 +374,7 @@ def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int =
     found = {name: re.search(pattern, pilot_out) for name, pattern in (
         ("ticks", r"(\d+) ticks to t"), ("error_cm", r"([\d.]+) cm from the setpoint"),
         ("received", r"(\d+) messages received"), ("malformed", r"(\d+) malformed dropped"),
-        ("incomplete", r"(\d+) datagrams without a whole message"))}
+        ("incomplete", r"(\d+) datagrams without a whole message"), ("shed", r"(\d+) shed from senders"))}
     position = re.search(r"final position ([^;]+);", pilot_out)
     return {"returncode": pilot.returncode, "fired": fuzzer.sent, "fired_s": fired_s,
             **{k: float(v.group(1)) if v else None for k, v in found.items()},
@@ -518,7 +518,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {kind:<28} {count:>10,}")
         print(f"  autopilot: exit {result['returncode']}, {result['received']:.0f} messages parsed (and refused or "
               f"ignored), {result['malformed']:.0f} malformed dropped, {result['incomplete']:.0f} datagrams without a "
-              "whole message")
+              f"whole message, {result['shed']:.0f} shed (the sender was further ahead than the ground link serves)")
         print(f"  control: {result['ticks']:.0f} ticks, {result['missed_ticks']} missed by the autopilot, "
               f"{result['late_frames']} frames whose answer reached sitl late; hover error "
               f"at the end {result['error_cm']:.1f} cm")
