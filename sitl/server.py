@@ -22,6 +22,7 @@ delayed on the way out. A scripted gust pushes the vehicle for a while. HIL_GPS 
 from __future__ import annotations
 
 import dataclasses
+import select
 import socket
 import time
 
@@ -31,7 +32,7 @@ import numpy as np
 from sitl.faults import FaultConfig, LinkFaults, ScriptedGust
 from sitl.physics import VehicleBatch
 from sitl.sensors import SensorModel, SensorNoise
-from vectorpilot.timing import DurationHistogram, poll_stamped, recv_stamped, stamp_arrivals
+from vectorpilot.timing import DurationHistogram, poll_stamped, stamp_arrivals
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.simlink import (SIM_HOST, SIM_PORT, SensorFrame, SimLinkError, decode_command, encode_gps,
                                  encode_sensor_frame, new_mavlink, parse_datagram)
@@ -180,11 +181,9 @@ class SimServer:
         received = poll_stamped(self.sock, min(SPIN_S, wait_s) if self.lockstep else 0.0)
         if received is not None or wait_s <= 0:
             return received
-        self.sock.settimeout(wait_s)
-        try:
-            return recv_stamped(self.sock)
-        except (socket.timeout, BlockingIOError, ConnectionRefusedError):
-            return None  # ConnectionRefused: the autopilot went away; it may come back
+        if not select.select([self.sock], [], [], wait_s)[0]:
+            return None
+        return poll_stamped(self.sock)
 
     def _receive(self, timeout_s: float) -> bool:
         """Wait up to `timeout_s` for the command answering the current frame; apply it if it comes.

@@ -66,7 +66,8 @@ def poll_stamped(sock: socket.socket, spin_s: float = 0.0) -> tuple[bytes, tuple
     """The next datagram if one comes within `spin_s`, polling without sleeping (a spinning core
     answers a datagram a few hundred microseconds away without two wake-ups); None otherwise.
     The socket is left non-blocking."""
-    sock.setblocking(False)
+    if sock.gettimeout() != 0.0:
+        sock.setblocking(False)
     give_up = time.perf_counter() + spin_s
     while True:
         try:
