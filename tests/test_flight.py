@@ -229,13 +229,17 @@ def test_a_lost_ground_link_lands_the_vehicle_when_the_failsafe_says_so(tmp_path
         processes.stop()
 
 
+def take_off(link) -> None:
+    link.wait_armable()
+    link.arm()
+    link.command(22, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))  # NAV_TAKEOFF
+
+
 def test_a_lost_simulator_is_reported_within_half_a_second_and_a_lost_autopilot_gets_its_motors_cut(tmp_path):
     processes = launch(tmp_path, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
     try:
         link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
-        link.wait_armable()
-        link.arm()
-        link.command(22, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))  # NAV_TAKEOFF
+        take_off(link)
         time.sleep(3.0)
         processes.autopilot.kill()  # the autopilot dies in the air
         time.sleep(1.5)
@@ -264,9 +268,7 @@ def test_a_restarted_simulator_is_reported_and_the_autopilot_starts_afresh_on_it
     processes = launch(tmp_path, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
     try:
         link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
-        link.wait_armable()
-        link.arm()
-        link.command(22, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))  # NAV_TAKEOFF
+        take_off(link)
         time.sleep(2.0)
         processes.sitl.kill()
         processes.sitl.wait()
@@ -274,9 +276,7 @@ def test_a_restarted_simulator_is_reported_and_the_autopilot_starts_afresh_on_it
                                            str(processes.sim_port), "--duration", "3600", "--realtime"],
                                           stdout=open(tmp_path / "sitl2.log", "w"), stderr=subprocess.STDOUT)
         wait_for(link, lambda m: m.get_type() == "STATUSTEXT" and "simulator time went backwards" in m.text, 15)
-        link.wait_armable()                      # disarmed by the reset, on the ground of the new run
-        link.arm()
-        link.command(22, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))
+        take_off(link)                           # disarmed by the reset, on the ground of the new run
         top = 0.0
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline and top < 1.5:
