@@ -302,3 +302,44 @@ def test_one_sender_flooding_the_socket_does_not_delay_another():
     assert list(link.receive(time.monotonic(), until=time.monotonic())) == []  # no time left: nothing served
     assert link.queued == PEER_QUEUE + 1 - 3
     link.close()
+
+
+def udp_addresses_of(pid: int) -> list[str]:
+    """The local addresses of a process's UDP sockets, from /proc (Linux)."""
+    import os
+
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    addresses = []
+    for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[9] in inodes:
+            host = bytes.fromhex(fields[1].split(":")[0])[::-1]
+            addresses.append(socket.inet_ntoa(host))
+    return addresses
+
+
+@pytest.mark.skipif(not Path("/proc/net/udp").exists(), reason="reads the sockets from /proc (Linux)")
+def test_every_socket_of_sitl_and_autopilot_binds_to_loopback_by_default(tmp_path):
+    from vectorpilot.commands.fly import free_port
+
+    sim_port, gcs_port = free_port(), free_port()
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--port", str(sim_port), "--duration", "30"],
+                            stdout=subprocess.DEVNULL)
+    pilot = subprocess.Popen([sys.executable, "-m", "autopilot", "--sim-port", str(sim_port), "--gcs-bind",
+                              f"127.0.0.1:{gcs_port}", "--state-dir", str(tmp_path)], stdout=subprocess.DEVNULL)
+    try:
+        deadline, found = time.monotonic() + 20, {}
+        while time.monotonic() < deadline and not (len(found.get("sitl", [])) >= 1 and len(found.get("autopilot", [])) >= 2):
+            found = {"sitl": udp_addresses_of(sitl.pid), "autopilot": udp_addresses_of(pilot.pid)}
+            time.sleep(0.2)
+    finally:
+        pilot.terminate()
+        sitl.terminate()
+        pilot.wait(10)
+        sitl.wait(10)
+    assert len(found["sitl"]) >= 1 and len(found["autopilot"]) >= 2, found  # the sim link, and the ground link
+    assert set(found["sitl"]) | set(found["autopilot"]) == {"127.0.0.1"}, found

@@ -76,6 +76,9 @@ ROWS = {
         ("the simulator descheduled for 40 ms in real time", "1", "every frame answered in time; no late frame", "nothing"),
     "tests/test_ground_link.py::test_with_a_signing_key_only_signed_messages_command_and_replays_are_refused":
         ("unsigned commands and parameter writes, a replayed signed packet", "4", "all refused and counted; signed ones obeyed", "nothing"),
+    "tests/test_ground_link.py::test_every_socket_of_sitl_and_autopilot_binds_to_loopback_by_default":
+        ("sitl and autopilot started without an address", "2 processes", "every UDP socket on 127.0.0.1 (read from /proc)",
+         "nothing"),
     "tests/test_ground_link.py::test_a_signing_key_readable_by_others_is_refused":
         ("a key file readable by others", "1", "a one-line refusal naming chmod 600", "nothing"),
 }
