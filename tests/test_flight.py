@@ -1,5 +1,6 @@
 """Whole flights: sitl and autopilot as real processes, missions over real MAVLink on loopback."""
 
+import contextlib
 import re
 import subprocess
 import sys
@@ -229,6 +230,16 @@ def test_a_lost_ground_link_lands_the_vehicle_when_the_failsafe_says_so(tmp_path
         processes.stop()
 
 
+@contextlib.contextmanager
+def real_time_quadcopter(folder):
+    """sitl and autopilot in real time, and a ground link to them; both stopped at the end."""
+    processes = launch(folder, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
+    try:
+        yield processes, GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+    finally:
+        processes.stop()
+
+
 def take_off(link) -> None:
     link.wait_armable()
     link.arm()
@@ -236,38 +247,28 @@ def take_off(link) -> None:
 
 
 def test_a_lost_simulator_is_reported_within_half_a_second_and_a_lost_autopilot_gets_its_motors_cut(tmp_path):
-    processes = launch(tmp_path, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
-    try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+    with real_time_quadcopter(tmp_path) as (processes, link):
         take_off(link)
         time.sleep(3.0)
         processes.autopilot.kill()  # the autopilot dies in the air
         time.sleep(1.5)
         processes.sitl.terminate()
         processes.sitl.wait(timeout=10)
-    finally:
-        processes.stop()
     sitl_log = (tmp_path / "sitl.log").read_text()
     cut = re.search(r"motors cut at t = ([\d.]+)", sitl_log)
     assert cut, sitl_log
 
     second = tmp_path / "second"
-    processes = launch(second, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
-    try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+    with real_time_quadcopter(second) as (processes, link):
         link.wait_armable()
         processes.sitl.kill()  # the simulator dies
         killed = time.monotonic()
         text = wait_for(link, lambda m: m.get_type() == "STATUSTEXT" and "simulator link lost" in m.text, 5)
         assert time.monotonic() - killed < 1.0, text.text
-    finally:
-        processes.stop()
 
 
 def test_a_restarted_simulator_is_reported_and_the_autopilot_starts_afresh_on_it(tmp_path):
-    processes = launch(tmp_path, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
-    try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+    with real_time_quadcopter(tmp_path) as (processes, link):
         take_off(link)
         time.sleep(2.0)
         processes.sitl.kill()
@@ -283,8 +284,6 @@ def test_a_restarted_simulator_is_reported_and_the_autopilot_starts_afresh_on_it
             msg = link.recv(["GLOBAL_POSITION_INT"], 1.0)
             top = max(top, msg.relative_alt / 1000) if msg is not None else top
         assert top >= 1.5                        # it flies the new simulator, from a fresh estimate
-    finally:
-        processes.stop()
 
 
 @pytest.mark.parametrize("clock", ["lockstep", "realtime"])
