@@ -62,7 +62,7 @@ MISSION_TIMEOUT_POLL_S = 0.05
 SPIN_S = 0.0003  # in lockstep the next frame is a few hundred microseconds away: poll, then sleep
 GROUND_SHARE = 0.25    # the ground link may use a quarter of the loop's wall time, averaged ...
 GROUND_BURST_S = 0.005  # ... and at most 5 ms at once: a flooding ground station cannot starve control
-GROUND_SLICE_S = 0.001  # once it has used its time, it waits for this much again before serving
+GROUND_SLICE_S = 0.001  # once it has used its time, it waits for this much again before serving (in either path)
 
 
 @dataclasses.dataclass
@@ -133,7 +133,7 @@ class Autopilot:
         self.controller, self.reason = "idle", ""
         self.ticks = 0
         self.deadlines = TickDeadlines()  # real time: ticks whose command went out after the next frame came
-        self.ground_budget = TimeBudget(GROUND_SHARE, GROUND_BURST_S, time.monotonic())
+        self.ground_budget = TimeBudget(GROUND_SHARE, GROUND_BURST_S, time.monotonic(), slice_s=GROUND_SLICE_S)
         self.ticks_by_controller = {"policy": 0, "pid": 0, "idle": 0}
         self.used_ah = 0.0
         self.current_a = 0.0
@@ -448,10 +448,10 @@ class Autopilot:
     # -- the ground link ---------------------------------------------------------------
     def serve_ground(self, now: float) -> None:
         """Ground messages for as long as the ground link's time budget allows, then its timers."""
-        credit = self.ground_budget.available(now)
-        if credit > 0:
-            self.commands.send_queued_parameters(until=now + credit)
-            for msg, sender in self.gcs.receive(now, until=now + credit):
+        if self.ground_budget.wait_s(now) == 0:
+            until = now + self.ground_budget.credit_s
+            self.commands.send_queued_parameters(until=until)
+            for msg, sender in self.gcs.receive(now, until=until):
                 try:
                     self._handle_ground_message(msg, sender, now)
                 except Exception as exc:  # noqa: BLE001 - one bad message must never stop the flight
@@ -531,7 +531,7 @@ class Autopilot:
             readable = [] if frame is not None else self._wait_for_input(now)
             if frame is None and self.sim.sock in readable:
                 frame = self.sim.poll_frame()
-            ground_waiting = self.gcs.sock in readable or self.gcs.queued or self.commands.parameters_to_send
+            ground_waiting = self.gcs.sock in readable or self._ground_work_queued()
             if frame is None and (ground_waiting or now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S):
                 self.serve_ground(time.monotonic())  # the ground link waits while a frame is due: control first
             if frame is not None:
@@ -563,10 +563,10 @@ class Autopilot:
     def _wait_for_input(self, now: float) -> list:
         """Sleep until a frame comes, or ground messages can be served (they wait on the socket
         or in the link's queues, and the ground link has time left); the sockets readable."""
-        wait = self.ground_budget.wait_s(now, GROUND_SLICE_S if self.ground_budget.credit_s <= 0 else 0.0)
+        wait = self.ground_budget.wait_s(now)
         if wait > 0:
             return select.select([self.sim.sock], [], [], min(wait, 0.05))[0]
-        if self.gcs.queued or self.commands.parameters_to_send:
+        if self._ground_work_queued():
             return select.select([self.sim.sock], [], [], 0)[0]
         return select.select([self.sim.sock, self.gcs.sock], [], [], 0.05)[0]
 
@@ -577,7 +577,11 @@ class Autopilot:
             return True
         if self.ground_budget.wait_s(now) > 0:
             return False
-        return bool(self.gcs.queued or self.commands.parameters_to_send or select.select([self.gcs.sock], [], [], 0)[0])
+        return bool(self._ground_work_queued() or select.select([self.gcs.sock], [], [], 0)[0])
+
+    def _ground_work_queued(self) -> bool:
+        """Ground work already taken in: datagrams in the link's queues, parameter values to send."""
+        return bool(self.gcs.queued or self.commands.parameters_to_send)
 
     def _link_loss_wall_s(self) -> float:
         """0.5 s of simulated time at the observed speed-up, in wall seconds (never under 0.25 s: a busy machine stalls that long)."""

@@ -252,6 +252,7 @@ class SimServer:
         while self.peer is None:
             self._receive(0.1)
         wall_start, previous_late = time.monotonic(), False
+        period_wall_s = self.period_usec * 1e-6 / self.speed
         while self.time_usec < end_usec:
             if self.lockstep:
                 self._send_frame()
@@ -260,20 +261,19 @@ class SimServer:
                     self._send_frame()
                 self._step()
                 continue
-            due = wall_start + (self.time_usec + self.period_usec) * 1e-6 / self.speed
+            send_at = wall_start + self.time_usec * 1e-6 / self.speed
+            due = send_at + period_wall_s
             if self.time_usec > 0:
-                send_at = wall_start + self.time_usec * 1e-6 / self.speed
                 if send_at > time.monotonic():
                     time.sleep(send_at - time.monotonic())
                 self.counters.lateness.add(time.monotonic() - send_at)
             self._send_frame()
             self._answer_after = None
-            deadline = due if previous_late else max(due, self._sent_at + self.period_usec * 1e-6 / self.speed)
+            deadline = due if previous_late else max(due, self._sent_at + period_wall_s)
             previous_late = not self._receive(max(0.0, deadline - time.monotonic()))
             if previous_late:
                 self.counters.late_frames += 1
-                self.counters.late_log.append((self.time_usec * 1e-6, self._sent_at - (due - self.period_usec * 1e-6 / self.speed),
-                                               self._answer_after))
+                self.counters.late_log.append((self.time_usec * 1e-6, self._sent_at - send_at, self._answer_after))
             silent = self._last_answered >= 0 and self.time_usec - self._last_answered >= SILENCE_SAFE_USEC
             if silent and self._thrust.any():
                 self._thrust[:] = 0.0  # the autopilot is gone: motors off, servos still

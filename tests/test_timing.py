@@ -53,6 +53,16 @@ def test_the_time_budget_refills_at_its_share_and_pays_back_an_overrun():
     assert budget.available(0.0) == pytest.approx(0.005)
     budget.spend(0.007, 0.0)                                # overran by 2 ms
     assert budget.wait_s(0.0) == pytest.approx(0.008 + 1e-4)  # 2 ms at a quarter of the wall time
-    assert budget.wait_s(0.0, at_least_s=0.001) == pytest.approx(0.012 + 1e-4)
     assert budget.available(0.010) == pytest.approx(0.0005)
     assert budget.available(10.0) == pytest.approx(0.005)  # never more than the burst
+
+
+def test_a_spent_budget_waits_for_a_whole_slice_before_the_work_runs_again():
+    budget = TimeBudget(share=0.25, burst_s=0.005, now=0.0, slice_s=0.001)
+    assert budget.wait_s(0.0) == 0.0
+    budget.spend(0.007, 0.0)                                # overran by 2 ms
+    assert budget.wait_s(0.0) == pytest.approx(0.012 + 1e-4)  # pay back 2 ms, then accrue 1 ms
+    assert budget.wait_s(0.010) > 0                         # some credit again, but not a slice
+    assert budget.wait_s(0.0121) == 0.0
+    budget.spend(0.0001, 0.0121)                            # credit left: no slice to wait for
+    assert budget.wait_s(0.0121) == 0.0

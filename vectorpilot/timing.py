@@ -146,11 +146,13 @@ class TickDeadlines:
 class TimeBudget:
     """A share of a loop's wall time for less urgent work, as a token bucket: credit accrues at
     `share` seconds per second up to `burst_s`, and what the work takes is spent from it (it may
-    go below zero: the overrun is paid back before the work runs again)."""
+    go below zero: the overrun is paid back before the work runs again). Once spent, the work
+    waits until `slice_s` has accrued, not just the first microsecond: fewer, useful wake-ups."""
 
-    def __init__(self, share: float, burst_s: float, now: float):
-        self.share, self.burst_s = share, burst_s
+    def __init__(self, share: float, burst_s: float, now: float, slice_s: float = 0.0):
+        self.share, self.burst_s, self.slice_s = share, burst_s, slice_s
         self.credit_s, self._at = burst_s, now
+        self._refilling = False
 
     def available(self, now: float) -> float:
         self.credit_s = min(self.burst_s, self.credit_s + max(now - self._at, 0.0) * self.share)
@@ -160,9 +162,13 @@ class TimeBudget:
     def spend(self, seconds: float, now: float) -> None:
         self.available(now)
         self.credit_s -= seconds
+        self._refilling = self._refilling or self.credit_s <= 0
 
-    def wait_s(self, now: float, at_least_s: float = 0.0) -> float:
-        """Seconds until the credit is above `at_least_s` (0 if it is now): waiting for a useful
-        slice rather than the first microsecond of credit saves wake-ups."""
+    def wait_s(self, now: float) -> float:
+        """Seconds until the work may run (0: now, with `credit_s` to spend)."""
+        needed = self.slice_s if self._refilling else 0.0
         credit = self.available(now)
-        return 0.0 if credit > at_least_s else (at_least_s - credit) / self.share + 1e-4
+        if credit > needed:
+            self._refilling = False
+            return 0.0
+        return (needed - credit) / self.share + 1e-4

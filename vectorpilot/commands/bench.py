@@ -465,14 +465,14 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
             stop.set()
             if flooder:
                 flooder.join()
-            cpu = {"autopilot": _cpu_seconds(processes.autopilot.pid), "sitl": _cpu_seconds(processes.sitl.pid)}
+            autopilot_cpu_s = _cpu_seconds(processes.autopilot.pid)
             processes.stop(simulator_first=True)
     sitl = (Path(folder) / "sitl.log").read_text()
     served = re.search(r"served (\d+) frames", sitl)
     timing = control_timing((Path(folder) / "autopilot.log").read_text(), sitl)
     return {"completed": completed, "seconds": time.monotonic() - started, "telemetry": telemetry, **timing,
-            "frames": int(served.group(1)), "flood": counts, "cpu_s": cpu, "probe_max_ms": float(probe.late_ms.max()),
-            "machine_stalls": len(probe.stalls), "explained": probe.explains(timing["missed_at"])}
+            "frames": int(served.group(1)), "flood": counts, "autopilot_cpu_s": autopilot_cpu_s,
+            "probe_max_ms": float(probe.late_ms.max()), "explained": probe.explains(timing["missed_at"])}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -496,7 +496,7 @@ def run(args: argparse.Namespace) -> int:
         for pair in pairs:
             for name, r in zip(("unloaded", "flooded"), pair):
                 response, send = r["response_ms"], r["send_lateness_ms"]
-                busy = r["cpu_s"]["autopilot"] / max(r["seconds"], 1e-9)
+                busy = r["autopilot_cpu_s"] / max(r["seconds"], 1e-9)
                 print(f"{name:<9} {str(r['completed']):>9} {r['frames']:>6} {r['missed_ticks']:>12} {r['late_frames']:>9} "
                       f"{f'{response[1]:.2f} / {response[2]:.2f}':>19} {f'{send[1]:.2f} / {send[2]:.2f}':>20} "
                       f"{r['probe_max_ms']:>17.1f} {busy:>12.0%} {r['telemetry']:>9,}")
