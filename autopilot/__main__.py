@@ -1,7 +1,7 @@
-"""`python -m autopilot`: the autopilot process (`vectorpilot autopilot`)."""
+"""`python -m autopilot`: the autopilot process (`vectorpilot autopilot`), on its own parser."""
 
 import sys
 
-from vectorpilot.cli import main
+from autopilot.cli import main
 
-sys.exit(main(prog_command="autopilot"))
+sys.exit(main())

@@ -33,14 +33,15 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.commands import CommandHandler
+from autopilot.command_handlers import CommandHandler
 from autopilot.control.pid import CascadedPID
 from autopilot.estimator import SensorEstimator
 from autopilot.failsafe import Failsafe
 from autopilot.health import ActuatorHealth
 from autopilot.control.policy import PolicyController, PolicyError, NumpyActor, shipped_policy
-from autopilot.flight_log import ERROR, INFO, WARNING, FlightLog
-from autopilot.gcs_link import GCS_BIND_PORT, GcsLink
+from autopilot.log_writer import FlightLog
+from vectorpilot.flight_log import ERROR, INFO, WARNING
+from autopilot.ground_port import GCS_BIND_PORT, GroundPort
 from autopilot.mission_protocol import MissionProtocol
 from autopilot.mission_store import MissionStore, StoreError
 from autopilot.navigator import Navigator, NavigatorSettings
@@ -103,7 +104,7 @@ class Autopilot:
         metadata = {"vehicle": params.kind, "controller": opts.controller, "policy": str(opts.policy_path or "shipped"),
                     "estimator": opts.estimator, "realtime": str(opts.realtime), **opts.log_metadata}
         self.log = FlightLog(opts.log_path, metadata) if opts.log_path else None
-        self.gcs = GcsLink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID, opts.gcs_bind, opts.gcs_targets,
+        self.gcs = GroundPort(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID, opts.gcs_bind, opts.gcs_targets,
                            on_traffic=self.log.mavlink if self.log else None, signing_key=opts.signing_key)
         self.mav = self.gcs.mav
         self.store = MissionStore(opts.state_dir)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from autopilot.flight_log import FlightRecord
+from vectorpilot.flight_log import FlightRecord
 
 _AXES = {3: "xyz", 4: ("w", "x", "y", "z")}
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.flight_log import FlightRecord
+from vectorpilot.flight_log import FlightRecord
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.mission import POSITIONAL, MissionItem, local_position_m
 from vectorpilot.plotting import plt

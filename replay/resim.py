@@ -12,7 +12,7 @@ import shlex
 
 import numpy as np
 
-from autopilot.flight_log import FlightRecord
+from vectorpilot.flight_log import FlightRecord
 from vectorpilot.messages import ActuatorCommand
 from vectorpilot.simlink import SensorFrameAssembler, decode_command, encode_command, encode_sensor_frame, new_mavlink, parse_datagram
 from vectorpilot.vehicle import load_vehicle
@@ -29,7 +29,7 @@ class Divergence:
 
 
 def _simulator_options(record: FlightRecord) -> argparse.Namespace:
-    from vectorpilot.commands.sitl import add_arguments
+    from sitl.cli import add_arguments
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)
@@ -38,7 +38,7 @@ def _simulator_options(record: FlightRecord) -> argparse.Namespace:
 
 def resimulate(record: FlightRecord) -> Divergence:
     from sitl.server import SimServer
-    from vectorpilot.commands.sitl import simulator_faults
+    from sitl.cli import simulator_faults
 
     ticks = record.topic("/tick")
     if not ticks:

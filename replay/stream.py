@@ -8,7 +8,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.flight_log import FlightRecord
+from vectorpilot.flight_log import FlightRecord
 from vectorpilot.simlink import new_mavlink
 
 

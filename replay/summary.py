@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from autopilot.flight_log import WARNING, FlightRecord
+from vectorpilot.flight_log import WARNING, FlightRecord
 
 
 @dataclasses.dataclass

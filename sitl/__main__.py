@@ -1,7 +1,7 @@
-"""`python -m sitl`: the simulator process (`vectorpilot sitl`)."""
+"""`python -m sitl`: the simulator process (`vectorpilot sitl`), on its own parser."""
 
 import sys
 
-from vectorpilot.cli import main
+from sitl.cli import main
 
-sys.exit(main(prog_command="sitl"))
+sys.exit(main())

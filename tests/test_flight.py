@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.flight_log import read_messages
-from vectorpilot.commands.fly import free_port, launch, start_autopilot
-from vectorpilot.groundlink import GroundLink
+from vectorpilot.flight_log import read_messages
+from vectorpilot_cli.harness import free_port, launch, start_autopilot
+from vectorpilot.ground_station import GroundStation
 from vectorpilot.missionfile import load_mission
 from vectorpilot.rotations import tilt_cosine
 
@@ -59,7 +59,7 @@ def test_non_finite_policy_output_mid_flight_hands_over_to_the_pid_and_the_missi
     items = load_mission(MISSIONS / "square.plan").items
     processes = launch(tmp_path, "tiltrotor")
     try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
         link.wait_armable()
         link.upload(items)
         link.arm()
@@ -96,14 +96,14 @@ def test_an_acknowledged_mission_survives_an_autopilot_restart(tmp_path):
     items = load_mission(MISSIONS / "survey.plan").items
     processes = launch(tmp_path, "quadcopter")
     try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
         link.upload(items)
         processes.autopilot.kill()  # no clean shutdown
         processes.autopilot.wait()
         link.conn.close()
         port = free_port()
         processes.autopilot = start_autopilot(tmp_path, "quadcopter", processes.sim_port, [port], log_name="second.mcap")
-        again = GroundLink(f"udpin:127.0.0.1:{port}")
+        again = GroundStation(f"udpin:127.0.0.1:{port}")
         downloaded = again.download()
         again.wait_armable()  # and it flies on: the simulator now serves the new process
     finally:
@@ -147,7 +147,7 @@ def test_mavproxy_flies_a_wpl_mission(tmp_path):
               ("ARMED", "long DO_SET_MODE 1 4 4")]
     seen = []
     try:
-        watcher = GroundLink(f"udpin:127.0.0.1:{watch_port}")
+        watcher = GroundStation(f"udpin:127.0.0.1:{watch_port}")
         deadline = time.monotonic() + 60
         while script and time.monotonic() < deadline:
             line = proxy.stdout.readline()
@@ -217,7 +217,7 @@ def test_a_lost_ground_link_lands_the_vehicle_when_the_failsafe_says_so(tmp_path
 
     processes = launch(tmp_path, "quadcopter")
     try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
         link.wait_armable()
         link.set_parameter("NAV_DLL_ACT", 3)
         link.set_parameter("COM_DL_LOSS_T", 1.0)
@@ -235,7 +235,7 @@ def real_time_quadcopter(folder):
     """sitl and autopilot in real time, and a ground link to them; both stopped at the end."""
     processes = launch(folder, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"])
     try:
-        yield processes, GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        yield processes, GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
     finally:
         processes.stop()
 

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from vectorpilot.commands.fly import launch
-from vectorpilot.groundlink import GroundError, GroundLink
+from vectorpilot_cli.harness import launch
+from vectorpilot.ground_station import GroundError, GroundStation
 from vectorpilot.mission import NAV_WAYPOINT, MissionItem
 from vectorpilot.missionfile import load_mission
 
@@ -23,7 +23,7 @@ MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 @pytest.fixture(scope="module")
 def vehicle(tmp_path_factory):
     processes = launch(tmp_path_factory.mktemp("ground"), "quadcopter")
-    link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+    link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
     link.wait_armable()
     yield processes, link
     processes.stop()
@@ -165,7 +165,7 @@ def test_the_gcs_tool_uploads_downloads_and_refuses_a_bad_file(vehicle, tmp_path
 
 
 def test_hostile_datagrams_do_not_disturb_a_hovering_autopilot(tmp_path):
-    from vectorpilot.commands.bench import fuzz_flight
+    from vectorpilot_cli.subcommands.bench import fuzz_flight
 
     quiet = fuzz_flight(0, realtime=False, seconds=40.0, folder=tmp_path / "quiet", seed=5)
     result = fuzz_flight(20_000, realtime=False, seconds=40.0, folder=tmp_path / "fuzzed", seed=5)
@@ -196,14 +196,14 @@ def flood_in_bursts(port: int, stop, burst: int = 500, every_s: float = 0.05) ->
 def test_a_flooding_ground_station_is_shed_and_the_others_are_still_served(tmp_path):
     import threading
 
-    from vectorpilot.commands.fly import free_port
+    from vectorpilot_cli.harness import free_port
 
     flood_port, stop = free_port(), threading.Event()
     processes = launch(tmp_path, "quadcopter", sitl_args=["--realtime"], autopilot_args=["--realtime"],
                        extra_gcs_ports=[flood_port])
     flooder = threading.Thread(target=flood_in_bursts, args=(flood_port, stop), daemon=True)
     try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
         flooder.start()
         link.wait_armable()
         link.upload(load_mission(MISSIONS / "hover.plan").items)
@@ -228,15 +228,15 @@ def test_a_flooding_ground_station_is_shed_and_the_others_are_still_served(tmp_p
 
 def test_with_a_signing_key_only_signed_messages_command_and_replays_are_refused(tmp_path):
     from vectorpilot import signing
-    from vectorpilot.commands.fly import free_port
+    from vectorpilot_cli.harness import free_port
 
     key_file = tmp_path / "key"
     key = signing.write_key(key_file)
     watcher_port = free_port()
     processes = launch(tmp_path, "quadcopter", autopilot_args=[f"--signing-key={key_file}"], extra_gcs_ports=[watcher_port])
     try:
-        signed = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}", signing_key=key)
-        stranger = GroundLink(f"udpin:127.0.0.1:{watcher_port}")  # can watch ...
+        signed = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}", signing_key=key)
+        stranger = GroundStation(f"udpin:127.0.0.1:{watcher_port}")  # can watch ...
         signed.upload(load_mission(MISSIONS / "hover.plan").items)
         assert signed.set_parameter("MPC_XY_CRUISE", 2.0) == pytest.approx(2.0)
         assert len(stranger.download()) == 3                        # ... and read ...
@@ -286,10 +286,10 @@ def test_a_signing_key_readable_by_others_is_refused(tmp_path):
 
 
 def test_one_sender_flooding_the_socket_does_not_delay_another():
-    from autopilot.gcs_link import PEER_QUEUE, GcsLink
+    from autopilot.ground_port import PEER_QUEUE, GroundPort
     from vectorpilot.simlink import new_mavlink
 
-    link = GcsLink(1, 1, bind=("127.0.0.1", 0), targets=[])
+    link = GroundPort(1, 1, bind=("127.0.0.1", 0), targets=[])
     flood, tool = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     flood_mav, tool_mav = new_mavlink(201, 190), new_mavlink(255, 190)
     for _ in range(200):
@@ -324,7 +324,7 @@ def udp_addresses_of(pid: int) -> list[str]:
 
 @pytest.mark.skipif(not Path("/proc/net/udp").exists(), reason="reads the sockets from /proc (Linux)")
 def test_every_socket_of_sitl_and_autopilot_binds_to_loopback_by_default(tmp_path):
-    from vectorpilot.commands.fly import free_port
+    from vectorpilot_cli.harness import free_port
 
     sim_port, gcs_port = free_port(), free_port()
     sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--port", str(sim_port), "--duration", "30"],

@@ -7,7 +7,7 @@ import tempfile
 
 import pytest
 
-from vectorpilot.commands.fly import free_port
+from vectorpilot_cli.harness import free_port
 
 
 def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int = 0, sitl_args=()):

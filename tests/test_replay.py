@@ -11,7 +11,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from autopilot.flight_log import load_log
+from vectorpilot.flight_log import load_log
 from replay.resim import resimulate
 from replay.stream import stream
 from vectorpilot.simlink import new_mavlink, parse_datagram
@@ -157,13 +157,13 @@ def test_a_killed_autopilot_leaves_a_log_readable_to_within_a_second_of_the_kill
     import re
     import time
 
-    from vectorpilot.commands.fly import launch
-    from vectorpilot.groundlink import GroundLink
+    from vectorpilot_cli.harness import launch
+    from vectorpilot.ground_station import GroundStation
     from vectorpilot.missionfile import load_mission
 
     processes = launch(tmp_path, "quadcopter")
     try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
         link.wait_armable()
         link.upload(load_mission(MISSIONS / "survey.plan").items)
         link.arm()

@@ -1,5 +1,6 @@
-import sys
+"""`python -m vectorpilot`: the `vectorpilot` command, kept for existing scripts (the program
+lives in `vectorpilot_cli`; this entry point is run, never imported)."""
 
-from vectorpilot.cli import main
+import runpy
 
-sys.exit(main())
+runpy.run_module("vectorpilot_cli", run_name="__main__")

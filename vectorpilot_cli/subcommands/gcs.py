@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vectorpilot.groundlink import GroundError, GroundLink
+    from vectorpilot.ground_station import GroundError, GroundStation
     from vectorpilot.missionfile import MissionFile, MissionFileError, load_mission, save_mission
     from vectorpilot.signing import SigningError, load_key
 
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         mission = load_mission(args.argument) if args.action == "upload" else None
         key = load_key(args.signing_key) if args.signing_key else None
-        link = GroundLink(args.connect, timeout_s=args.timeout, signing_key=key)
+        link = GroundStation(args.connect, timeout_s=args.timeout, signing_key=key)
         if args.action == "upload":
             link.upload(mission.items)
             print(f"uploaded {len(mission.items)} items")

@@ -1,4 +1,4 @@
-"""`vectorpilot sitl` (also `python -m sitl`): the simulator process, lockstep by default.
+"""`vectorpilot sitl` (also `python -m sitl`): the simulator process's command line, lockstep by default.
 
 Faults come from a YAML file (`--faults`, `sitl.faults.SimulatorFaults`: vehicle, link and
 gust sections) and from flags, which override the file.
@@ -120,3 +120,10 @@ def run(args: argparse.Namespace) -> int:
                               for t, sent, answer in counters.late_log[:10])
             print(f"sitl: late frames at t = {shown}{' ...' if len(counters.late_log) > 10 else ''}", flush=True)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from vectorpilot.command_line import process_main
+
+    return process_main("sitl", "the simulator process: one vehicle on the UDP sim link, lockstep by default",
+                        add_arguments, run, argv)

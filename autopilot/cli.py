@@ -1,4 +1,4 @@
-"""`vectorpilot autopilot` (also `python -m autopilot`): the autopilot process.
+"""`vectorpilot autopilot` (also `python -m autopilot`): the autopilot process's command line.
 
 It flies the vehicle served by `vectorpilot sitl` and talks MAVLink to ground tools; with
 `--hover X Y Z` it arms itself and holds that point (no ground tool needed).
@@ -24,7 +24,7 @@ def _endpoint(text: str) -> tuple[str, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from autopilot.gcs_link import API_PORT, GCS_BIND_PORT, GCS_PORT
+    from autopilot.ground_port import API_PORT, GCS_BIND_PORT, GCS_PORT
 
     parser.add_argument("--vehicle", default="tiltrotor", help=f"{' or '.join(VEHICLES)}, or a vehicle YAML file")
     parser.add_argument("--controller", choices=["policy", "pid"], default="policy",
@@ -135,3 +135,10 @@ def summary(pilot, hover: np.ndarray | None) -> str:
     if pilot.log:
         text += f"; log {pilot.log.path}"
     return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    from vectorpilot.command_line import process_main
+
+    return process_main("autopilot", "the autopilot process: flies the vehicle served by `vectorpilot sitl`",
+                        add_arguments, run, argv)

@@ -29,7 +29,7 @@ PEER_QUEUE = 64            # datagrams waiting per sender; beyond that the sende
 MAX_QUEUED = 1024          # datagrams waiting in all; beyond that new ones are shed
 
 
-class GcsLink:
+class GroundPort:
     def __init__(self, system_id: int, component_id: int, bind: tuple[str, int] = ("127.0.0.1", GCS_BIND_PORT),
                  targets: list[tuple[str, int]] | None = None,
                  on_traffic: Callable[[str, object], None] | None = None, signing_key: bytes | None = None):

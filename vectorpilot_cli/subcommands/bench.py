@@ -142,7 +142,7 @@ def measure_ping_pong(seconds: float) -> float:
     import multiprocessing
     import socket
 
-    from vectorpilot.commands.fly import free_port
+    from vectorpilot_cli.harness import free_port
     from vectorpilot.simlink import new_mavlink
 
     port = free_port()
@@ -183,7 +183,7 @@ def _hover_processes(vehicle: str, simulated_s: float, realtime: bool, folder, g
     import subprocess
     import sys
 
-    from vectorpilot.commands.fly import free_port
+    from vectorpilot_cli.harness import free_port
 
     port = free_port()
     mode = _realtime_flags(rt_priority) if realtime else []
@@ -326,7 +326,7 @@ def run_replay(log: str | None, seconds: float, repeats: int) -> None:
 
     from mcap.reader import make_reader
 
-    from autopilot.flight_log import SUMMARY_TOPICS, load_log
+    from vectorpilot.flight_log import SUMMARY_TOPICS, load_log
     from replay.summary import format_summary, summarise
 
     with tempfile.TemporaryDirectory() as folder:
@@ -359,7 +359,7 @@ def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int =
     import re
     import socket
 
-    from vectorpilot.commands.fly import free_port
+    from vectorpilot_cli.harness import free_port
     from vectorpilot.fuzz import Fuzzer
 
     ground_port = free_port()
@@ -431,8 +431,8 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
     import re
     import threading
 
-    from vectorpilot.commands.fly import free_port, launch
-    from vectorpilot.groundlink import GroundLink
+    from vectorpilot_cli.harness import free_port, launch
+    from vectorpilot.ground_station import GroundStation
     from vectorpilot.missionfile import load_mission
 
     flood_port = free_port()
@@ -445,7 +445,7 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
         flooder = threading.Thread(target=_flood, args=(flood_port, rate_hz, stop, counts)) if rate_hz else None
         completed, started, telemetry = False, time.monotonic(), 0
         try:
-            link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}")
+            link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
             if flooder:
                 flooder.start()
             link.wait_armable()

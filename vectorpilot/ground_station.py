@@ -32,7 +32,7 @@ def mission_result_name(code: int) -> str:
     return entry.name if entry else f"result {code}"
 
 
-class GroundLink:
+class GroundStation:
     def __init__(self, url: str = "udpin:127.0.0.1:14550", timeout_s: float = 30.0, signing_key: bytes | None = None):
         os.environ["MAVLINK20"] = "1"  # pymavlink picks MAVLink 1 unless told; signing needs 2, as every current tool speaks
         self.conn = mavutil.mavlink_connection(url, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID,

@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from autopilot.flight_log import SUMMARY_TOPICS, LogError, load_log
+    from vectorpilot.flight_log import SUMMARY_TOPICS, LogError, load_log
     from replay.summary import compare, format_summary, summarise
 
     if args.compare and len(args.logs) != 2:

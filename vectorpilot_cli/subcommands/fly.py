@@ -9,14 +9,12 @@ a summary from the flight log. The exit status is nonzero if the mission did not
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import socket
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 from vectorpilot.vehicle import VEHICLES
+from vectorpilot_cli.harness import launch
 
 DEFAULT_MISSION = Path(__file__).resolve().parents[2] / "missions" / "paper_tour.plan"
 
@@ -36,64 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up (default 300)")
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@dataclasses.dataclass
-class Processes:
-    """A running sitl and autopilot pair on loopback, and where to find them."""
-
-    sitl: subprocess.Popen
-    autopilot: subprocess.Popen
-    sim_port: int
-    gcs_port: int            # where the autopilot sends telemetry: listen here (udpin)
-    log_path: Path
-    state_dir: Path
-
-    def stop(self, simulator_first: bool = False) -> None:
-        """SIGTERM the autopilot (it closes its log), then end the simulator; `simulator_first`
-        for a measurement, so the simulator's counters end with the flight, not the teardown."""
-        order = [self.sitl, self.autopilot] if simulator_first else [self.autopilot, self.sitl]
-        for process in order:  # each prints its counters on SIGTERM
-            process.terminate()
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-
-
-def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int], *, controller: str = "policy",
-                    policy: str | None = None, extra: list[str] = (), log_name: str = "flight.mcap") -> subprocess.Popen:
-    command = [sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
-               "--sim-port", str(sim_port), "--gcs-bind", "127.0.0.1:0", "--state-dir", str(out / "state"),
-               "--log", str(out / log_name), *extra]
-    for port in gcs_ports:
-        command += ["--gcs-target", f"127.0.0.1:{port}"]
-    if policy:
-        command += ["--policy", policy]
-    return subprocess.Popen(command, stdout=open(out / "autopilot.log", "a"), stderr=subprocess.STDOUT)
-
-
-def launch(out: Path, vehicle: str = "tiltrotor", *, controller: str = "policy", policy: str | None = None, seed: int = 0,
-           sitl_args: list[str] = (), autopilot_args: list[str] = (), extra_gcs_ports: list[int] = ()) -> Processes:
-    """Start sitl and autopilot on free loopback ports, logs and state under `out`."""
-    out.mkdir(parents=True, exist_ok=True)
-    sim_port, gcs_port = free_port(), free_port()
-    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(sim_port),
-                             "--seed", str(seed), "--duration", "3600", *sitl_args],
-                            stdout=open(out / "sitl.log", "w"), stderr=subprocess.STDOUT)
-    notes = ["--log-meta", f"sitl={' '.join(['--seed', str(seed), *sitl_args])}"]
-    pilot = start_autopilot(out, vehicle, sim_port, [gcs_port, *extra_gcs_ports], controller=controller, policy=policy,
-                            extra=[*notes, *autopilot_args])
-    return Processes(sitl, pilot, sim_port, gcs_port, out / "flight.mcap", out / "state")
-
-
 def run(args: argparse.Namespace) -> int:
-    from vectorpilot.groundlink import GroundError, GroundLink
+    from vectorpilot.ground_station import GroundError, GroundStation
     from vectorpilot.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH
     from vectorpilot.missionfile import MissionFileError, load_mission
 
@@ -113,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     completed, problem = False, ""
     try:
-        link = GroundLink(f"udpin:127.0.0.1:{processes.gcs_port}", timeout_s=30.0)
+        link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}", timeout_s=30.0)
         link.wait_armable()
         link.upload(items)
         print(f"fly: mission uploaded ({len(items)} items, acknowledged)", flush=True)
@@ -163,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
 
 def summary_line(log_path: Path, total_items: int, wall_s: float) -> str:
     """The flight in one paragraph, from its log (`vectorpilot replay` gives the whole story)."""
-    from autopilot.flight_log import SUMMARY_TOPICS, load_log
+    from vectorpilot.flight_log import SUMMARY_TOPICS, load_log
     from replay.summary import summarise
 
     s = summarise(load_log(log_path, SUMMARY_TOPICS))

@@ -1,0 +1,68 @@
+"""The process harness: a sitl and autopilot pair started on free loopback ports, and stopped.
+
+`vectorpilot fly`, the benchmarks and the tests all start their flights through it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclasses.dataclass
+class Processes:
+    """A running sitl and autopilot pair on loopback, and where to find them."""
+
+    sitl: subprocess.Popen
+    autopilot: subprocess.Popen
+    sim_port: int
+    gcs_port: int            # where the autopilot sends telemetry: listen here (udpin)
+    log_path: Path
+    state_dir: Path
+
+    def stop(self, simulator_first: bool = False) -> None:
+        """SIGTERM the autopilot (it closes its log), then end the simulator; `simulator_first`
+        for a measurement, so the simulator's counters end with the flight, not the teardown."""
+        order = [self.sitl, self.autopilot] if simulator_first else [self.autopilot, self.sitl]
+        for process in order:  # each prints its counters on SIGTERM
+            process.terminate()
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int], *, controller: str = "policy",
+                    policy: str | None = None, extra: list[str] = (), log_name: str = "flight.mcap") -> subprocess.Popen:
+    command = [sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
+               "--sim-port", str(sim_port), "--gcs-bind", "127.0.0.1:0", "--state-dir", str(out / "state"),
+               "--log", str(out / log_name), *extra]
+    for port in gcs_ports:
+        command += ["--gcs-target", f"127.0.0.1:{port}"]
+    if policy:
+        command += ["--policy", policy]
+    return subprocess.Popen(command, stdout=open(out / "autopilot.log", "a"), stderr=subprocess.STDOUT)
+
+
+def launch(out: Path, vehicle: str = "tiltrotor", *, controller: str = "policy", policy: str | None = None, seed: int = 0,
+           sitl_args: list[str] = (), autopilot_args: list[str] = (), extra_gcs_ports: list[int] = ()) -> Processes:
+    """Start sitl and autopilot on free loopback ports, logs and state under `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    sim_port, gcs_port = free_port(), free_port()
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(sim_port),
+                             "--seed", str(seed), "--duration", "3600", *sitl_args],
+                            stdout=open(out / "sitl.log", "w"), stderr=subprocess.STDOUT)
+    notes = ["--log-meta", f"sitl={' '.join(['--seed', str(seed), *sitl_args])}"]
+    pilot = start_autopilot(out, vehicle, sim_port, [gcs_port, *extra_gcs_ports], controller=controller, policy=policy,
+                            extra=[*notes, *autopilot_args])
+    return Processes(sitl, pilot, sim_port, gcs_port, out / "flight.mcap", out / "state")

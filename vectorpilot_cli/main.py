@@ -1,0 +1,66 @@
+"""`vectorpilot`: one program, one subcommand per job (argparse, the standard library's parser).
+
+Only the subcommand that runs is imported (its arguments with it), so `vectorpilot --help`
+is fast, `vectorpilot sitl` loads nothing of the autopilot, and a broken optional
+dependency only breaks the command that needs it. The two processes' own command lines
+live in their packages (`sitl.cli`, `autopilot.cli`), so `python -m sitl` and
+`python -m autopilot` need nothing of this program.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from vectorpilot.command_line import run_parsed
+
+# name -> (module with add_arguments(parser) and run(args), one-line help)
+COMMANDS = {
+    "sitl": ("sitl.cli", "the simulator process: one vehicle on the UDP sim link, lockstep by default"),
+    "autopilot": ("autopilot.cli", "the autopilot process: flies the vehicle served by `vectorpilot sitl`"),
+    "fly": ("vectorpilot_cli.subcommands.fly", "launch sitl and autopilot, upload a mission over MAVLink, fly it, print a summary (= make demo)"),
+    "gcs": ("vectorpilot_cli.subcommands.gcs", "a ground tool on pymavlink: upload, download, clear, arm, disarm, mode, start, watch"),
+    "replay": ("vectorpilot_cli.subcommands.replay", "a flight log: summary, plots, CSV, live re-streaming, re-simulation, comparison"),
+    "model": ("vectorpilot_cli.subcommands.model", "print a vehicle's compiled physical parameters (read back from MuJoCo)"),
+    "hover": ("vectorpilot_cli.subcommands.hover", "fly a thrown start to the goal in-process and print a summary (and a plot)"),
+    "train": ("vectorpilot_cli.subcommands.train", "train a policy with PPO (quadcopter, then the tilt-rotor from it)"),
+    "experiment": ("vectorpilot_cli.subcommands.experiment", "train Developmental-NN and Conventional-NN over seeds, one process per core"),
+    "evaluate": ("vectorpilot_cli.subcommands.evaluate", "the paper's experiments (reward curves, fault ablation, thrown starts, waypoints)"),
+    "bench": ("vectorpilot_cli.subcommands.bench", "benchmarks: `bench env` steps/s of the environments beside raw mj_step"),
+}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The program's parser; with `command`, that subcommand's arguments too (the others are
+    listed by name and help only, their modules left unimported)."""
+    parser = argparse.ArgumentParser(prog="vectorpilot", description="VectorPilot: a MAVLink SITL autopilot for "
+                                     "thrust-vectoring quadcopters, flown by a developmental-RL policy with PID fallback.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (module, help_text) in COMMANDS.items():
+        subparser = sub.add_parser(name, help=help_text, description=help_text)
+        if name == command:
+            importlib.import_module(module).add_arguments(subparser)
+    return parser
+
+
+def run_command(command: str, argv: list[str]) -> int:
+    """Parse `argv` for one subcommand and run it."""
+    module = importlib.import_module(COMMANDS[command][0])
+    return run_parsed(f"vectorpilot {command}", module.run, build_parser(command).parse_args([command, *argv]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command not in COMMANDS:
+        build_parser().parse_args(argv)  # prints the help, or says which command is unknown
+        return 2
+    index = argv.index(command)
+    if index:  # options before the command are the program's own (only -h)
+        build_parser(command).parse_args(argv)
+    return run_command(command, argv[index + 1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
