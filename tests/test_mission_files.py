@@ -11,9 +11,10 @@ from autopilot.mission_store import MissionStore, StoreError
 from autopilot.parameters import ParameterError, ParameterTable
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.mission import NAV_TAKEOFF, NAV_WAYPOINT, MissionItem, check_item
-from vectorpilot.missionfile import MissionFile, MissionFileError, load_mission, save_mission
+from vectorpilot.missionfile import (BUNDLED_MISSIONS, MissionFile, MissionFileError, find_mission, load_mission,
+                                     save_mission)
 
-MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+MISSIONS = BUNDLED_MISSIONS
 HOME = GeodeticOrigin()
 
 
@@ -31,6 +32,30 @@ def test_bundled_missions_exist_in_both_formats_and_agree(name):
     wpl = load_mission(MISSIONS / f"{name}.waypoints")
     same_items(plan.items, wpl.items)
     assert plan.items[0].command == NAV_TAKEOFF
+
+
+@pytest.mark.parametrize("name, file", [("square", "square.plan"), ("square.plan", "square.plan"),
+                                        ("missions/square.plan", "square.plan"), ("survey.waypoints", "survey.waypoints")])
+def test_a_bundled_mission_is_found_by_its_name_from_any_folder(tmp_path, monkeypatch, name, file):
+    monkeypatch.chdir(tmp_path)
+    assert find_mission(name) == BUNDLED_MISSIONS / file
+
+
+@pytest.mark.parametrize("name", ["square.plan", "missions/square.plan"])
+def test_a_file_in_the_working_directory_comes_before_the_bundled_mission(tmp_path, monkeypatch, name):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "missions").mkdir()
+    (tmp_path / name).write_text("QGC WPL 110\n")
+    assert find_mission(name) == Path(name)
+
+
+@pytest.mark.parametrize("name", ["nowhere", "nowhere.plan", "elsewhere/square.plan"])
+def test_an_unknown_mission_is_refused_naming_the_bundled_ones(tmp_path, monkeypatch, name):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(MissionFileError) as error:
+        find_mission(name)
+    assert str(error.value) == (f"{name}: no such file and no bundled mission of that name "
+                                "(bundled: hover, paper_tour, square, survey)")
 
 
 @pytest.mark.parametrize("suffix", [".plan", ".waypoints"])

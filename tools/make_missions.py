@@ -1,4 +1,4 @@
-"""Writes the bundled missions in missions/ (both .plan and QGC WPL 110) from local ENU points.
+"""Writes the bundled missions in vectorpilot/missions/ (package data; both .plan and QGC WPL 110) from local ENU points.
 
 Run `python tools/make_missions.py`; the files are committed, this is how they were made.
 """
@@ -13,7 +13,7 @@ from vectorpilot.mission import (DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT_INT,
 from vectorpilot.missionfile import MissionFile, save_mission
 
 HOME = GeodeticOrigin()
-FOLDER = Path(__file__).resolve().parent.parent / "missions"
+FOLDER = Path(__file__).resolve().parent.parent / "vectorpilot" / "missions"
 
 
 def at(command: int, east: float, north: float, up: float, p1: float = 0.0, p2: float = 0.0) -> MissionItem:

@@ -1,5 +1,7 @@
 """Mission files as ground tools write them: QGroundControl `.plan` (JSON) and `QGC WPL 110`.
 
+`find_mission` turns what a user typed into a file: a path as given, else one of the missions
+bundled as package data in `vectorpilot/missions/` (so an installed wheel flies them too).
 Reading checks the file's structure and every item (`vectorpilot.mission.check_item`), and a
 bad file is a `MissionFileError` naming the file, the line or item, and what is wrong.
 ArduPilot tools write the home position as row 0 of a WPL file; a row 0 in the
@@ -18,6 +20,8 @@ from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.mission import FRAME_GLOBAL, NAV_WAYPOINT, MissionItem, check_mission
 
 WPL_HEADER = "QGC WPL 110"
+BUNDLED_MISSIONS = Path(__file__).resolve().with_name("missions")
+MISSION_SUFFIXES = (".plan", ".waypoints")
 
 
 class MissionFileError(ValueError):
@@ -28,6 +32,25 @@ class MissionFileError(ValueError):
 class MissionFile:
     items: list[MissionItem]
     home: GeodeticOrigin | None = None   # the planned home, if the file has one
+
+
+def bundled_missions() -> list[str]:
+    """The names of the missions shipped with the package (`square` for square.plan and square.waypoints)."""
+    return sorted({path.stem for path in BUNDLED_MISSIONS.iterdir() if path.suffix in MISSION_SUFFIXES})
+
+
+def find_mission(name: str | Path) -> Path:
+    """The file `name` stands for: an existing path (relative to the working directory) as given,
+    else the bundled mission `square`, `square.plan` or `missions/square.plan` names."""
+    given = Path(name)
+    if given.is_file():
+        return given
+    if given.parent in (Path("."), Path("missions")):
+        bundled = BUNDLED_MISSIONS / (given.name if given.suffix in MISSION_SUFFIXES else f"{given.name}.plan")
+        if bundled.is_file():
+            return bundled
+    raise MissionFileError(f"{name}: no such file and no bundled mission of that name "
+                           f"(bundled: {', '.join(bundled_missions())})")
 
 
 def load_mission(path: str | Path, home: GeodeticOrigin | None = None) -> MissionFile:

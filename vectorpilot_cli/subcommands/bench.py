@@ -433,10 +433,10 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
 
     from vectorpilot_cli.harness import free_port, launch
     from vectorpilot.ground_station import GroundStation
-    from vectorpilot.missionfile import load_mission
+    from vectorpilot.missionfile import find_mission, load_mission
 
     flood_port = free_port()
-    mission = load_mission(Path(__file__).resolve().parents[2] / "missions" / "square.plan").items
+    mission = load_mission(find_mission("square")).items
     realtime = _realtime_flags(rt_priority)
     with SleepProbe() as probe:
         processes = launch(Path(folder), "quadcopter", sitl_args=realtime, autopilot_args=realtime,

@@ -13,15 +13,15 @@ import sys
 import time
 from pathlib import Path
 
+from vectorpilot.missionfile import bundled_missions
 from vectorpilot.vehicle import VEHICLES
 from vectorpilot_cli.harness import launch
 
-DEFAULT_MISSION = Path(__file__).resolve().parents[2] / "missions" / "paper_tour.plan"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("mission", nargs="?", default=str(DEFAULT_MISSION),
-                        help="a QGroundControl .plan or QGC WPL 110 file (default missions/paper_tour.plan)")
+    parser.add_argument("mission", nargs="?", default="paper_tour",
+                        help="a QGroundControl .plan or QGC WPL 110 file, or a bundled mission by name: "
+                             f"{', '.join(bundled_missions())} (default paper_tour)")
     parser.add_argument("--vehicle", default="tiltrotor", help=f"{' or '.join(VEHICLES)}, or a vehicle YAML file")
     parser.add_argument("--controller", choices=["policy", "pid"], default="policy")
     parser.add_argument("--policy", help="policy .npz for the autopilot (default: the shipped one)")
@@ -37,10 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from vectorpilot.ground_station import GroundError, GroundStation
     from vectorpilot.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH
-    from vectorpilot.missionfile import MissionFileError, load_mission
+    from vectorpilot.missionfile import MissionFileError, find_mission, load_mission
 
     try:
-        mission = load_mission(args.mission)
+        mission = load_mission(find_mission(args.mission))
     except MissionFileError as exc:
         print(f"fly: {exc}", file=sys.stderr)
         return 2

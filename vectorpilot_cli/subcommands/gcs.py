@@ -1,6 +1,6 @@
 """`vectorpilot gcs ACTION`: a small ground tool on pymavlink for any PX4-style MAVLink vehicle.
 
-    upload FILE      send a .plan or QGC WPL 110 mission (checked before it is sent)
+    upload FILE      send a .plan or QGC WPL 110 mission, or a bundled one by name (checked before it is sent)
     download [FILE]  fetch the vehicle's mission (print it, or write FILE in either format)
     clear            delete the vehicle's mission
     arm / disarm     (--force skips the vehicle's checks)
@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vectorpilot.ground_station import GroundError, GroundStation
-    from vectorpilot.missionfile import MissionFile, MissionFileError, load_mission, save_mission
+    from vectorpilot.missionfile import MissionFile, MissionFileError, find_mission, load_mission, save_mission
     from vectorpilot.signing import SigningError, load_key
 
     needs_argument = {"upload": "a mission file", "mode": "a mode name"}
@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"gcs {args.action}: needs {needs_argument[args.action]}", file=sys.stderr)
         return 2
     try:
-        mission = load_mission(args.argument) if args.action == "upload" else None
+        mission = load_mission(find_mission(args.argument)) if args.action == "upload" else None
         key = load_key(args.signing_key) if args.signing_key else None
         link = GroundStation(args.connect, timeout_s=args.timeout, signing_key=key)
         if args.action == "upload":
