@@ -6,7 +6,11 @@ from pathlib import Path
 
 import pytest
 
+from vectorpilot_cli.main import COMMANDS
+
 VECTORPILOT = [sys.executable, "-m", "vectorpilot"]
+# the `vectorpilot` script pip installed beside this Python, and the module form scripts may use
+PROGRAMS = {"script": [str(Path(sys.executable).with_name("vectorpilot"))], "module": VECTORPILOT}
 
 
 def run(args, timeout=120):
@@ -68,3 +72,52 @@ def test_bench_inference_prints_numpy_beside_torch():
     rows = [line.split() for line in result.stdout.splitlines()[2:]]
     assert [r[:2] for r in rows] == [["quadcopter", "numpy"], ["quadcopter", "torch"]]
     assert all(float(r[2]) > 0 for r in rows)
+
+
+@pytest.mark.parametrize("program", PROGRAMS)
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_subcommand_prints_its_help(program, command):
+    result = run([*PROGRAMS[program], command, "--help"])
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith(f"usage: vectorpilot {command} ")
+
+
+@pytest.mark.parametrize("package", ["sitl", "autopilot"])
+def test_each_process_prints_its_help_on_its_own_parser(package):
+    result = run([sys.executable, "-m", package, "--help"])
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith(f"usage: {package} ")
+
+
+def one_line_error(result) -> str:
+    assert result.returncode == 2
+    assert result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("argv, reason", [([], "required: COMMAND"), (["--nosuch"], "required: COMMAND"),
+                                          (["nosuch"], "invalid choice: 'nosuch'")])
+def test_a_missing_or_unknown_subcommand_is_one_line_and_exit_code_2(argv, reason):
+    line = one_line_error(run([*VECTORPILOT, *argv]))
+    assert line.startswith("vectorpilot: ") and line.endswith("(see vectorpilot --help)")
+    assert reason in line
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_a_bad_option_is_one_line_naming_the_subcommand_and_exit_code_2(command):
+    line = one_line_error(run([*VECTORPILOT, command, "--no-such-option"]))
+    assert line.startswith(f"vectorpilot {command}: ") and line.endswith(f"(see vectorpilot {command} --help)")
+
+
+def test_a_bad_option_is_named_in_the_error():
+    line = one_line_error(run([*VECTORPILOT, "fly", "--no-such-option"]))
+    assert line == "vectorpilot fly: unrecognized arguments: --no-such-option (see vectorpilot fly --help)"
+
+
+def test_fly_refuses_an_unknown_mission_naming_the_bundled_ones(tmp_path):
+    line = one_line_error(run([*VECTORPILOT, "fly", "nowhere", "--out", str(tmp_path / "out")]))
+    assert line == "fly: nowhere: no such file and no bundled mission of that name " \
+                   "(bundled: hover, paper_tour, square, survey)"
+    assert not (tmp_path / "out").exists()

@@ -31,35 +31,39 @@ COMMANDS = {
 }
 
 
-def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The program's parser; with `command`, that subcommand's arguments too (the others are
-    listed by name and help only, their modules left unimported)."""
-    parser = argparse.ArgumentParser(prog="vectorpilot", description="VectorPilot: a MAVLink SITL autopilot for "
-                                     "thrust-vectoring quadcopters, flown by a developmental-RL policy with PID fallback.")
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line on stderr (exit code 2), as the program's other
+    errors are: the usage is one `--help` away."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The program's parser: the subcommands by name and help only, their modules left unimported."""
+    parser = OneLineParser(prog="vectorpilot", description="VectorPilot: a MAVLink SITL autopilot for "
+                           "thrust-vectoring quadcopters, flown by a developmental-RL policy with PID fallback.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, (module, help_text) in COMMANDS.items():
-        subparser = sub.add_parser(name, help=help_text, description=help_text)
-        if name == command:
-            importlib.import_module(module).add_arguments(subparser)
+    for name, (_, help_text) in COMMANDS.items():
+        sub.add_parser(name, help=help_text, description=help_text)
     return parser
 
 
 def run_command(command: str, argv: list[str]) -> int:
-    """Parse `argv` for one subcommand and run it."""
-    module = importlib.import_module(COMMANDS[command][0])
-    return run_parsed(f"vectorpilot {command}", module.run, build_parser(command).parse_args([command, *argv]))
+    """Parse `argv` on the subcommand's own parser (so its errors name it) and run it."""
+    module_name, help_text = COMMANDS[command]
+    module = importlib.import_module(module_name)
+    parser = OneLineParser(prog=f"vectorpilot {command}", description=help_text)
+    module.add_arguments(parser)
+    return run_parsed(parser.prog, module.run, parser.parse_args(argv))
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    command = next((a for a in argv if not a.startswith("-")), None)
-    if command not in COMMANDS:
-        build_parser().parse_args(argv)  # prints the help, or says which command is unknown
+    if not argv or argv[0] not in COMMANDS:
+        build_parser().parse_args(argv)  # prints the help, or says what is wrong with the command line
         return 2
-    index = argv.index(command)
-    if index:  # options before the command are the program's own (only -h)
-        build_parser(command).parse_args(argv)
-    return run_command(command, argv[index + 1:])
+    return run_command(argv[0], argv[1:])
 
 
 if __name__ == "__main__":
