@@ -52,12 +52,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hover", type=float, nargs=3, metavar=("X", "Y", "Z"),
                         help="arm at once and hold this point, metres, x east, y north, z up")
     parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    parser.add_argument("--summary", metavar="PATH", help="write the run's summary here as JSON at exit")
     parser.add_argument("--timeout", type=float, default=5.0, help="wall seconds without a frame that end the flight "
                         "(the first frame is awaited for 30 s)")
 
 
 def run(args: argparse.Namespace) -> int:
-    from autopilot.loop import Autopilot, AutopilotOptions
+    from autopilot.process import AutopilotOptions, AutopilotProcess
     from vectorpilot.realtime import prepare_loop
     from vectorpilot.signing import SigningError, load_key
     from vectorpilot.vehicle import load_vehicle
@@ -73,18 +74,19 @@ def run(args: argparse.Namespace) -> int:
                                sim_port=args.sim_port, gcs_bind=args.gcs_bind, gcs_targets=args.gcs_target,
                                state_dir=args.state_dir, log_path=args.log, realtime=args.realtime, estimator=args.estimator,
                                frame_timeout_s=args.timeout, log_metadata=_metadata(args.log_meta))
-    pilot = Autopilot(params, options)
+    pilot = AutopilotProcess(params, options)
     signal.signal(signal.SIGTERM, _interrupt)  # a clean stop: the log gets its index
+    address = pilot.port.address
     print(f"autopilot: {params.kind}, {options.controller}; sim link udp {args.sim_host}:{args.sim_port}; ground link udp "
-          f"{pilot.gcs.address[0]}:{pilot.gcs.address[1]} -> {', '.join(f'{h}:{p}' for h, p in pilot.gcs.destinations())}",
-          flush=True)
+          f"{address[0]}:{address[1]} -> {', '.join(f'{h}:{p}' for h, p in pilot.port.destinations())}", flush=True)
     print("autopilot: tasks: " + "; ".join(f"{name} {rate}" for name, rate in pilot.task_table()), flush=True)
-    for severity, text in pilot.messages:
-        print(f"autopilot: {text}", flush=True)
-    for note in prepare_loop(args.rt_priority):
+    for event in pilot.ground.said:
+        print(f"autopilot: {event.text}", flush=True)
+    notes = prepare_loop(args.rt_priority)
+    for note in notes:
         print(f"autopilot: {note}", flush=True)
-    if args.hover:
-        pilot.scripted_hover = np.asarray(args.hover, dtype=float)
+    hover = np.asarray(args.hover, dtype=float) if args.hover else None
+    pilot.core.scripted_hover = hover
     code = 0
     try:
         code = pilot.run(stop_after_s=args.duration)
@@ -92,9 +94,14 @@ def run(args: argparse.Namespace) -> int:
         code = 130
     finally:
         pilot.close()
-    print(summary(pilot, np.asarray(args.hover, dtype=float) if args.hover else None), flush=True)
-    if pilot.deadlines.missed_at_s:
-        print("autopilot: missed ticks at monotonic t = " + " ".join(f"{t:.3f}" for t in pilot.deadlines.missed_at_s), flush=True)
+    summary = pilot.summary(hover)
+    summary.notes, summary.exit_code = notes, code
+    if args.summary:
+        summary.write(args.summary)
+    print(summary.describe(), flush=True)
+    if summary.control.missed_at_monotonic_s:
+        print("autopilot: missed ticks at monotonic t = " + " ".join(f"{t:.3f}" for t in summary.control.missed_at_monotonic_s),
+              flush=True)
     return code
 
 
@@ -112,29 +119,6 @@ def _metadata(pairs: list[str]) -> dict[str, str]:
 
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
-
-
-def summary(pilot, hover: np.ndarray | None) -> str:
-    if pilot.frame is None:
-        return "autopilot: no frames from the simulator"
-    s = pilot.frame.state  # the simulator's truth
-    counts = ", ".join(f"{name} {n}" for name, n in pilot.ticks_by_controller.items() if n)
-    text = (f"autopilot: {pilot.ticks} ticks to t = {s.time_s:.2f} s ({counts}); {pilot.supervisor.switches} controller "
-            f"switches; {pilot.supervisor.deadline_misses} deadline misses; final position {' '.join(repr(float(v)) for v in s.position_m)}")
-    if pilot.first_frame_wall is not None and pilot.ticks > 1:
-        wall = pilot.last_frame_wall - pilot.first_frame_wall
-        text += f"; {wall:.2f} s wall from the first frame to the last ({(pilot.ticks - 1) / max(wall, 1e-9):.0f} ticks/s)"
-    d = pilot.deadlines
-    text += (f"; control ticks: {d.missed} missed ({d.skipped} frames passed over for a newer one), "
-             f"frame-to-command {d.response.describe_ms()}")
-    if hover is not None:
-        text += f"; {float(np.linalg.norm(s.position_m - hover)) * 100:.1f} cm from the setpoint"
-    text += (f"; ground link: {pilot.gcs.received} messages received, {pilot.gcs.malformed} malformed dropped, "
-             f"{pilot.gcs.incomplete} datagrams without a whole message, {pilot.gcs.rejected_unsigned} rejected "
-             f"for want of a valid signature, {pilot.gcs.shed} shed from senders further ahead than it serves")
-    if pilot.log:
-        text += f"; log {pilot.log.path}"
-    return text
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.parameters import ParameterError
 from autopilot.telemetry import ON_REQUEST, STREAMS, autopilot_version
+from vectorpilot.events import EventKind, Severity
 from vectorpilot.modes import FlightMode
 
 FORCE_ARM_MAGIC = 21196
@@ -26,8 +27,11 @@ UNSUPPORTED, FAILED = mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED
 
 
 class CommandHandler:
-    def __init__(self, autopilot):
-        self.ap = autopilot
+    """Answers commands and parameters through the flight core's public API; replies go out
+    through the ground service."""
+
+    def __init__(self, core, ground):
+        self.core, self.ground = core, ground
         self.parameters_to_send: deque[tuple[str, tuple]] = deque()   # (name, address) of PARAM_REQUEST_LISTs
         self.handlers = {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
@@ -52,7 +56,8 @@ class CommandHandler:
         elif kind == "SET_MODE":
             mode = FlightMode.from_custom_mode(msg.custom_mode)
             if mode is None:
-                self.ap.say(f"SET_MODE: custom mode {msg.custom_mode:#x} is not a mode this autopilot flies")
+                self.ground.say(f"SET_MODE: custom mode {msg.custom_mode:#x} is not a mode this autopilot flies",
+                                kind=EventKind.COMMAND, command="SET_MODE")
             else:
                 self._mode(mode)
 
@@ -65,97 +70,95 @@ class CommandHandler:
         handler = self.handlers.get(msg.command)
         if handler is None:
             result = UNSUPPORTED
-        elif self.ap.frame is None and msg.command not in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+        elif self.core.frame is None and msg.command not in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                                                            mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
-            self.ap.say("not ready: no data from the simulator yet", mavlink.MAV_SEVERITY_WARNING)
+            self.ground.say("not ready: no data from the simulator yet", Severity.WARNING, EventKind.COMMAND, command=msg.command)
             result = TEMPORARILY_REJECTED
         else:
             try:
                 result = handler(params)
             except (ValueError, OverflowError) as exc:  # a parameter no handler foresaw: refuse, keep flying
-                self.ap.say(f"{msg.get_type()} {msg.command}: {exc}", mavlink.MAV_SEVERITY_WARNING)
+                self.ground.say(f"{msg.get_type()} {msg.command}: {exc}", Severity.WARNING, EventKind.COMMAND, command=msg.command)
                 result = FAILED
-        self.ap._flush_statustext()  # the reason first, so a tool that shows it with the ACK has it
-        self.ap.gcs.send(self.ap.mav.command_ack_encode(msg.command, result, 0, 0, peer[1], peer[2]), peer[0])
+        self.ground.flush()  # the reason first, so a tool that shows it with the ACK has it
+        self.ground.port.send(self.ground.mav.command_ack_encode(msg.command, result, 0, 0, peer[1], peer[2]), peer[0])
 
     def _send(self, encoder) -> int:
-        if self.ap.frame is None and encoder is not autopilot_version:
+        if self.core.frame is None and encoder is not autopilot_version:
             return TEMPORARILY_REJECTED
-        self.ap.gcs.send(encoder(self.ap.mav, self.ap.status() if self.ap.frame is not None else None))
+        self.ground.port.send(encoder(self.ground.mav, self.core.status() if self.core.frame is not None else None))
         return ACCEPTED
 
     def _arm_disarm(self, p) -> int:
-        ap = self.ap
+        core = self.core
         force = _whole(p[1]) == FORCE_ARM_MAGIC
         if _whole(p[0], -1) == 1:
-            if ap.armed:
+            if core.armed:
                 return ACCEPTED
-            problem = ap.preflight_problem()
+            problem = core.preflight_problem()
             if problem and not force:
-                ap.say(f"arming denied: {problem}", mavlink.MAV_SEVERITY_CRITICAL)
+                self._refused(f"arming denied: {problem}", Severity.CRITICAL)
                 return DENIED
-            ap.arm(True)
+            core.arm(True)
             return ACCEPTED
         if _whole(p[0], -1) == 0:
-            if not ap.armed:
+            if not core.armed:
                 return ACCEPTED
-            if not ap.navigator.landed and not force:
-                ap.say("disarming denied: in the air (land first, or force)", mavlink.MAV_SEVERITY_CRITICAL)
+            if not core.navigator.landed and not force:
+                self._refused("disarming denied: in the air (land first, or force)", Severity.CRITICAL)
                 return DENIED
-            ap.arm(False)
+            core.arm(False)
             return ACCEPTED
         return DENIED
 
     def _takeoff(self, p) -> int:
-        ap = self.ap
-        if not ap.armed:
-            ap.say("takeoff denied: not armed", mavlink.MAV_SEVERITY_WARNING)
+        if not self.core.armed:
+            self._refused("takeoff denied: not armed")
             return DENIED
         if math.isfinite(p[6]) and p[6] != 0:  # PX4: param7 is the altitude above mean sea level
-            height = p[6] - ap.origin.altitude_m
+            height = p[6] - self.core.origin.altitude_m
             try:
-                ap.parameters.set("MIS_TAKEOFF_ALT", height)
+                self.ground.parameters.set("MIS_TAKEOFF_ALT", height)
             except ParameterError as exc:
-                ap.say(f"takeoff denied: {exc}", mavlink.MAV_SEVERITY_WARNING)
+                self._refused(f"takeoff denied: {exc}")
                 return DENIED
         return self._mode(FlightMode.TAKEOFF)
 
     def _mode(self, mode: FlightMode) -> int:
-        if self.ap.navigator.mode is mode and mode is not FlightMode.MISSION:
+        if self.core.navigator.mode is mode and mode is not FlightMode.MISSION:
             return ACCEPTED
-        problem = self.ap.set_mode(mode)
+        problem = self.core.set_mode(mode)
         if problem:
-            self.ap.say(f"mode {mode.name} denied: {problem}", mavlink.MAV_SEVERITY_WARNING)
+            self._refused(f"mode {mode.name} denied: {problem}")
             return DENIED
         return ACCEPTED
 
     def _do_set_mode(self, p) -> int:
         if not _whole(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.ap.say("DO_SET_MODE needs custom modes (PX4 main/sub mode in param2/3)", mavlink.MAV_SEVERITY_WARNING)
+            self._refused("DO_SET_MODE needs custom modes (PX4 main/sub mode in param2/3)")
             return DENIED
         mode = FlightMode.from_px4(_whole(p[1]), _whole(p[2]))
         if mode is None:
-            self.ap.say(f"mode {_whole(p[1])}/{_whole(p[2])} is not one this autopilot flies "
-                        f"({', '.join(m.name for m in FlightMode)})", mavlink.MAV_SEVERITY_WARNING)
+            self._refused(f"mode {_whole(p[1])}/{_whole(p[2])} is not one this autopilot flies "
+                          f"({', '.join(m.name for m in FlightMode)})")
             return DENIED
-        if mode is FlightMode.MISSION and self.ap.navigator.mode is FlightMode.MISSION:
+        if mode is FlightMode.MISSION and self.core.navigator.mode is FlightMode.MISSION:
             return ACCEPTED
         return self._mode(mode)
 
     def _mission_start(self, p) -> int:
         first = _whole(p[0])
-        if first and self.ap.navigator.set_current(first) is not None:
+        if first and self.core.set_current(first) is not None:
             return DENIED
-        if self.ap.navigator.mode is FlightMode.MISSION and not self.ap.navigator.finished:
+        if self.core.navigator.mode is FlightMode.MISSION and not self.core.navigator.finished:
             return ACCEPTED
         return self._mode(FlightMode.MISSION)
 
     def _set_current(self, p) -> int:
-        problem = self.ap.navigator.set_current(_whole(p[0], -1))
+        problem = self.core.set_current(_whole(p[0], -1))
         if problem:
-            self.ap.say(f"set current denied: {problem}", mavlink.MAV_SEVERITY_WARNING)
+            self._refused(f"set current denied: {problem}")
             return DENIED
-        self.ap.gcs.send(self.ap._mission_current())
         return ACCEPTED
 
     def _set_interval(self, p) -> int:
@@ -164,13 +167,7 @@ class CommandHandler:
             return DENIED
         if msg_id not in STREAMS:
             return UNSUPPORTED
-        if interval_us == 0:
-            self.ap.intervals[msg_id] = STREAMS[msg_id][1]
-        elif interval_us < 0:
-            self.ap.intervals[msg_id] = 0.0  # off
-        else:
-            self.ap.intervals[msg_id] = max(interval_us * 1e-6, 0.01)
-        self.ap._next_due[msg_id] = 0.0
+        self.ground.telemetry.set_interval(msg_id, interval_us)
         return ACCEPTED
 
     def _request_message(self, p) -> int:
@@ -179,27 +176,30 @@ class CommandHandler:
             return UNSUPPORTED
         return self._send(encoder)
 
+    def _refused(self, text: str, severity: Severity = Severity.WARNING) -> None:
+        self.ground.say(text, severity, EventKind.COMMAND)
+
     # -- parameters ------------------------------------------------------------------
     def send_queued_parameters(self, until: float) -> None:
         """Queued PARAM_VALUEs, until time.monotonic() reaches `until`."""
         while self.parameters_to_send and time.monotonic() < until:
             name, address = self.parameters_to_send.popleft()
-            self.ap.gcs.send(self._param_value(name), address)
+            self.ground.port.send(self._param_value(name), address)
 
     def _param_value(self, name: str):
-        table = self.ap.parameters
-        return self.ap.mav.param_value_encode(name.encode(), table.get(name).get(), mavlink.MAV_PARAM_TYPE_REAL32,
+        table = self.ground.parameters
+        return self.ground.mav.param_value_encode(name.encode(), table.get(name).get(), mavlink.MAV_PARAM_TYPE_REAL32,
                                               len(table), table.index(name))
 
     def _parameter(self, msg, peer) -> None:
-        table, ap = self.ap.parameters, self.ap
+        table, ground = self.ground.parameters, self.ground
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":
             address = peer[0]
             waiting = [entry for entry in self.parameters_to_send if entry[1] != address]  # a repeated request restarts
             queue = waiting + [(name, address) for name in table.names()]
             limit = PARAMETER_LISTS_QUEUED * len(table)
-            ap.gcs.shed += max(len(queue) - limit, 0)   # many peers asking at once: the oldest requests go
+            ground.port.count_shed(len(queue) - limit)   # many peers asking at once: the oldest requests go
             self.parameters_to_send = deque(queue[-limit:])
             return
         name = _param_name(msg.param_id)
@@ -210,19 +210,21 @@ class CommandHandler:
                     return  # the spec: no such parameter, no answer
                 name = names[msg.param_index]
             if name in table.names():
-                ap.gcs.send(self._param_value(name), peer[0])
+                ground.port.send(self._param_value(name), peer[0])
             return
         if name not in table.names():
-            ap.say(f"PARAM_SET: no parameter {name!r}", mavlink.MAV_SEVERITY_WARNING)
+            ground.say(f"PARAM_SET: no parameter {name!r}", Severity.WARNING, EventKind.PARAMETER, name=name, value=None)
             return
         try:
             table.set(name, float(msg.param_value))
-            ap.say(f"{name} = {table.get(name).get():g}")
+            value = table.get(name).get()
+            ground.say(f"{name} = {value:g}", Severity.INFO, EventKind.PARAMETER, name=name, value=value)
         except ParameterError as exc:
-            ap.say(f"PARAM_SET refused: {exc}", mavlink.MAV_SEVERITY_WARNING)
+            ground.say(f"PARAM_SET refused: {exc}", Severity.WARNING, EventKind.PARAMETER, name=name, value=None)
         except OSError as exc:
-            ap.say(f"{name} set but not saved: {exc}", mavlink.MAV_SEVERITY_WARNING)
-        ap.gcs.send(self._param_value(name))  # the current value, to every ground tool
+            ground.say(f"{name} set but not saved: {exc}", Severity.WARNING, EventKind.PARAMETER, name=name,
+                       value=table.get(name).get())
+        ground.port.send(self._param_value(name))  # the current value, to every ground tool
 
 
 def _param_name(raw) -> str:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from vectorpilot.config import param
 from vectorpilot.mission import Fence
 from vectorpilot.modes import FlightMode
 
@@ -23,13 +24,19 @@ FENCE_ACTIONS = {2: FlightMode.HOLD, 3: FlightMode.RTL, 5: FlightMode.LAND}
 
 @dataclasses.dataclass
 class FailsafeSettings:
-    link_loss_timeout_s: float = 10.0     # COM_DL_LOSS_T
-    link_loss_action: int = 0             # NAV_DLL_ACT
-    battery_low: float = 0.15             # BAT_LOW_THR
-    battery_critical: float = 0.07        # BAT_CRIT_THR
-    battery_action: int = 0               # COM_LOW_BAT_ACT
+    link_loss_timeout_s: float = param(10.0, unit="s", lo=1.0, hi=300.0, ground="COM_DL_LOSS_T",
+                                       doc="ground link lost after this silence")
+    link_loss_action: int = param(0, lo=0, hi=3, ground="NAV_DLL_ACT", doc="ground link loss: 0 none, 1 hold, 2 return, 3 land")
+    battery_low: float = param(0.15, lo=0.0, hi=0.5, ground="BAT_LOW_THR", doc="low battery, fraction remaining")
+    battery_critical: float = param(0.07, lo=0.0, hi=0.5, ground="BAT_CRIT_THR", doc="critical battery, fraction remaining")
+    battery_action: int = param(0, lo=0, hi=3, ground="COM_LOW_BAT_ACT",
+                                doc="battery: 0 warn, 2 land at critical, 3 return at low and land at critical")
+    actuator_failure_action: int = param(0, lo=0, hi=3, ground="COM_ACT_FAIL_ACT",
+                                         doc="an actuator that does not deliver but leaves a control margin: "
+                                             "0 warn, 1 hold, 2 land, 3 return")
     fence: Fence = dataclasses.field(default_factory=Fence)
-    fence_action: int = 2                 # GF_ACTION (PX4's default: hold)
+    fence_action: int = param(2, lo=0, hi=5, ground="GF_ACTION",
+                              doc="geofence breach: 0 none, 1 warn, 2 hold, 3 return, 5 land (PX4's default: hold)")
 
 
 @dataclasses.dataclass

@@ -30,6 +30,8 @@ MAX_QUEUED = 1024          # datagrams waiting in all; beyond that new ones are 
 
 
 class GroundPort:
+    """The autopilot's UDP port to the ground tools (its other end is `vectorpilot.ground_station`)."""
+
     def __init__(self, system_id: int, component_id: int, bind: tuple[str, int] = ("127.0.0.1", GCS_BIND_PORT),
                  targets: list[tuple[str, int]] | None = None,
                  on_traffic: Callable[[str, object], None] | None = None, signing_key: bytes | None = None):
@@ -111,6 +113,10 @@ class GroundPort:
             if self.on_traffic:
                 self.on_traffic("in", msg)
             yield msg, sender
+
+    def count_shed(self, count: int) -> None:
+        """Work dropped above the port (queued parameter lists), counted with the datagrams shed here."""
+        self.shed += max(count, 0)
 
     def destinations(self) -> list[tuple]:
         return list(dict.fromkeys([*self.targets, *self.peers]))

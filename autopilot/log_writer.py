@@ -7,13 +7,16 @@ and the file is flushed as each one is written, so a crash loses at most the las
 
 from __future__ import annotations
 
+import enum
 import json
 from pathlib import Path
 
 import orjson
 from mcap.writer import CompressionType, Writer
 
-from vectorpilot.flight_log import INFO, SCHEMAS, TOPICS
+from vectorpilot.events import Event
+from vectorpilot.flight_log import SCHEMAS, TOPICS
+from vectorpilot.tick_record import TickRecord
 
 CHUNK_BYTES = 128 * 1024  # about 0.9 s of flight: a crash loses at most that
 POSE_PERIOD_NS = 40_000_000  # 25 Hz is smooth in Foxglove's 3D panel and saves two thirds of the encoding
@@ -24,9 +27,11 @@ def _stamp(time_ns: int) -> dict:
 
 
 def _bytes_as_list(value):
-    """orjson's fallback: MAVLink char and uint8 arrays arrive as bytes."""
+    """orjson's fallback: MAVLink char and uint8 arrays arrive as bytes; enums (a failsafe's mode) by name."""
     if isinstance(value, (bytes, bytearray)):
         return list(value)
+    if isinstance(value, enum.Enum):
+        return value.name
     raise TypeError(f"cannot log a {type(value).__name__}")
 
 
@@ -56,23 +61,25 @@ class FlightLog:
             self._file.flush()
             self._written_since_flush = 0
 
-    def tick(self, time_s: float, record: dict, position_m, quaternion_wxyz) -> None:
-        self.time_ns = int(round(time_s * 1e9))
+    def tick(self, record: TickRecord) -> None:
+        """One /tick record (orjson writes the typed record as it is), and the pose at 25 Hz."""
+        self.time_ns = int(round(record.time_s * 1e9))
         self._add("/tick", record)
         if self.time_ns < self._next_pose_ns:
             return
         self._next_pose_ns = self.time_ns + POSE_PERIOD_NS
         stamp = _stamp(self.time_ns)
-        x, y, z = (float(v) for v in position_m)
-        w, qx, qy, qz = (float(v) for v in quaternion_wxyz)
+        x, y, z = (float(v) for v in record.state.position_m)
+        w, qx, qy, qz = (float(v) for v in record.state.quaternion_wxyz)
         self._add("/pose", {"timestamp": stamp, "frame_id": "world", "pose": {
             "position": {"x": x, "y": y, "z": z}, "orientation": {"x": qx, "y": qy, "z": qz, "w": w}}})
         self._add("/tf", {"timestamp": stamp, "parent_frame_id": "world", "child_frame_id": "base_link",
                           "translation": {"x": x, "y": y, "z": z}, "rotation": {"x": qx, "y": qy, "z": qz, "w": w}})
 
-    def event(self, message: str, level: int = INFO, name: str = "autopilot") -> None:
-        self._add("/events", {"timestamp": _stamp(self.time_ns), "level": level, "message": message, "name": name,
-                              "file": "", "line": 0})
+    def event(self, event: Event, name: str = "autopilot") -> None:
+        self._add("/events", {"timestamp": _stamp(self.time_ns), "level": event.log_level, "message": event.text,
+                              "name": name, "file": "", "line": 0, "kind": event.kind.value,
+                              "severity": int(event.severity), "fields": event.fields})
 
     def mission(self, items, home) -> None:
         self._add("/mission", {"home": {"latitude_deg": home.latitude_deg, "longitude_deg": home.longitude_deg,

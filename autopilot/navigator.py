@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from autopilot.control.carrot import carrot
+from vectorpilot.config import param
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.mission import (DO_CHANGE_SPEED, NAV_LAND, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT,
@@ -29,14 +30,16 @@ from vectorpilot.modes import FlightMode
 class NavigatorSettings:
     """The navigator's tunables; each is a ground-settable parameter (see `autopilot.parameters`)."""
 
-    takeoff_altitude_m: float = 2.0
-    acceptance_radius_m: float = 0.3      # a waypoint's radius when its param2 is 0
-    altitude_acceptance_m: float = 0.3
-    cruise_speed_mps: float = 1.5
-    climb_speed_mps: float = 1.0
-    land_speed_mps: float = 0.5
-    rtl_altitude_m: float = 3.0
-    carrot_lead_m: float = 1.0
+    takeoff_altitude_m: float = param(2.0, unit="m", lo=0.5, hi=50.0, doc="takeoff altitude above home", ground="MIS_TAKEOFF_ALT")
+    acceptance_radius_m: float = param(0.3, unit="m", lo=0.05, hi=10.0, doc="waypoint acceptance radius (when its param2 is 0)",
+                                       ground="NAV_ACC_RAD")
+    altitude_acceptance_m: float = param(0.3, unit="m", lo=0.05, hi=10.0, doc="altitude acceptance", ground="NAV_MC_ALT_RAD")
+    cruise_speed_mps: float = param(1.5, unit="m/s", lo=0.1, hi=10.0, doc="mission speed", ground="MPC_XY_CRUISE")
+    climb_speed_mps: float = param(1.0, unit="m/s", lo=0.1, hi=5.0, doc="takeoff climb speed", ground="MPC_TKO_SPEED")
+    land_speed_mps: float = param(0.5, unit="m/s", lo=0.1, hi=3.0, doc="landing descent speed", ground="MPC_LAND_SPEED")
+    rtl_altitude_m: float = param(3.0, unit="m", lo=0.5, hi=100.0, doc="return altitude above home", ground="RTL_RETURN_ALT")
+    carrot_lead_m: float = param(1.0, unit="m", lo=0.1, hi=1.5, doc="how far the setpoint may lead the vehicle",
+                                 ground="NAV_CARROT_LEAD")
     ground_height_m: float = 0.04          # the centre of mass above the ground when landed
     landed_height_m: float = 0.15          # below this, slow and descending = landed
     landed_time_s: float = 0.5

@@ -1,7 +1,8 @@
 """The autopilot's parameters: real settings of the running objects, readable and settable by name.
 
-Each parameter reads and writes a field of the navigator, the supervisor's envelope or the
-PID gains, so a PARAM_SET changes the flight at once. Values are range-checked; a set
+Each parameter is declared beside the setting it sets (`vectorpilot.config.param(...,
+ground="NAME")`: name, unit, range and doc in one place) and reads and writes that field of
+the running object, so a PARAM_SET changes the flight at once. Values are range-checked; a set
 value is saved (atomically) in the state folder and applied again after a restart, as
 PX4 keeps its parameters.
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import typing
 from pathlib import Path
 from typing import Callable
 
@@ -46,14 +48,16 @@ class ParameterTable:
             raise ValueError(f"parameter name {name!r} is too long or repeated")
         self._params[name] = Parameter(name, get, set, lo, hi, doc, integer)
 
-    def add_field(self, name: str, owner: Callable[[], object], field: str, lo: float, hi: float, doc: str,
-                  index: int | None = None, replace: Callable[[object], None] | None = None) -> None:
-        """A parameter bound to `owner().field` (or its `index`-th entry); frozen owners are rebuilt via `replace`."""
+    def _add_field(self, name: str, owner: Callable[[], object], field: str, lo: float, hi: float, doc: str,
+                   index: int | None, replace: Callable[[object], None] | None, scale: float, cast: type,
+                   integer: bool) -> None:
+        """A parameter bound to `owner().field` (or its `index`-th entry), shown times `scale`."""
         def get() -> float:
             value = getattr(owner(), field)
-            return float(value if index is None else value[index])
+            return float(value if index is None else value[index]) * scale
 
         def set(value: float) -> None:
+            value = cast(value / scale) if scale != 1.0 else cast(value)
             target = owner()
             if index is not None:
                 items = list(getattr(target, field))
@@ -63,7 +67,30 @@ class ParameterTable:
                 setattr(target, field, value)
             else:
                 replace(dataclasses.replace(target, **{field: value}))
-        self.add(name, get, set, lo, hi, doc)
+        self.add(name, get, set, lo, hi, doc, integer)
+
+    def add_settings(self, owner: Callable[[], object], replace: Callable[[object], None] | None = None) -> None:
+        """Every field of the dataclass `owner()` declared with a ground name, in field order; a
+        nested dataclass's own declared fields too. Frozen owners are rebuilt via `replace`."""
+        settings = owner()
+        hints = typing.get_type_hints(type(settings))
+        for field in dataclasses.fields(settings):
+            meta = field.metadata
+            if dataclasses.is_dataclass(hints[field.name]):
+                self.add_settings(lambda name=field.name: getattr(owner(), name))
+                continue
+            if not meta.get("ground"):
+                continue
+            integer = hints[field.name] in (int, bool)
+            scale, unit = meta.get("scale", 1.0), meta.get("unit", "")
+            doc = meta.get("doc", "") + (f", {unit}" if unit and scale == 1.0 else "")
+            lo, hi = meta.get("lo"), meta.get("hi")
+            lo, hi = (0.0, 1.0) if hints[field.name] is bool else (lo * scale, hi * scale)
+            cast = bool if hints[field.name] is bool else int if integer else float
+            for index, axis in enumerate(meta["axes"]) if meta.get("axes") else [(None, None)]:
+                name = meta["ground"] if axis is None else f"{meta['ground']}_{axis}"
+                self._add_field(name, owner, field.name, lo, hi, doc + (f" ({axis})" if axis else ""), index, replace,
+                                scale, cast, integer)
 
     def __len__(self) -> int:
         return len(self._params)
@@ -110,3 +137,24 @@ class ParameterTable:
             except (ParameterError, TypeError, ValueError) as exc:
                 warnings.append(f"{self.path}: {exc}; kept the default")
         return warnings
+
+
+def flight_parameters(core, state_folder: str | Path | None = None) -> ParameterTable:
+    """The ground parameters of a flight core (`autopilot.flight_core.FlightCore`), from the
+    declarations of its settings, and the failure injection."""
+    table = ParameterTable(state_folder)
+    table.add_settings(lambda: core.navigator.settings)
+    table.add_settings(lambda: core.supervisor.envelope)
+    table.add_settings(lambda: core.supervisor.settings)
+
+    def inject(value: float) -> None:
+        try:
+            core.inject_policy_failure(bool(value))
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+    table.add("SYS_FAIL_POLICY", lambda: float(bool(core.policy and core.policy.inject_non_finite)), inject, 0, 1,
+              "failure injection: 1 = the policy outputs NaN", integer=True)
+    table.add_settings(lambda: core.pid.gains, replace=lambda gains: setattr(core.pid, "gains", gains))
+    table.add_settings(lambda: core.failsafe.settings)
+    table.add_settings(lambda: core.battery.settings)
+    return table

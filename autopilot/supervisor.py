@@ -18,6 +18,7 @@ from typing import Callable
 
 import numpy as np
 
+from vectorpilot.config import param
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.rotations import tilt_cosine
 
@@ -28,13 +29,18 @@ POLICY, PID = "policy", "pid"
 class Envelope:
     """The states the policy was trained on (learn.task's start distribution and bound cube), with margins."""
 
-    position_error_m: float = 1.5        # the training cube's half width
-    speed_mps: float = 3.0               # training starts at <= 1 m/s; flights reach ~2
-    tilt_deg: float = 75.0               # body z from vertical; starts at up to 60 deg roll/pitch
-    rate_rads: float = 6.0
-    min_height_m: float = 0.3            # training had no ground: the PID does touchdown and lift-off
+    position_error_m: float = param(1.5, unit="m", lo=0.1, hi=10.0, ground="SUP_ENV_POS",
+                                    doc="policy envelope: position error (the training cube's half width)")
+    speed_mps: float = param(3.0, unit="m/s", lo=0.1, hi=20.0, ground="SUP_ENV_SPEED",
+                             doc="policy envelope: speed (training starts at <= 1 m/s; flights reach ~2)")
+    tilt_deg: float = param(75.0, unit="deg", lo=5.0, hi=180.0, ground="SUP_ENV_TILT",
+                            doc="policy envelope: tilt from vertical (starts at up to 60 deg roll/pitch)")
+    rate_rads: float = param(6.0, unit="rad/s", lo=0.1, hi=50.0, ground="SUP_ENV_RATE", doc="policy envelope: body rate")
+    min_height_m: float = param(0.3, unit="m", lo=0.0, hi=5.0, ground="SUP_MIN_HGT",
+                                doc="policy envelope: height above home (no ground in training: the PID lifts off and lands)")
     handback_fraction: float = 0.6       # handing back needs this fraction of every limit
-    handback_s: float = 1.0
+    handback_s: float = param(1.0, unit="s", lo=0.0, hi=30.0, ground="SUP_HANDBACK_S",
+                              doc="time inside the tight envelope before the policy flies again")
 
     def violation(self, state: VehicleState, setpoint: Setpoint, ground_m: float, fraction: float = 1.0) -> str | None:
         error = float(np.max(np.abs(setpoint.position_m - state.position_m)))
@@ -56,6 +62,13 @@ class Envelope:
 
 
 @dataclasses.dataclass
+class SupervisorSettings:
+    deadline_s: float = param(0.005, unit="s", lo=1e-4, hi=1e-2, ground="SUP_DEADLINE_MS", scale=1e3,
+                              doc="policy compute deadline (real time), ms")
+    operator_pid: bool = param(False, ground="SUP_FORCE_PID", doc="operator request: 1 = PID flies")
+
+
+@dataclasses.dataclass
 class Decision:
     command: ActuatorCommand
     controller: str
@@ -70,9 +83,8 @@ class Supervisor:
                  clock: Callable[[], float] | None = None):
         self.policy, self.pid = policy, pid
         self.envelope = envelope or Envelope()
-        self.deadline_s = deadline_s
+        self.settings = SupervisorSettings(deadline_s)
         self.clock = clock
-        self.operator_pid = False
         self.actuator_fault: str | None = None   # the policy never trained with it: the PID flies
         self.active = PID
         self.reason = "starting" if policy is not None else "no policy loaded"
@@ -95,9 +107,10 @@ class Supervisor:
             elapsed = self.clock() - started if self.clock else 0.0
             if not (np.all(np.isfinite(command.thrust_n)) and np.all(np.isfinite(command.tilt_rate_rads))):
                 reason, command = "policy output not finite", None
-            elif elapsed > self.deadline_s:
+            elif elapsed > self.settings.deadline_s:
                 self.deadline_misses += 1
-                reason, command = f"policy missed its deadline ({elapsed * 1e3:.1f} ms > {self.deadline_s * 1e3:.1f} ms)", None
+                reason, command = (f"policy missed its deadline ({elapsed * 1e3:.1f} ms > "
+                                   f"{self.settings.deadline_s * 1e3:.1f} ms)", None)
         if command is None:
             if was != PID:
                 self.pid.reset()
@@ -113,7 +126,7 @@ class Supervisor:
     def _distrust(self, state: VehicleState, setpoint: Setpoint, ground_m: float) -> str | None:
         if self.policy is None:
             return "no policy loaded"
-        if self.operator_pid:
+        if self.settings.operator_pid:
             return "operator request"
         if self.actuator_fault:
             return self.actuator_fault

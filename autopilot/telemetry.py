@@ -34,7 +34,7 @@ CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOC
 
 @dataclasses.dataclass
 class VehicleStatus:
-    """Everything telemetry reports, gathered once per tick by the autopilot loop."""
+    """Everything telemetry reports, gathered by the flight core (`FlightCore.status`)."""
 
     state: VehicleState
     armed: bool

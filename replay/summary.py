@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 
+from vectorpilot.events import EventKind
 from vectorpilot.flight_log import WARNING, FlightRecord
 
 
@@ -28,6 +29,7 @@ class FlightSummary:
     tracking_max_m: float
     deadline_misses: int
     warnings: list[tuple[float, str]]
+    events_by_kind: dict[str, int]                    # how many events of each kind (`vectorpilot.events.EventKind`)
     complete: bool
     note: str
 
@@ -50,8 +52,6 @@ def summarise(record: FlightRecord) -> FlightSummary:
         if who != controller:
             controller = who
             controllers.append((t, who, tick["reason"]))
-            if "deadline" in tick["reason"]:
-                misses += 1
         counts[who] = counts.get(who, 0) + 1
         if tick["armed"]:
             armed_times.append(t)
@@ -59,13 +59,16 @@ def summarise(record: FlightRecord) -> FlightSummary:
             flown.append(tick["state"]["position_m"])
             targets.append(tick["setpoint"]["position_m"])
     errors = np.linalg.norm(np.subtract(flown, targets), axis=1) if flown else np.zeros(1)
-    reached, warnings = [], []
+    reached, warnings, kinds = [], [], {}
     for _topic, time_ns, event in [(t, n, m) for t, n, m in record.messages if t == "/events"]:
-        text = event["message"]
-        if text.startswith("reached item "):
-            reached.append((time_ns * 1e-9, int(text.split()[-1])))
+        kind, fields = event.get("kind", EventKind.NOTE.value), event.get("fields", {})
+        kinds[kind] = kinds.get(kind, 0) + 1
+        if kind == EventKind.ITEM_REACHED.value:
+            reached.append((time_ns * 1e-9, fields["seq"]))
+        elif kind == EventKind.CONTROLLER.value and fields.get("deadline_missed"):
+            misses += 1
         if event["level"] >= WARNING:
-            warnings.append((time_ns * 1e-9, text))
+            warnings.append((time_ns * 1e-9, event["message"]))
     missions = record.topic("/mission")
     flying = sum(n for c, n in counts.items() if c != "idle")
     share = {c: n / flying for c, n in counts.items() if c != "idle"} if flying else {}
@@ -77,7 +80,7 @@ def summarise(record: FlightRecord) -> FlightSummary:
         controller_share=share, reached=reached, mission_items=len(missions[-1]["items"]) if missions else 0,
         finished=bool(ticks and ticks[-1]["mission"]["finished"]), tracking_mean_m=float(err.mean()),
         tracking_p95_m=float(np.percentile(err, 95)), tracking_max_m=float(err.max()), deadline_misses=misses,
-        warnings=warnings, complete=record.complete, note=record.note)
+        warnings=warnings, events_by_kind=kinds, complete=record.complete, note=record.note)
 
 
 def format_summary(s: FlightSummary) -> str:
@@ -96,6 +99,7 @@ def format_summary(s: FlightSummary) -> str:
     lines.append(f"tracking     |position - setpoint| mean {s.tracking_mean_m:.3f} m, p95 {s.tracking_p95_m:.3f} m, "
                  f"max {s.tracking_max_m:.3f} m")
     lines.append(f"deadlines    {s.deadline_misses} policy deadline misses (each hands over to the PID)")
+    lines.append("events       " + (", ".join(f"{kind} {n}" for kind, n in sorted(s.events_by_kind.items())) or "none"))
     lines.append(f"warnings     {len(s.warnings)}")
     lines += [f"  t {t:7.2f} s  {text}" for t, text in s.warnings]
     if s.note:

@@ -85,7 +85,7 @@ def test_near_the_ground_the_pid_flies():
 def test_an_operator_request_and_a_missed_deadline_switch_to_the_pid():
     sup = supervisor()
     run(sup, 100)
-    sup.operator_pid = True
+    sup.settings.operator_pid = True
     assert sup.update(hovering(), SETPOINT, DT, 0.0).reason == "operator request"
     clock = iter(np.arange(0.0, 1e3, 0.004))  # every reading 4 ms after the last: the policy "takes" 4 ms
     slow = supervisor(deadline_s=0.003, clock=lambda: next(clock))

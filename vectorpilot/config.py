@@ -25,9 +25,14 @@ class ConfigError(ValueError):
 
 
 def param(default: Any, *, unit: str = "", lo: float | None = None, hi: float | None = None,
-          doc: str = "", length: int | None = None) -> Any:
-    """Declare a parameter: default, unit, inclusive bounds, fixed length for lists."""
-    meta = {"unit": unit, "lo": lo, "hi": hi, "doc": doc, "length": length}
+          doc: str = "", length: int | None = None, ground: str | None = None, axes: str | None = None,
+          scale: float = 1.0) -> Any:
+    """Declare a parameter: default, unit, inclusive bounds, fixed length for lists.
+
+    `ground` makes it a ground parameter of that name (PX4's, where PX4 has one), settable
+    over MAVLink: a list gets one per axis (`ground` + "_" + each letter of `axes`), and the
+    ground value is the field's times `scale` (a field in s shown in ms: 1000)."""
+    meta = {"unit": unit, "lo": lo, "hi": hi, "doc": doc, "length": length, "ground": ground, "axes": axes, "scale": scale}
     if isinstance(default, (list, tuple)):
         frozen = tuple(default)
         return dataclasses.field(default_factory=lambda: frozen, metadata=meta)

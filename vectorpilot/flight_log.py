@@ -4,12 +4,13 @@ One MCAP file per flight, written by the autopilot (`autopilot.log_writer`); eve
 that reads one (`replay`, `fly`'s summary, the tests) reads it here, without the autopilot.
 
 Channels (JSON messages with JSON-schema schemas; NaN is written as null):
-  /tick               vectorpilot.Tick: simulator state, sensors, estimate, setpoint,
+  /tick               vectorpilot.Tick (`vectorpilot.tick_record`, the schema generated from it): simulator state, sensors, estimate, setpoint,
                       observation, action, actuator command, controller and reason, mode,
                       mission progress (one per control tick)
   /pose               foxglove.PoseInFrame in frame "world" (ENU, as Foxglove's 3D panel expects), 25 Hz
   /tf                 foxglove.FrameTransform world -> base_link, 25 Hz (the full-rate pose is in /tick)
-  /events             foxglove.Log: controller switches, mode changes, mission events, warnings
+  /events             foxglove.Log with the event's kind, severity and fields (`vectorpilot.events`):
+                      controller switches, mode changes, mission events, failsafes, warnings
   /mission            vectorpilot.Mission: the mission in force (at start and at every accepted upload)
   /mavlink/in, /out   vectorpilot.Mavlink: every ground-link message, type and fields
 Log times are simulation time in nanoseconds. A crash loses at most the last chunk; a log
@@ -25,12 +26,12 @@ from pathlib import Path
 
 import orjson
 
+from vectorpilot.events import LOG_ERROR, LOG_INFO, LOG_WARNING, EventKind
+from vectorpilot.json_schema import type_schema, schema_of
+from vectorpilot.tick_record import TickRecord
+
 _VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
 _QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-_NUMBERS = {"type": "array", "items": {"type": "number"}}
-_NUMBERS3 = {**_NUMBERS, "minItems": 3, "maxItems": 3}
-_NUMBERS4 = {**_NUMBERS, "minItems": 4, "maxItems": 4}
-_MAYBE_NUMBERS = {"type": "array", "items": {"type": ["number", "null"]}}
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
 SCHEMAS = {
     "foxglove.PoseInFrame": {"type": "object", "properties": {
@@ -41,31 +42,11 @@ SCHEMAS = {
         "translation": _VEC3, "rotation": _QUAT}},
     "foxglove.Log": {"type": "object", "properties": {
         "timestamp": _TIME, "level": {"type": "integer"}, "message": {"type": "string"}, "name": {"type": "string"},
-        "file": {"type": "string"}, "line": {"type": "integer"}}},
-    "vectorpilot.Tick": {
-        "type": "object", "description": "one control tick; vectors in the internal frames (world ENU, body FLU)",
-        "required": ["time_s", "time_usec", "state", "sensors", "estimate", "setpoint", "observation", "action",
-                     "command", "controller", "reason", "armed", "mode", "landed", "mission"],
-        "properties": {
-            "time_s": {"type": "number"}, "time_usec": {"type": "integer"},
-            "state": {"type": "object", "required": ["position_m", "velocity_mps", "quaternion_wxyz",
-                                                     "angular_velocity_rads", "tilt_rad", "rotor_thrust_n"],
-                      "properties": {"position_m": _NUMBERS3, "velocity_mps": _NUMBERS3, "quaternion_wxyz": _NUMBERS4,
-                                     "angular_velocity_rads": _NUMBERS3, "tilt_rad": _NUMBERS, "rotor_thrust_n": _NUMBERS4}},
-            "sensors": {"type": "object", "properties": {
-                "specific_force_mps2": _NUMBERS3, "angular_rate_rads": _NUMBERS3, "magnetic_field_gauss": _NUMBERS3,
-                "pressure_hpa": {"type": "number"}, "gps": {"type": ["array", "null"], "items": {"type": "number"}}}},
-            "estimate": {"oneOf": [{"const": "state"}, {"type": "object", "properties": {
-                "position_m": _NUMBERS3, "velocity_mps": _NUMBERS3, "quaternion_wxyz": _NUMBERS4,
-                "angular_velocity_rads": _NUMBERS3}}]},
-            "setpoint": {"type": ["object", "null"], "properties": {"position_m": _NUMBERS3, "yaw_rad": {"type": "number"}}},
-            "observation": {"type": ["array", "null"], "items": {"type": "number"}},
-            "action": {"type": ["array", "null"], "items": {"type": ["number", "null"]}},
-            "command": {"type": "object", "properties": {"thrust_n": _MAYBE_NUMBERS, "tilt_rate_rads": _MAYBE_NUMBERS}},
-            "controller": {"enum": ["policy", "pid", "idle"]}, "reason": {"type": "string"},
-            "armed": {"type": "boolean"}, "mode": {"type": "string"}, "landed": {"type": "boolean"},
-            "mission": {"type": "object", "properties": {k: {"type": "integer"} for k in ("current", "total", "reached")}
-                        | {"finished": {"type": "boolean"}}}}},
+        "file": {"type": "string"}, "line": {"type": "integer"},
+        # beyond foxglove.Log's fields (its Log panel shows the message): the event's kind, severity and fields
+        "kind": type_schema(EventKind, {}), "severity": {"type": "integer", "minimum": 0, "maximum": 7},
+        "fields": {"type": "object"}}},
+    "vectorpilot.Tick": schema_of(TickRecord),
     "vectorpilot.Mavlink": {"type": "object", "properties": {"type": {"type": "string"}, "fields": {"type": "object"}}},
     "vectorpilot.Mission": {"type": "object", "properties": {
         "home": {"type": "object", "properties": {k: {"type": "number"} for k in ("latitude_deg", "longitude_deg", "altitude_m")}},
@@ -74,7 +55,7 @@ SCHEMAS = {
 TOPICS = {"/tick": "vectorpilot.Tick", "/pose": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
           "/events": "foxglove.Log", "/mavlink/in": "vectorpilot.Mavlink", "/mavlink/out": "vectorpilot.Mavlink",
           "/mission": "vectorpilot.Mission"}
-INFO, WARNING, ERROR = 2, 3, 4
+INFO, WARNING, ERROR = LOG_INFO, LOG_WARNING, LOG_ERROR
 
 
 

@@ -14,6 +14,7 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from vectorpilot.config import param
 from vectorpilot.frames import GeodeticOrigin
 
 NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT              # p1 hold s, p2 acceptance radius m
@@ -45,8 +46,10 @@ MAX_ALTITUDE_M = 120.0   # above home, the usual drone ceiling
 class Fence:
     """The geofence around home (PX4's GF_MAX_HOR_DIST and GF_MAX_VER_DIST); 0 = off."""
 
-    max_horizontal_m: float = 0.0
-    max_altitude_m: float = 0.0
+    max_horizontal_m: float = param(0.0, unit="m", lo=0.0, hi=2000.0, ground="GF_MAX_HOR_DIST",
+                                    doc="geofence radius around home (0 off)")
+    max_altitude_m: float = param(0.0, unit="m", lo=0.0, hi=120.0, ground="GF_MAX_VER_DIST",
+                                  doc="geofence ceiling above home (0 off)")
 
 
 @dataclasses.dataclass(frozen=True)
