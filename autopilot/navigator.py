@@ -2,10 +2,10 @@
 
 Pure: `update(state, dt)` reads the state and its own memory and returns a `Guidance`
 (the setpoint, or None to stay idle on the ground) plus what happened (items reached,
-the current item, the mission finished, landed). No I/O and no clock: the autopilot
-loop sends the events to ground tools and the log.
+the current item, the mission finished, landed). No I/O and no clock: the flight core
+turns them into events for the ground tools and the log.
 
-Far targets are flown through a moving carrot (DESIGN.md): a point that travels toward
+Far targets are flown through a moving carrot (docs/architecture.md): a point that travels toward
 the target at the commanded speed and never leads the vehicle by more than
 `carrot_lead_m`, so the policy always sees an error inside the envelope it was trained on.
 """

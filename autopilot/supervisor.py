@@ -1,4 +1,4 @@
-"""The supervisor: which controller flies this tick, and why (DESIGN.md, "Fallback to PID").
+"""The supervisor: which controller flies this tick, and why (docs/architecture.md, "Fallback to PID").
 
 The RL actor flies while it can be trusted; the PID takes over in the same tick when
 there is no policy, the policy's output is not finite, the state is outside the envelope

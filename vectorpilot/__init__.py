@@ -1,7 +1,8 @@
-"""VectorPilot's shared core: the definitions that sitl, autopilot and learn all import.
+"""VectorPilot's shared core: the definitions that sitl, autopilot, learn and replay all import.
 
-Nothing here imports `sitl`, `autopilot` or `learn`; the command-line program lives in
-`vectorpilot_cli.main` and imports them lazily, one subcommand at a time.
+Typed messages, events and the tick record; the sim link; frames; observation and action;
+missions and mission files; the flight log's format and reader; config metadata. Nothing
+here imports `sitl`, `autopilot`, `learn`, `replay` or the program (`vectorpilot_cli`).
 """
 
 __version__ = "0.1.0"

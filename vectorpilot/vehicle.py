@@ -41,7 +41,7 @@ class VehicleParams:
     spin_directions: tuple[int, ...] = param((-1, 1, -1, 1), length=4,
                                              doc="sign of each rotor's drag moment along its thrust axis; opposite rotors share a sign")
     tilt_range_rad: float = param(math.pi / 3, unit="rad", lo=0.0, hi=math.pi / 2, doc="tilt limit, symmetric (Table 1)")
-    tilt_rate_max_rads: float = param(math.pi, unit="rad/s", lo=0.01, hi=50.0, doc="fastest tilt-servo rate, symmetric")
+    tilt_rate_max_rads: float = param(2 * math.pi, unit="rad/s", lo=0.01, hi=50.0, doc="fastest tilt-servo rate, symmetric")
     servo_kv_nms: float = param(0.2, unit="N m s/rad", lo=1e-4, hi=100.0, doc="velocity-servo gain: torque per rad/s of rate error")
     servo_armature_kgm2: float = param(0.001, unit="kg m^2", lo=0.0, hi=1.0, doc="reflected servo inertia on each tilt hinge")
 

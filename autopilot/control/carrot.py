@@ -1,5 +1,5 @@
 """The carrot: a setpoint that leads the vehicle toward a far waypoint while staying
-within the error envelope the policy was trained on (DESIGN.md, "Waypoints far from
+within the error envelope the policy was trained on (docs/architecture.md, "Waypoints far from
 the goal")."""
 
 from __future__ import annotations
