@@ -131,8 +131,12 @@ def test_parameters_are_range_checked_saved_and_applied_again(tmp_path):
         speed = 1.5
 
     gains = Gains()
+
+    def cruise_speed(table: ParameterTable) -> None:
+        table.add("MPC_XY_CRUISE", lambda: gains.speed, lambda v: setattr(gains, "speed", v), 0.1, 10.0, "speed")
+
     table = ParameterTable(tmp_path)
-    table.add_field("MPC_XY_CRUISE", lambda: gains, "speed", 0.1, 10.0, "speed")
+    cruise_speed(table)
     assert table.set("MPC_XY_CRUISE", 2.5) == 2.5 and gains.speed == 2.5
     with pytest.raises(ParameterError, match="outside"):
         table.set("MPC_XY_CRUISE", 50.0)
@@ -140,7 +144,7 @@ def test_parameters_are_range_checked_saved_and_applied_again(tmp_path):
         table.set("NOPE", 1.0)
     gains.speed = 1.5
     again = ParameterTable(tmp_path)
-    again.add_field("MPC_XY_CRUISE", lambda: gains, "speed", 0.1, 10.0, "speed")
+    cruise_speed(again)
     assert again.load() == [] and gains.speed == 2.5
     (tmp_path / "parameters.json").write_text("garbage")
     warnings = again.load()
