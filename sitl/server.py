@@ -1,4 +1,6 @@
-"""The simulator process: one vehicle, stepped in lockstep with the autopilot over UDP.
+"""The simulator's link: one `SimWorld` (sitl/world.py) carried to the autopilot over UDP,
+stepped in lockstep with it or on the wall clock. The world knows no sockets; this module
+knows no physics: it encodes the world's frames, applies the answers, and keeps the time.
 
 Lockstep (the default): the simulator sends the frame for time t and steps one control
 period only when the HIL_ACTUATOR_CONTROLS answering t arrives, so a seeded run is
@@ -14,9 +16,9 @@ against its wall-clock due time is recorded, and an answer is on time or late by
 stamp of its arrival, not by when this process got round to reading it. After 0.5 s of simulated time without a
 command the autopilot is taken for gone and the motors are cut.
 
-Link faults (`LinkFaults`, seeded): datagrams lost in both directions, frames duplicated or
-delayed on the way out. A scripted gust pushes the vehicle for a while. HIL_GPS goes out at
-10 Hz with white position noise.
+Link faults (`LinkFaults`, seeded from `[seed, 2]` of the world's seed): datagrams lost in
+both directions, frames duplicated or delayed on the way out. A frame and its GPS fix, when
+one is due, go out in one datagram.
 """
 
 from __future__ import annotations
@@ -26,17 +28,12 @@ import select
 import socket
 import time
 
-import mujoco
 import numpy as np
 
-from sitl.faults import FaultConfig, LinkFaults, ScriptedGust
-from sitl.physics import VehicleBatch
-from sitl.sensors import SensorModel, SensorNoise
+from sitl.faults import LinkFaults
+from sitl.world import SimWorld
+from vectorpilot.simlink import SIM_HOST, SIM_PORT, SimLinkError, decode_command, encode_gps, encode_sensor_frame, new_mavlink, parse_datagram
 from vectorpilot.timing import DurationHistogram, poll_stamped, stamp_arrivals
-from vectorpilot.frames import GeodeticOrigin
-from vectorpilot.simlink import (SIM_HOST, SIM_PORT, SensorFrame, SimLinkError, decode_command, encode_gps,
-                                 encode_sensor_frame, new_mavlink, parse_datagram)
-from vectorpilot.vehicle import VehicleParams
 
 SIM_SYSTEM_ID = 1
 SPIN_S = 0.0003
@@ -64,23 +61,11 @@ class LinkCounters:
 
 
 class SimServer:
-    """The UDP end of the sim link around one `VehicleBatch` vehicle."""
+    """The UDP end of the sim link around one `SimWorld`: peers, link faults, lockstep and real-time scheduling."""
 
-    def __init__(self, params: VehicleParams, *, faults: FaultConfig = FaultConfig(), seed: int = 0,
-                 host: str = SIM_HOST, port: int = SIM_PORT, lockstep: bool = True, speed: float = 1.0,
-                 control_period_s: float = 0.01, resend_s: float = 0.05, start_position_m=(0.0, 0.0, 0.04),
-                 link: LinkFaults = LinkFaults(), gust: ScriptedGust = ScriptedGust(), noise: SensorNoise = SensorNoise(),
-                 gps_period_s: float = 0.1):
-        self.params = params
-        self.vehicle = VehicleBatch(params, 1, faults=faults, rngs=[np.random.default_rng(seed)])
-        self._pending_faults = faults if faults.faults_from_s > 0 else None
-        if self._pending_faults:
-            self.vehicle.set_faults(0, faulty_servos=(), motor_thrust_scale=(1.0, 1.0, 1.0, 1.0))
-        self.vehicle.reset(0, position_m=start_position_m, rotor_thrust_n=0.0)
-        self.model, self.data = self.vehicle.model, self.vehicle.datas[0]
-        mujoco.mj_forward(self.model, self.data)
-        self.substeps = max(1, int(round(control_period_s / params.timestep_s)))
-        self.period_usec = int(round(self.substeps * params.timestep_s * 1e6))
+    def __init__(self, world: SimWorld, *, host: str = SIM_HOST, port: int = SIM_PORT, lockstep: bool = True,
+                 speed: float = 1.0, resend_s: float = 0.05, link: LinkFaults = LinkFaults()):
+        self.world = world
         self.lockstep, self.speed, self.resend_s = lockstep, speed, resend_s
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, port))
@@ -88,19 +73,9 @@ class SimServer:
         self.mav = new_mavlink(SIM_SYSTEM_ID, SIM_COMPONENT_ID)
         self.rx = new_mavlink(SIM_SYSTEM_ID, SIM_COMPONENT_ID)
         self.peer = None
-        self.time_usec = 0
         self.counters = LinkCounters()
-        self._accel = self.model.sensor("accelerometer").adr[0]
-        self._gyro = self.model.sensor("gyro").adr[0]
-        self._thrust = np.zeros((1, 4))
-        self._tilt_rate = np.zeros((1, 4)) if params.has_tilt else None
-        self.link, self.gust = link, gust
-        self.gps_noise_m = noise.gps_m
-        self.gps_every = max(1, int(round(gps_period_s / (self.period_usec * 1e-6))))
-        self.origin = GeodeticOrigin()
-        self._gps_rng = np.random.default_rng([seed, 1])
-        self.sensors = SensorModel(noise, np.random.default_rng([seed, 3]), self.origin.altitude_m)
-        self._link_rng = np.random.default_rng([seed, 2])
+        self.link = link
+        self._link_rng = np.random.default_rng([world.seed, 2])
         self._outbox: list[tuple[float, bytes]] = []   # delayed datagrams: (wall time due, data)
         self._last_answered = -1
         self._datagram: bytes | None = None   # the current frame, encoded
@@ -108,25 +83,15 @@ class SimServer:
         self._answer_after: float | None = None  # real time: its answer's arrival after that
         stamp_arrivals(self.sock)
 
-    def frame(self) -> SensorFrame:
-        d = self.data
-        state = self.vehicle.state(0)
-        state.time_s = self.time_usec * 1e-6
-        reading = self.sensors.read(d.sensordata[self._accel:self._accel + 3], d.sensordata[self._gyro:self._gyro + 3],
-                                    state.quaternion_wxyz, state.position_m)
-        return SensorFrame(time_usec=self.time_usec, state=state, specific_force_mps2=reading.specific_force_mps2,
-                           angular_rate_rads=reading.angular_rate_rads, magnetic_field_gauss=reading.magnetic_field_gauss,
-                           pressure_hpa=reading.pressure_hpa)
-
     def _frame_datagram(self) -> bytes:
         """The current frame's messages in one datagram (one send, one wake-up of the autopilot),
         built once per step: a resent frame is the same bytes, its sensor noise drawn once."""
-        frame = self.frame()
+        world = self.world
+        frame = world.frame()
         packets = encode_sensor_frame(self.mav, frame)
-        if (self.time_usec // self.period_usec) % self.gps_every == 0:
-            noisy = frame.state.position_m + self._gps_rng.normal(0.0, self.gps_noise_m, 3) if self.gps_noise_m else frame.state.position_m
-            packets.append(encode_gps(self.mav, self.time_usec, self.origin.to_geodetic(noisy), frame.state.velocity_mps,
-                                      self.gps_noise_m))
+        fix = world.gps_fix(frame)
+        if fix is not None:
+            packets.append(encode_gps(self.mav, fix.time_usec, fix.geodetic, fix.velocity_mps, world.gps_noise_m))
         return b"".join(packets)
 
     def _send_frame(self) -> None:
@@ -164,14 +129,7 @@ class SimServer:
         return self._outbox[0][0] - now if self._outbox else float("inf")
 
     def _step(self) -> None:
-        if self._pending_faults and self.time_usec * 1e-6 >= self._pending_faults.faults_from_s:
-            f, self._pending_faults = self._pending_faults, None
-            self.vehicle.set_faults(0, faulty_servos=f.faulty_servos, motor_thrust_scale=f.motor_thrust_scale)
-        if self.gust.duration_s > 0:
-            self.vehicle.push_n[0] = self.gust.force_at(self.time_usec * 1e-6)
-        self.vehicle.step(self._thrust, self._tilt_rate, self.substeps)
-        mujoco.mj_forward(self.model, self.data)  # sensors of the new state
-        self.time_usec += self.period_usec
+        self.world.step()
         self._datagram = None
 
     def _next_datagram(self, wait_s: float):
@@ -217,22 +175,21 @@ class SimServer:
                 if msg.get_type() != "HIL_ACTUATOR_CONTROLS" or sender != self.peer:
                     continue
                 try:
-                    answered, command, _armed = decode_command(msg, self.params)
+                    answered, command, _armed = decode_command(msg, self.world.params)
                 except SimLinkError:
                     self.counters.malformed += 1
                     continue
-                if self.lockstep and answered != self.time_usec:
+                now_usec = self.world.time_usec
+                if self.lockstep and answered != now_usec:
                     self.counters.stale_dropped += 1
                     continue
-                if not self.lockstep and not self._last_answered < answered <= self.time_usec:
+                if not self.lockstep and not self._last_answered < answered <= now_usec:
                     self.counters.stale_dropped += 1  # real time: older than one already applied, or from the future
                     continue
                 self._last_answered = answered
-                self._thrust[0] = command.thrust_n
-                if self._tilt_rate is not None:
-                    self._tilt_rate[0] = command.tilt_rate_rads
+                self.world.apply(command)
                 self.counters.commands_applied += 1
-                if answered != self.time_usec:
+                if answered != now_usec:
                     self.counters.late_applied += 1
                     continue  # a late answer is flown; the answer to this frame may still come
                 self._answer_after = arrival - self._sent_at
@@ -249,11 +206,12 @@ class SimServer:
         of old commands for its own stall. After a late answer the schedule rules again, so a
         silent or slow autopilot cannot slow the simulator down."""
         end_usec = int(duration_s * 1e6)
+        world = self.world
         while self.peer is None:
             self._receive(0.1)
         wall_start, previous_late = time.monotonic(), False
-        period_wall_s = self.period_usec * 1e-6 / self.speed
-        while self.time_usec < end_usec:
+        period_wall_s = world.period_usec * 1e-6 / self.speed
+        while world.time_usec < end_usec:
             if self.lockstep:
                 self._send_frame()
                 while not self._receive(self.resend_s if self.counters.commands_applied else 0.1):
@@ -261,9 +219,9 @@ class SimServer:
                     self._send_frame()
                 self._step()
                 continue
-            send_at = wall_start + self.time_usec * 1e-6 / self.speed
+            send_at = wall_start + world.time_usec * 1e-6 / self.speed
             due = send_at + period_wall_s
-            if self.time_usec > 0:
+            if world.time_usec > 0:
                 if send_at > time.monotonic():
                     time.sleep(send_at - time.monotonic())
                 self.counters.lateness.add(time.monotonic() - send_at)
@@ -273,13 +231,11 @@ class SimServer:
             previous_late = not self._receive(max(0.0, deadline - time.monotonic()))
             if previous_late:
                 self.counters.late_frames += 1
-                self.counters.late_log.append((self.time_usec * 1e-6, self._sent_at - send_at, self._answer_after))
-            silent = self._last_answered >= 0 and self.time_usec - self._last_answered >= SILENCE_SAFE_USEC
-            if silent and self._thrust.any():
-                self._thrust[:] = 0.0  # the autopilot is gone: motors off, servos still
-                if self._tilt_rate is not None:
-                    self._tilt_rate[:] = 0.0
-                self.counters.safed_at_s.append(self.time_usec * 1e-6)
+                self.counters.late_log.append((world.time_usec * 1e-6, self._sent_at - send_at, self._answer_after))
+            silent = self._last_answered >= 0 and world.time_usec - self._last_answered >= SILENCE_SAFE_USEC
+            if silent and world.motors_running:
+                world.cut_motors()  # the autopilot is gone
+                self.counters.safed_at_s.append(world.time_usec * 1e-6)
             self._step()
             self._datagram = self._frame_datagram()
         return self.counters

@@ -8,6 +8,7 @@ import numpy as np
 from autopilot.control.pid import CascadedPID
 from autopilot.simclient import SimClient
 from sitl.server import SimServer
+from sitl.world import SimWorld
 from vectorpilot.messages import Setpoint
 from vectorpilot.simlink import encode_command
 from vectorpilot.vehicle import load_vehicle
@@ -16,7 +17,7 @@ from vectorpilot.vehicle import load_vehicle
 def serve(seconds, **server_options):
     """A quadcopter simulator serving `seconds` in a thread, and a client for it."""
     params = load_vehicle("quadcopter")
-    server = SimServer(params, port=0, **server_options)
+    server = SimServer(SimWorld(params), port=0, **server_options)
     thread = threading.Thread(target=server.run, args=(seconds,), daemon=True)
     thread.start()
     return params, server, thread, SimClient(params, *server.address)
@@ -76,7 +77,7 @@ def test_real_time_mode_keeps_the_wall_clock_and_flies_on_the_last_command():
     # Each answer was applied, or came after its frame had passed and was counted stale.
     assert server.counters.commands_applied + server.counters.stale_dropped == answered
     assert server.counters.commands_applied >= answered // 2
-    assert server.frame().state.position_m[2] > 0.3  # it took off on half the commands
+    assert server.world.frame().state.position_m[2] > 0.3  # it took off on half the commands
     server.close()
 
 
@@ -99,14 +100,14 @@ class StallingServer(SimServer):
     """A simulator whose process is descheduled for 40 ms once, at 0.3 s."""
 
     def _step(self) -> None:
-        if self.time_usec == 300_000:
+        if self.world.time_usec == 300_000:
             time.sleep(0.04)
         super()._step()
 
 
 def test_a_stall_of_the_simulator_is_not_charged_to_the_autopilot():
     params = load_vehicle("quadcopter")
-    server = StallingServer(params, port=0, lockstep=False)
+    server = StallingServer(SimWorld(params), port=0, lockstep=False)
     thread = threading.Thread(target=server.run, args=(0.8,), daemon=True)
     thread.start()
     client = SimClient(params, *server.address)
