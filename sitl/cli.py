@@ -35,6 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=float, default=1.0, help="real-time speed factor (default 1)")
     parser.add_argument("--rt-priority", type=int, default=0, metavar="N",
                         help="ask for SCHED_FIFO at priority N (1-99; needs CAP_SYS_NICE; default off)")
+    parser.add_argument("--summary", metavar="PATH", help="write the counters as JSON here at exit (sitl/summary.py)")
     faults = parser.add_argument_group("faults (all off by default)")
     faults.add_argument("--faults", metavar="YAML", help="a fault file: vehicle / link / gust sections")
     faults.add_argument("--faulty-servo", action="append", choices=ROTORS, help="a tilt servo with the paper's fault (repeatable)")
@@ -80,19 +81,27 @@ def simulator_faults(args: argparse.Namespace):
     return from_mapping(SimulatorFaults, mapping, "faults")
 
 
+def parse_arguments(argv: list[str]) -> argparse.Namespace:
+    """`argv` read as the simulator process reads it: a harness records what the simulator was told."""
+    parser = argparse.ArgumentParser(prog="sitl")
+    add_arguments(parser)
+    return parser.parse_args(argv)
+
+
 def run(args: argparse.Namespace) -> int:
     import signal
 
     from sitl.server import SimServer
+    from sitl.summary import SimSummary
+    from sitl.world import SimWorld
     from vectorpilot.realtime import prepare_loop
     from vectorpilot.vehicle import load_vehicle
 
     faults = simulator_faults(args)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # a clean stop: the counters are still printed
-    server = SimServer(load_vehicle(args.vehicle), faults=faults.vehicle, link=faults.link, gust=faults.gust,
-                       noise=faults.sensors, seed=args.seed, host=args.host, port=args.port,
-                       lockstep=not args.realtime, speed=args.speed)
-    print(f"sitl: {server.params.kind} on udp {server.address[0]}:{server.address[1]}, "
+    world = SimWorld(load_vehicle(args.vehicle), faults=faults.vehicle, gust=faults.gust, noise=faults.sensors, seed=args.seed)
+    server = SimServer(world, link=faults.link, host=args.host, port=args.port, lockstep=not args.realtime, speed=args.speed)
+    print(f"sitl: {world.params.kind} on udp {server.address[0]}:{server.address[1]}, "
           f"{'real time x%g' % args.speed if args.realtime else 'lockstep'}; waiting for the autopilot", flush=True)
     for note in prepare_loop(args.rt_priority):
         print(f"sitl: {note}", flush=True)
@@ -102,23 +111,11 @@ def run(args: argparse.Namespace) -> int:
         counters = server.counters
     finally:
         server.close()
-    print(f"sitl: served {counters.frames_sent} frames, applied {counters.commands_applied} commands, "
-          f"dropped {counters.stale_dropped} stale and {counters.malformed} malformed, resent {counters.resends}, "
-          f"link dropped {counters.link_dropped} and duplicated {counters.link_duplicated}"
-          + (f", {counters.late_applied} late answers flown" if counters.late_applied else ""), flush=True)
-    if counters.lateness.count:
-        print(f"sitl: real time: {counters.late_frames} frames without an answer in time; frame lateness "
-              f"{counters.lateness.describe_ms()}; frame sent to answer arrived {counters.answer_delay.describe_ms()}",
-              flush=True)
-        if counters.safed_at_s:
-            shown = ", ".join(f"{t:.2f}" for t in counters.safed_at_s[:10])
-            print(f"sitl: the autopilot went silent: motors cut at t = {shown}{' ...' if len(counters.safed_at_s) > 10 else ''} s",
-                  flush=True)
-        if counters.late_log:
-            shown = ", ".join(f"{t:.2f} s (sent {sent * 1e3:+.1f} ms, " + (f"answer after {answer * 1e3:.1f} ms)" if answer is not None
-                                                                          else "no answer)")
-                              for t, sent, answer in counters.late_log[:10])
-            print(f"sitl: late frames at t = {shown}{' ...' if len(counters.late_log) > 10 else ''}", flush=True)
+    summary = SimSummary.from_counters(world.params.kind, server.lockstep, counters)
+    if args.summary:
+        summary.write(args.summary)
+    for line in summary.lines():
+        print(line, flush=True)
     return 0
 
 

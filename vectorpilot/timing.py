@@ -104,6 +104,11 @@ class DurationHistogram:
         index = int(np.searchsorted(np.cumsum(self.counts), max(rank, 1)))
         return self.max_s if index == self.BINS - 1 else min((index + 1) * self.BIN_S, self.max_s)
 
+    def as_dict(self) -> dict[str, float]:
+        """The count and the p50, p99 and max in milliseconds, for a JSON summary."""
+        return {"count": self.count, "p50_ms": self.percentile(50) * 1e3, "p99_ms": self.percentile(99) * 1e3,
+                "max_ms": self.max_s * 1e3}
+
     def describe_ms(self) -> str:
         return (f"p50 {self.percentile(50) * 1e3:.3f} ms, p99 {self.percentile(99) * 1e3:.3f} ms, "
                 f"max {self.max_s * 1e3:.3f} ms")
