@@ -22,9 +22,10 @@ range; (1, 1) turns a factor off.
 from __future__ import annotations
 
 import dataclasses
+import json
 
 from sitl.sensors import SensorNoise
-from vectorpilot.config import ConfigError, param
+from vectorpilot.config import ConfigError, from_mapping, param
 from vectorpilot.vehicle import ROTORS
 
 
@@ -114,3 +115,16 @@ class SimulatorFaults:
     link: LinkFaults = dataclasses.field(default_factory=LinkFaults)
     gust: ScriptedGust = dataclasses.field(default_factory=ScriptedGust)
     sensors: SensorNoise = dataclasses.field(default_factory=SensorNoise)
+
+    def to_json(self) -> str:
+        """One line of JSON, as a flight log's metadata records the simulator's faults."""
+        return json.dumps(dataclasses.asdict(self), separators=(",", ":"))
+
+    @classmethod
+    def from_json(cls, text: str, where: str = "faults") -> SimulatorFaults:
+        """Read back `to_json()`; every value checked as a fault file's is."""
+        try:
+            mapping = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"{where}: not valid JSON ({exc.msg} at character {exc.pos})") from None
+        return from_mapping(cls, mapping, where)

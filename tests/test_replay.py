@@ -11,6 +11,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from vectorpilot.config import ConfigError
 from vectorpilot.flight_log import load_log
 from replay.resim import resimulate
 from replay.stream import stream
@@ -61,7 +62,9 @@ def test_plots_and_csv_are_written_with_units_in_the_column_names(logs, tmp_path
 def test_a_lockstep_flight_re_simulates_exactly_even_with_a_gust(logs):
     for log in logs.values():
         result = resimulate(load_log(log))
-        assert result.identical and result.max_position_error_m == 0.0 and result.ticks > 500
+        assert result.identical and result.max_position_error_m == 0.0 and result.ticks > 500 and not result.note
+    recorded = json.loads(load_log(logs["gust"]).metadata["sitl_faults"])
+    assert recorded["gust"] == {"start_s": 5.0, "duration_s": 0.4, "force_n": [20.0, 0.0, 0.0]}
 
 
 def rewrite(source: Path, target: Path, metadata: dict | None = None, keep_bytes: int | None = None) -> Path:
@@ -86,9 +89,27 @@ def rewrite(source: Path, target: Path, metadata: dict | None = None, keep_bytes
 
 
 def test_re_simulation_reports_a_flight_that_does_not_reproduce(logs, tmp_path):
-    metadata = dict(load_log(logs["hover"]).metadata, sitl="--seed 0 --wind=1.5,0,0")
+    windy = json.dumps({"vehicle": {"wind_mean_n": [1.5, 0.0, 0.0]}})
+    metadata = dict(load_log(logs["hover"]).metadata, sitl_faults=windy)
     result = resimulate(load_log(rewrite(logs["hover"], tmp_path / "windy.mcap", metadata)))
     assert not result.identical and result.max_position_error_m > 0.05
+
+
+def test_a_log_without_the_simulator_record_re_simulates_on_the_default_simulator_with_a_note(logs, tmp_path):
+    metadata = {k: v for k, v in load_log(logs["gust"]).metadata.items() if k not in ("sitl_seed", "sitl_faults")}
+    result = resimulate(load_log(rewrite(logs["gust"], tmp_path / "older.mcap", metadata)))
+    assert "default simulator" in result.note
+    assert not result.identical  # the gust it flew through is not in the default simulator
+
+
+def test_a_bad_simulator_record_is_a_one_line_error_naming_the_key(logs, tmp_path):
+    for bad, says in (({"gust": {"duration_s": -1.0}}, "sitl_faults.gust.duration_s"), ({"vehicle": {"gusty": 1}}, "gusty")):
+        metadata = dict(load_log(logs["hover"]).metadata, sitl_faults=json.dumps(bad))
+        with pytest.raises(ConfigError, match=says):
+            resimulate(load_log(rewrite(logs["hover"], tmp_path / "bad.mcap", metadata)))
+    metadata = dict(load_log(logs["hover"]).metadata, sitl_faults="{not json")
+    with pytest.raises(ConfigError, match="sitl_faults: not valid JSON"):
+        resimulate(load_log(rewrite(logs["hover"], tmp_path / "bad.mcap", metadata)))
 
 
 def test_compare_shows_what_differs_between_two_flights(logs):

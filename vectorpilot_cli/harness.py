@@ -5,11 +5,14 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import socket
 import subprocess
 import sys
 from pathlib import Path
+
+AUTOPILOT_SUMMARY = "autopilot_summary.json"
 
 
 def free_port() -> int:
@@ -28,6 +31,12 @@ class Processes:
     gcs_port: int            # where the autopilot sends telemetry: listen here (udpin)
     log_path: Path
     state_dir: Path
+    sitl_summary: Path       # the simulator's JSON summary, written when it stops (sitl/summary.py)
+
+    @property
+    def autopilot_summary(self) -> Path:
+        """The autopilot's JSON summary, written when it stops (`autopilot.summary.AutopilotSummary`)."""
+        return self.log_path.parent / AUTOPILOT_SUMMARY
 
     def stop(self, simulator_first: bool = False) -> None:
         """SIGTERM the autopilot (it closes its log), then end the simulator; `simulator_first`
@@ -46,7 +55,7 @@ def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int]
                     policy: str | None = None, extra: list[str] = (), log_name: str = "flight.mcap") -> subprocess.Popen:
     command = [sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
                "--sim-port", str(sim_port), "--gcs-bind", "127.0.0.1:0", "--state-dir", str(out / "state"),
-               "--log", str(out / log_name), *extra]
+               "--log", str(out / log_name), "--summary", str(out / AUTOPILOT_SUMMARY), *extra]
     for port in gcs_ports:
         command += ["--gcs-target", f"127.0.0.1:{port}"]
     if policy:
@@ -57,12 +66,26 @@ def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int]
 def launch(out: Path, vehicle: str = "tiltrotor", *, controller: str = "policy", policy: str | None = None, seed: int = 0,
            sitl_args: list[str] = (), autopilot_args: list[str] = (), extra_gcs_ports: list[int] = ()) -> Processes:
     """Start sitl and autopilot on free loopback ports, logs and state under `out`."""
+    from sitl.cli import parse_arguments
+
     out.mkdir(parents=True, exist_ok=True)
     sim_port, gcs_port = free_port(), free_port()
-    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(sim_port),
-                             "--seed", str(seed), "--duration", "3600", *sitl_args],
-                            stdout=open(out / "sitl.log", "w"), stderr=subprocess.STDOUT)
-    notes = ["--log-meta", f"sitl={' '.join(['--seed', str(seed), *sitl_args])}"]
+    sitl_argv = ["--vehicle", vehicle, "--port", str(sim_port), "--seed", str(seed), "--duration", "3600",
+                 "--summary", str(out / "sitl_summary.json"), *sitl_args]
+    simulated = parse_arguments(sitl_argv)
+    notes = _simulator_notes(seed, sitl_args, simulated)
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", *sitl_argv], stdout=open(out / "sitl.log", "w"),
+                            stderr=subprocess.STDOUT)
     pilot = start_autopilot(out, vehicle, sim_port, [gcs_port, *extra_gcs_ports], controller=controller, policy=policy,
                             extra=[*notes, *autopilot_args])
-    return Processes(sitl, pilot, sim_port, gcs_port, out / "flight.mcap", out / "state")
+    return Processes(sitl, pilot, sim_port, gcs_port, out / "flight.mcap", out / "state", Path(simulated.summary))
+
+
+def _simulator_notes(seed: int, sitl_args: list[str], simulated: argparse.Namespace) -> list[str]:
+    """The autopilot's --log-meta flags that record the simulator: a note for people (`sitl`), and
+    its seed and faults as data (`sitl_seed`, `sitl_faults`, JSON) for re-simulation."""
+    from sitl.cli import simulator_faults
+
+    notes = {"sitl": " ".join(["--seed", str(seed), *sitl_args]), "sitl_seed": str(simulated.seed),
+             "sitl_faults": simulator_faults(simulated).to_json()}
+    return [flag for key, value in notes.items() for flag in ("--log-meta", f"{key}={value}")]
