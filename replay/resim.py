@@ -21,7 +21,8 @@ from vectorpilot.vehicle import load_vehicle
 if TYPE_CHECKING:
     from sitl.faults import SimulatorFaults
 
-OLDER_LOG_NOTE = "the log does not record the simulator's seed and faults (sitl_seed, sitl_faults): re-simulated on the default simulator"
+OLDER_LOG_NOTE = ("the log does not record the simulator's seed and faults (sitl_seed, sitl_faults): "
+                  "re-simulated on the default simulator")
 
 
 @dataclasses.dataclass

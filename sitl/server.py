@@ -32,7 +32,8 @@ import numpy as np
 
 from sitl.faults import LinkFaults
 from sitl.world import SimWorld
-from vectorpilot.simlink import SIM_HOST, SIM_PORT, SimLinkError, decode_command, encode_gps, encode_sensor_frame, new_mavlink, parse_datagram
+from vectorpilot.simlink import (SIM_HOST, SIM_PORT, SimLinkError, decode_command, encode_gps, encode_sensor_frame,
+                                 new_mavlink, parse_datagram)
 from vectorpilot.timing import DurationHistogram, poll_stamped, stamp_arrivals
 
 SIM_SYSTEM_ID = 1
