@@ -17,14 +17,19 @@ this machine is shared and noisy; the ratio is taken per repeat, then its median
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
-
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vectorpilot.vehicle import VEHICLES
+
+if TYPE_CHECKING:  # read only once a flight has run: `bench env` and `--help` load no process package
+    from autopilot.summary import AutopilotSummary
+    from sitl.summary import SimSummary
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -177,71 +182,102 @@ def _realtime_flags(rt_priority: int) -> list[str]:
     return ["--realtime", *(["--rt-priority", str(rt_priority)] if rt_priority else [])]
 
 
+SITL_SUMMARY, AUTOPILOT_SUMMARY = "sitl_summary.json", "autopilot_summary.json"  # in a flight's folder
+
+
+@dataclasses.dataclass
+class BenchFlight:
+    """A benchmark flight once both processes stopped: the summaries they wrote as JSON, and the
+    autopilot's printed output to show when something went wrong."""
+
+    autopilot: AutopilotSummary
+    sitl: SimSummary
+    returncode: int          # the autopilot process's exit status
+    output: str
+
+
+def read_summaries(autopilot_path: Path, sitl_path: Path, output: str) -> tuple[AutopilotSummary, SimSummary]:
+    """The two processes' JSON summaries; a missing one means a process died before its exit."""
+    from autopilot.summary import AutopilotSummary
+    from sitl.summary import SimSummary
+
+    for path in (autopilot_path, sitl_path):
+        if not path.is_file():
+            raise RuntimeError(f"no summary at {path}: a process stopped before writing it\n{output}")
+    return AutopilotSummary.read(autopilot_path), SimSummary.read(sitl_path)
+
+
 def _hover_processes(vehicle: str, simulated_s: float, realtime: bool, folder, ground_port: int = 0,
                      log: bool = True, rt_priority: int = 0):
-    """sitl and an autopilot that arms and hovers at (0, 0, 2), both with piped output."""
+    """sitl and an autopilot that arms and hovers at (0, 0, 2), output piped, summaries written in `folder`."""
     import subprocess
     import sys
 
     from vectorpilot_cli.harness import free_port
 
-    port = free_port()
+    port, folder = free_port(), Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
     mode = _realtime_flags(rt_priority) if realtime else []
     sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(port),
-                             "--duration", str(simulated_s), *mode], stdout=subprocess.PIPE, text=True)
-    logging = ["--log", str(Path(folder) / "bench.mcap")] if log else []
+                             "--duration", str(simulated_s), "--summary", str(folder / SITL_SUMMARY), *mode],
+                            stdout=subprocess.PIPE, text=True)
+    logging = ["--log", str(folder / "bench.mcap")] if log else []
     pilot = subprocess.Popen([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port),
                               "--hover", "0", "0", "2", "--timeout", "2", "--gcs-bind", f"127.0.0.1:{ground_port}",
-                              "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder), *logging, *mode],
+                              "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder),
+                              "--summary", str(folder / AUTOPILOT_SUMMARY), *logging, *mode],
                              stdout=subprocess.PIPE, text=True)
     return sitl, pilot
 
 
-def _finish(sitl, pilot, timeout_s: float) -> tuple[str, str]:
-    """Both processes' outputs once the flight has ended."""
+def _finish(sitl, pilot, folder, timeout_s: float) -> BenchFlight:
+    """The flight once both processes have ended."""
     pilot_out, _ = pilot.communicate(timeout=timeout_s)
     sitl_out, _ = sitl.communicate(timeout=60)
-    return pilot_out, sitl_out
+    summaries = read_summaries(Path(folder) / AUTOPILOT_SUMMARY, Path(folder) / SITL_SUMMARY, pilot_out + sitl_out)
+    return BenchFlight(*summaries, pilot.returncode, pilot_out)
 
 
-def _pair(vehicle: str, simulated_s: float, realtime: bool, folder, rt_priority: int = 0) -> tuple[str, str]:
-    """Run sitl and a hovering autopilot (logging on) for `simulated_s`; both processes' outputs."""
-    return _finish(*_hover_processes(vehicle, simulated_s, realtime, folder, rt_priority=rt_priority), simulated_s * 2 + 120)
+def _pair(vehicle: str, simulated_s: float, realtime: bool, folder, rt_priority: int = 0) -> BenchFlight:
+    """Run sitl and a hovering autopilot (logging on) for `simulated_s`."""
+    return _finish(*_hover_processes(vehicle, simulated_s, realtime, folder, rt_priority=rt_priority), folder,
+                   simulated_s * 2 + 120)
 
 
 def measure_lockstep(vehicle: str, simulated_s: float) -> float:
-    import re
     import tempfile
 
     with tempfile.TemporaryDirectory() as folder:
-        pilot, _ = _pair(vehicle, simulated_s, False, Path(folder))
-    found = re.search(r"\(([\d.]+) ticks/s\)", pilot)
-    if not found:
-        raise RuntimeError(f"the autopilot did not report its rate:\n{pilot}")
-    return float(found.group(1))
+        flight = _pair(vehicle, simulated_s, False, Path(folder))
+    if flight.autopilot.ticks_per_s is None:
+        raise RuntimeError(f"the autopilot flew too few ticks to have a rate:\n{flight.output}")
+    return flight.autopilot.ticks_per_s
 
 
-_MS = r"p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms"
+def _p50_p99_max(durations: dict) -> tuple[float, float, float]:
+    """A duration summary's three figures in ms; nan when nothing was measured."""
+    if not durations["count"]:
+        return (float("nan"),) * 3
+    return durations["p50_ms"], durations["p99_ms"], durations["max_ms"]
 
 
-def control_timing(pilot_out: str, sitl_out: str) -> dict:
+def control_timing(autopilot: AutopilotSummary, sitl: SimSummary) -> dict:
     """Both processes' view of a real-time run: the simulator's late frames, how late it sent its
     frames, how long answers took to arrive; the autopilot's missed ticks and its frame-to-command time."""
-    import re
+    return {"late_frames": sitl.late_frames, "late_log": sitl.late_log,
+            "send_lateness_ms": _p50_p99_max(sitl.lateness), "answer_ms": _p50_p99_max(sitl.answer_delay),
+            "missed_ticks": autopilot.control.missed, "passed_over": autopilot.control.passed_over,
+            "response_ms": _p50_p99_max(autopilot.control.frame_to_command),
+            "missed_at": autopilot.control.missed_at_monotonic_s}
 
-    def ms(pattern: str, text: str) -> tuple[float, float, float]:
-        found = re.search(pattern + _MS, text)
-        return tuple(float(v) for v in found.groups()) if found else (float("nan"),) * 3
 
-    late = re.search(r"(\d+) frames without an answer in time", sitl_out)
-    missed = re.search(r"control ticks: (\d+) missed \((\d+) frames passed over", pilot_out)
-    late_at = re.search(r"late frames at t = (.*)", sitl_out)
-    missed_at = re.search(r"missed ticks at monotonic t = (.*)", pilot_out)
-    return {"late_frames": int(late.group(1)) if late else None, "late_at": late_at.group(1) if late_at else "",
-            "send_lateness_ms": ms(r"frame lateness ", sitl_out), "answer_ms": ms(r"frame sent to answer arrived ", sitl_out),
-            "missed_ticks": int(missed.group(1)) if missed else None, "passed_over": int(missed.group(2)) if missed else None,
-            "response_ms": ms(r"frame-to-command ", pilot_out),
-            "missed_at": [float(t) for t in missed_at.group(1).split()] if missed_at else []}
+def describe_late_frames(late_log: list[dict], shown: int = 10) -> str:
+    """The first late frames: when, how late the simulator sent them, and when (if ever) the answer came."""
+    text = ", ".join(f"{late['time_s']:.2f} s (sent {late['sent_late_s'] * 1e3:+.1f} ms, "
+                     + (f"answer after {late['answer_after_s'] * 1e3:.1f} ms)" if late["answer_after_s"] is not None
+                        else "no answer)")
+                     for late in late_log[:shown])
+    return text + (" ..." if len(late_log) > shown else "")
 
 
 _SLEEP_PROBE = """
@@ -294,29 +330,27 @@ class SleepProbe:
 
 
 def run_realtime(vehicle: str, seconds: float, rt_priority: int = 0) -> None:
-    import re
     import tempfile
 
     with tempfile.TemporaryDirectory() as folder, SleepProbe() as probe:
-        pilot, sitl = _pair(vehicle, seconds, True, Path(folder), rt_priority)
-    timing = control_timing(pilot, sitl)
-    ticks = re.search(r"(\d+) ticks to t", pilot)
-    misses = re.search(r"(\d+) deadline misses", pilot)
+        flight = _pair(vehicle, seconds, True, Path(folder), rt_priority)
+    pilot = flight.autopilot
+    timing = control_timing(pilot, flight.sitl)
     print(f"real time at 100 Hz for {seconds:g} s, {vehicle}, logging on"
           + (f", SCHED_FIFO {rt_priority} asked" if rt_priority else ""))
-    scheduling = re.search(r"scheduling: (.*)", pilot)
-    if scheduling:
-        print(f"  autopilot {scheduling.group(1)}")
-    print(f"  autopilot: {ticks.group(1) if ticks else '?'} ticks, {timing['missed_ticks']} missed "
+    for note in pilot.notes:
+        if note.startswith("scheduling: "):
+            print(f"  autopilot {note}")
+    print(f"  autopilot: {pilot.ticks} ticks, {timing['missed_ticks']} missed "
           f"({timing['passed_over']} frames passed over; {probe.explains(timing['missed_at'])} of them while the bare "
-          f"sleep loop stalled too); policy deadline misses {misses.group(1) if misses else '?'}")
+          f"sleep loop stalled too); policy deadline misses {pilot.deadline_misses}")
     print(f"  sitl: {timing['late_frames']} frames whose answer arrived after the next frame was due")
     for label, key in (("frame arrived to command sent (autopilot)", "response_ms"),
                        ("frame sent to answer arrived (sitl)", "answer_ms"), ("frame send lateness (sitl)", "send_lateness_ms")):
         p50, p99, top = timing[key]
         print(f"  {label:<42} p50 {p50:.3f} ms  p99 {p99:.3f} ms  max {top:.3f} ms")
-    if timing["late_at"]:
-        print(f"  late frames at simulated t = {timing['late_at']}")
+    if timing["late_log"]:
+        print(f"  late frames at simulated t = {describe_late_frames(timing['late_log'])}")
     print(f"  {'bare sleep loop (same time, own process)':<42} {probe.describe()}; "
           f"{len(probe.stalls)} stalls over {STALL_S * 1e3:g} ms")
 
@@ -356,7 +390,6 @@ def run_replay(log: str | None, seconds: float, repeats: int) -> None:
 
 def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int = 0) -> dict:
     """Hover with sitl and autopilot while `frames` hostile datagrams hit the ground link."""
-    import re
     import socket
 
     from vectorpilot_cli.harness import free_port
@@ -370,16 +403,13 @@ def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int =
     for _ in range(frames):
         sock.sendto(fuzzer.datagram(), ("127.0.0.1", ground_port))
     fired_s = time.perf_counter() - start
-    pilot_out, sitl_out = _finish(sitl, pilot, seconds * 3 + 300)
-    found = {name: re.search(pattern, pilot_out) for name, pattern in (
-        ("ticks", r"(\d+) ticks to t"), ("error_cm", r"([\d.]+) cm from the setpoint"),
-        ("received", r"(\d+) messages received"), ("malformed", r"(\d+) malformed dropped"),
-        ("incomplete", r"(\d+) datagrams without a whole message"), ("shed", r"(\d+) shed from senders"))}
-    position = re.search(r"final position ([^;]+);", pilot_out)
-    return {"returncode": pilot.returncode, "fired": fuzzer.sent, "fired_s": fired_s,
-            **{k: float(v.group(1)) if v else None for k, v in found.items()},
-            **control_timing(pilot_out, sitl_out), "pilot": pilot_out,
-            "final_position": position.group(1) if position else None}
+    flight = _finish(sitl, pilot, folder, seconds * 3 + 300)
+    summary, ground = flight.autopilot, flight.autopilot.ground
+    return {"returncode": flight.returncode, "fired": fuzzer.sent, "fired_s": fired_s, "ticks": summary.ticks,
+            "error_cm": summary.hover_error_m * 100 if summary.hover_error_m is not None else None,
+            "received": ground.received, "malformed": ground.malformed, "incomplete": ground.incomplete,
+            "shed": ground.shed, **control_timing(summary, flight.sitl), "pilot": flight.output,
+            "final_position": summary.final_position_m}
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -428,7 +458,6 @@ def _flood(port: int, rate_hz: float, stop, counts: dict) -> None:
 
 def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
     """The square mission in real time, with or without a flooding ground station beside the real one."""
-    import re
     import threading
 
     from vectorpilot_cli.harness import free_port, launch
@@ -467,11 +496,11 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
                 flooder.join()
             autopilot_cpu_s = _cpu_seconds(processes.autopilot.pid)
             processes.stop(simulator_first=True)
-    sitl = (Path(folder) / "sitl.log").read_text()
-    served = re.search(r"served (\d+) frames", sitl)
-    timing = control_timing((Path(folder) / "autopilot.log").read_text(), sitl)
+    output = (Path(folder) / "autopilot.log").read_text() + (Path(folder) / "sitl.log").read_text()
+    pilot, sitl = read_summaries(processes.autopilot_summary, processes.sitl_summary, output)
+    timing = control_timing(pilot, sitl)
     return {"completed": completed, "seconds": time.monotonic() - started, "telemetry": telemetry, **timing,
-            "frames": int(served.group(1)), "flood": counts, "autopilot_cpu_s": autopilot_cpu_s,
+            "frames": sitl.frames_sent, "flood": counts, "autopilot_cpu_s": autopilot_cpu_s,
             "probe_max_ms": float(probe.late_ms.max()), "explained": probe.explains(timing["missed_at"])}
 
 
