@@ -8,9 +8,8 @@ import pytest
 from autopilot.control.pid import CascadedPID
 from autopilot.estimator import SensorEstimator
 from sitl.sensors import SensorNoise
-from sitl.server import SimServer
+from sitl.world import SimWorld
 from vectorpilot.messages import Setpoint
-from vectorpilot.simlink import GpsFix
 from vectorpilot.vehicle import load_vehicle
 
 
@@ -20,7 +19,7 @@ def attitude_error_deg(q, truth):
 
 def fly(noise: SensorNoise, fly_on_estimate: bool, seconds: float = 12.0, vehicle: str = "tiltrotor"):
     params = load_vehicle(vehicle)
-    sim = SimServer(params, port=0, noise=noise, seed=3)
+    sim = SimWorld(params, noise=noise, seed=3)
     estimator = SensorEstimator(sim.origin)
     pid = CascadedPID(params)
     errors = []
@@ -28,9 +27,7 @@ def fly(noise: SensorNoise, fly_on_estimate: bool, seconds: float = 12.0, vehicl
     fix = None
     for tick in range(int(seconds * 100)):
         frame = sim.frame()
-        if tick % sim.gps_every == 0:
-            noisy = frame.state.position_m + sim._gps_rng.normal(0.0, noise.gps_m, 3) if noise.gps_m else frame.state.position_m
-            fix = GpsFix(frame.time_usec, sim.origin.to_geodetic(noisy), frame.state.velocity_mps.copy())
+        fix = sim.gps_fix(frame) or fix
         estimate = estimator.update(frame, fix, 0.01)
         truth = frame.state
         errors.append((np.linalg.norm(estimate.position_m - truth.position_m),
@@ -38,10 +35,8 @@ def fly(noise: SensorNoise, fly_on_estimate: bool, seconds: float = 12.0, vehicl
                        attitude_error_deg(estimate.quaternion_wxyz, truth.quaternion_wxyz)))
         setpoint = Setpoint(position_m=targets[0 if tick < 600 else 1])
         command = pid.update(estimate if fly_on_estimate else truth, setpoint, 0.01)
-        sim._thrust[0] = command.thrust_n
-        if sim._tilt_rate is not None:
-            sim._tilt_rate[0] = command.tilt_rate_rads
-        sim._step()
+        sim.apply(command)
+        sim.step()
     return np.array(errors), sim.frame().state
 
 

@@ -62,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
         from replay.resim import resimulate
 
         result = resimulate(record)
+        if result.note:
+            print(f"resim        {result.note}")
         verdict = "identical" if result.identical else f"diverges from tick {result.first_difference_tick}"
         print(f"resim        {result.ticks} ticks re-simulated ({result.sitl_options or 'default simulator'}): {verdict}; "
               f"position error max {result.max_position_error_m:.3g} m, final {result.final_position_error_m:.3g} m")
