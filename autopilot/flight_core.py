@@ -9,11 +9,11 @@ and sends what it returns; tests drive it in-process on the simulator's physics.
 A tick has two halves, so that the command leaves before the bookkeeping is done (in
 lockstep the simulator steps meanwhile):
 
-    command = core.control(frame, gps)              estimator -> navigator -> supervisor
-    record = core.conclude(now_s, ground_heard_s)   battery, mission events, actuator health,
-                                                    failsafes; the typed /tick record
+    control = core.control(frame, gps)                       estimator -> navigator -> supervisor
+    record = core.conclude(control, now_s, ground_heard_s)   battery, mission events, actuator
+                                                             health, failsafes; the /tick record
 
-`step()` does both. Whatever happens (a switch of controller, an item reached, a failsafe,
+`control.command` is what goes to the simulator; `step()` does both halves. Whatever happens (a switch of controller, an item reached, a failsafe,
 an operator's command) is queued as a typed `vectorpilot.events.Event`; `take_events()`
 hands them to the consumers (the log and the ground link).
 """
@@ -49,6 +49,16 @@ from vectorpilot.vehicle import VehicleParams
 # COM_ACT_FAIL_ACT: what an actuator that does not deliver, but leaves a control margin, makes the vehicle do
 ACTUATOR_FAILURE_ACTIONS = {1: FlightMode.HOLD, 2: FlightMode.LAND, 3: FlightMode.RTL}
 NO_DATA = "no data from the simulator"
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlStep:
+    """The first half of a tick, handed to the second: what was decided and how long the tick was."""
+
+    command: ActuatorCommand
+    guidance: Guidance
+    dt: float
+    switched: bool        # the controller that flies changed (or flies for the first time) this tick
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,10 +98,6 @@ class FlightCore:
         self.ticks = 0
         self.ticks_by_controller = {"policy": 0, "pid": 0, "idle": 0}
         self.reached: list[int] = []
-        self._command: ActuatorCommand | None = None
-        self._guidance: Guidance | None = None
-        self._switched = False
-        self._dt = params.timestep_s
 
     def _load_policy(self, controller: str, path: str | None) -> PolicyController | None:
         if controller == "pid":
@@ -194,11 +200,11 @@ class FlightCore:
     def step(self, frame: SensorFrame, now_s: float, gps: GpsFix | None = None,
              ground_heard_s: float | None = None) -> TickOutcome:
         """One whole tick: the command, the record and the events."""
-        command = self.control(frame, gps)
-        record = self.conclude(now_s, ground_heard_s)
-        return TickOutcome(command, record, self.take_events())
+        control = self.control(frame, gps)
+        record = self.conclude(control, now_s, ground_heard_s)
+        return TickOutcome(control.command, record, self.take_events())
 
-    def control(self, frame: SensorFrame, gps: GpsFix | None = None) -> ActuatorCommand:
+    def control(self, frame: SensorFrame, gps: GpsFix | None = None) -> ControlStep:
         """The first half of a tick: the actuator command for this frame."""
         dt = self.params.timestep_s if self.frame is None else max(1e-4, frame.state.time_s - self.frame.state.time_s)
         self.frame, self.gps = frame, gps
@@ -208,35 +214,35 @@ class FlightCore:
             self.navigator.goto(self.scripted_hover)
         guidance = self.navigator.update(state, dt)
         self.setpoint = guidance.setpoint
+        switched = False
         if self.armed and guidance.setpoint is not None:
             decision = self.supervisor.update(state, guidance.setpoint, dt, self.navigator.home_m[2])
             command, self.controller, self.reason = decision.command, decision.controller, decision.reason
-            self._switched = decision.switched or self.ticks_by_controller[decision.controller] == 0
+            switched = decision.switched or self.ticks_by_controller[decision.controller] == 0
         else:
             command = ActuatorCommand(thrust_n=np.zeros(4), tilt_rate_rads=np.zeros(self.params.n_actuators - 4))
             self.controller, self.reason = "idle", "disarmed" if not self.armed else "on the ground"
         if guidance.landed_now and self.armed:
             self.arm(False)
         self.ticks += 1
-        self._command, self._guidance, self._dt = command, guidance, dt
-        return command
+        return ControlStep(command, guidance, dt, switched)
 
-    def conclude(self, now_s: float, ground_heard_s: float | None = None, record: bool = True) -> TickRecord | None:
+    def conclude(self, control: ControlStep, now_s: float, ground_heard_s: float | None = None,
+                 record: bool = True) -> TickRecord | None:
         """The second half, once the command is out: the tick's consequences and its record.
         `now_s` and `ground_heard_s` (when a ground tool was last heard) are the shell's clock."""
-        guidance, command = self._guidance, self._command
-        if self.controller != "idle" and self._switched:
-            self._switched = False
+        guidance, command = control.guidance, control.command
+        if control.switched:
             severity = Severity.WARNING if self.controller != POLICY and self.policy else Severity.INFO
             self._emit(EventKind.CONTROLLER, f"{self.controller.upper()} flies" + (f": {self.reason}" if self.reason else ""),
                        severity, controller=self.controller, reason=self.reason,
                        deadline_missed=self.reason.startswith("policy missed its deadline"))
         self.ticks_by_controller[self.controller] += 1
-        self.battery.update(command, self.armed, self._dt)
+        self.battery.update(command, self.armed, control.dt)
         self._mission_events(guidance)
         if guidance.landed_now:
             self._emit(EventKind.LANDED, "landed")
-        self._actuator_health(command)
+        self._actuator_health(command, control.dt)
         self.check_failsafes(now_s, ground_heard_s)
         return self._record(command) if record else None
 
@@ -267,9 +273,9 @@ class FlightCore:
         if guidance.mode_changed_to is not None:
             self._emit(EventKind.MODE, f"mode {guidance.mode_changed_to.name}", mode=guidance.mode_changed_to.name)
 
-    def _actuator_health(self, command: ActuatorCommand) -> None:
+    def _actuator_health(self, command: ActuatorCommand, dt: float) -> None:
         airborne = self.armed and not self.navigator.landed
-        for finding in self.health.update(command, self.frame.state, self._dt, armed=self.armed, airborne=airborne):
+        for finding in self.health.update(command, self.frame.state, dt, armed=self.armed, airborne=airborne):
             action = ACTUATOR_FAILURE_ACTIONS.get(self.failsafe.settings.actuator_failure_action)
             if finding.motor is not None:
                 self.pid.degrade_motor(finding.motor, finding.share)
@@ -278,7 +284,8 @@ class FlightCore:
 
             def report(text: str, severity: Severity, taken: str) -> None:
                 self._emit(EventKind.ACTUATOR, f"actuator failure: {finding.message}{text}", severity,
-                           actuator=finding.actuator, can_fly_on=finding.can_fly_on, action=taken)
+                           actuator=finding.actuator, can_fly_on=finding.can_fly_on, action=taken,
+                           share=round(finding.share, 3))
             if not finding.can_fly_on and not airborne:
                 report("; no control margin: disarming", Severity.EMERGENCY, "disarm")
                 self.arm(False)

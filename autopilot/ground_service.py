@@ -48,9 +48,9 @@ class GroundService:
         self.core, self.port, self.mav = core, port, port.mav
         self.parameters, self.store, self.log = parameters, store, log
         self.telemetry = TelemetrySchedule()
-        self.mission = MissionProtocol(self.mav, lambda: core.navigator.items, lambda: core.navigator.current,
-                                       lambda item: check_item(item, core.origin, core.failsafe.settings.fence),
-                                       self._accept_mission)
+        self.mission_protocol = MissionProtocol(self.mav, lambda: core.navigator.items, lambda: core.navigator.current,
+                                                lambda item: check_item(item, core.origin, core.failsafe.settings.fence),
+                                                self._accept_mission)
         self.commands = CommandHandler(core, self)
         self.budget = TimeBudget(GROUND_SHARE, GROUND_BURST_S, time.monotonic(), slice_s=GROUND_SLICE_S)
         self.statustext = StatusTextChunker()
@@ -122,7 +122,7 @@ class GroundService:
             self.budget.spend(time.monotonic() - now, time.monotonic())
         if now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
             self._last_mission_poll = now
-            for reply, address in self.mission.poll(now):
+            for reply, address in self.mission_protocol.poll(now):
                 self.port.send(reply, address)
         self._mission_notes()
         self.core.check_failsafes(now, self.heard_s)
@@ -153,9 +153,9 @@ class GroundService:
         return bool(self.work_queued() or select.select([self.port.sock], [], [], 0)[0])
 
     def _mission_notes(self) -> None:
-        for note in self.mission.notes:
+        for note in self.mission_protocol.notes:
             self.say(note, Severity.WARNING, EventKind.MISSION, change="refused")
-        self.mission.notes.clear()
+        self.mission_protocol.notes.clear()
 
     def _handle(self, msg, sender, now: float) -> None:
         target = getattr(msg, "target_system", 0)
@@ -164,7 +164,7 @@ class GroundService:
         peer = (sender, msg.get_srcSystem(), msg.get_srcComponent())
         kind = msg.get_type()
         if kind.startswith("MISSION_") and kind != "MISSION_CURRENT":
-            replies = self.mission.handle(msg, peer, now)
+            replies = self.mission_protocol.handle(msg, peer, now)
             self._mission_notes()
             self.flush()  # the reason before the MISSION_ACK that carries its code
             for reply, address in replies:

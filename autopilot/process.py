@@ -3,9 +3,9 @@
 Each sensor frame is one control tick (100 Hz, the policy's training rate; in lockstep the
 simulator's clock drives it, so a run is deterministic). The data flows one way:
 
-    frame in -> core.control() -> command out to the simulator at once
-             -> core.conclude() -> the /tick record to the log; the events to the log and the
-                ground link; the telemetry that is due
+    frame in -> core.control() -> its command out to the simulator at once
+             -> core.conclude(control) -> the /tick record to the log; the events to the log and
+                the ground link; the telemetry that is due
 
     task          period        what
     estimator     every tick    state estimate: the simulator's state (the paper's assumption) or
@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from autopilot.battery import BatterySettings
-from autopilot.flight_core import FlightCore
+from autopilot.flight_core import ControlStep, FlightCore
 from autopilot.ground_port import GCS_BIND_PORT, GroundPort
 from autopilot.ground_service import MISSION_TIMEOUT_POLL_S, GroundService
 from autopilot.log_writer import FlightLog
@@ -160,20 +160,20 @@ class AutopilotProcess:
                 self.say("simulator link regained", Severity.WARNING, state="regained")
             self._track_speed(frame, last_frame_wall)
             self.deadlines.frame_arrived(sim.first_arrival_s, sim.passed_over)
-            command = core.control(frame, sim.gps)
+            control = core.control(frame, sim.gps)
             sent = time.monotonic()  # before the send: a stall after it must not make the command look late
-            sim.send(frame.time_usec, command, core.armed)
+            sim.send(frame.time_usec, control.command, core.armed)
             self.deadlines.command_sent(sim.arrival_s, sent)
             just_answered = True
-            self._after_tick(frame.state.time_s)
+            self._after_tick(control, frame.state.time_s)
             if ground.backlog_due(time.monotonic()):
                 ground.serve(time.monotonic())  # between frames, within the ground link's time budget
             if stop_after_s is not None and frame.state.time_s >= stop_after_s:
                 return 0
 
-    def _after_tick(self, time_s: float) -> None:
+    def _after_tick(self, control: ControlStep, time_s: float) -> None:
         """The tick's second half, while the simulator steps: record, events, telemetry."""
-        record = self.core.conclude(time.monotonic(), self.ground.heard_s, record=self.log is not None)
+        record = self.core.conclude(control, time.monotonic(), self.ground.heard_s, record=self.log is not None)
         if record is not None:
             self.log.tick(record)
         self.ground.publish(self.core.take_events())

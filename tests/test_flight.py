@@ -1,7 +1,6 @@
 """Whole flights: sitl and autopilot as real processes, missions over real MAVLink on loopback."""
 
 import contextlib
-import re
 import subprocess
 import sys
 import time
@@ -14,6 +13,7 @@ from vectorpilot_cli.harness import free_port, launch, start_autopilot
 from vectorpilot.ground_station import GroundStation
 from vectorpilot.missionfile import load_mission
 from vectorpilot.rotations import tilt_cosine
+from sitl.summary import SimSummary
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
@@ -254,9 +254,7 @@ def test_a_lost_simulator_is_reported_within_half_a_second_and_a_lost_autopilot_
         time.sleep(1.5)
         processes.sitl.terminate()
         processes.sitl.wait(timeout=10)
-    sitl_log = (tmp_path / "sitl.log").read_text()
-    cut = re.search(r"motors cut at t = ([\d.]+)", sitl_log)
-    assert cut, sitl_log
+    assert SimSummary.read(processes.sitl_summary).safed_at_s, (tmp_path / "sitl.log").read_text()
 
     second = tmp_path / "second"
     with real_time_quadcopter(second) as (processes, link):
@@ -295,20 +293,18 @@ def test_a_mission_completes_over_a_lossy_late_duplicating_reordering_sim_link(t
     mission = "square.plan" if clock == "realtime" else "hover.plan"
     result, messages = fly(tmp_path, str(MISSIONS / mission), "--vehicle", "quadcopter", *link_faults, *timing)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert re.search(r"(\d+)/\1 items reached", result.stdout), result.stdout
-    sitl = (tmp_path / "sitl.log").read_text()
-    dropped = int(re.search(r"link dropped (\d+)", sitl).group(1))
-    assert dropped > 20, sitl
+    reached = [m["fields"]["seq"] for topic, _, m in messages if topic == "/events" and m["kind"] == "item_reached"]
+    assert reached == list(range(len(load_mission(MISSIONS / mission).items))), reached
+    assert SimSummary.read(tmp_path / "sitl_summary.json").link_dropped > 20
 
 
 def test_a_weak_motor_is_reported_and_the_vehicle_flies_on(tmp_path):
     result, messages = fly(tmp_path, str(MISSIONS / "square.plan"), "--sitl-arg=--motor-scale=1,1,0.6,1")
     assert result.returncode == 0, result.stdout + result.stderr
-    events = [m["message"] for topic, _, m in messages if topic == "/events"]
-    reports = [e for e in events if e.startswith("actuator failure: motor back gives")]
-    assert len(reports) == 1 and "flying on" in reports[0]
-    share = int(re.search(r"gives (\d+)%", reports[0]).group(1))
-    assert 50 <= share <= 70
+    reports = [m["fields"] for topic, _, m in messages if topic == "/events" and m["kind"] == "actuator"]
+    assert len(reports) == 1 and reports[0]["actuator"] == "motor back"
+    assert reports[0]["can_fly_on"] and reports[0]["action"] == "none"   # flying on
+    assert 0.5 <= reports[0]["share"] <= 0.7
 
 
 def test_a_faulty_tilt_servo_is_reported_and_the_mission_completes(tmp_path):

@@ -113,7 +113,9 @@ def test_a_motor_failing_in_flight_without_a_control_margin_hands_over_to_the_pi
     flight.take_off(3.0)
     flight.run(12.0, until=lambda f: not f.core.armed)
     (failure,) = flight.kinds(EventKind.ACTUATOR)
-    assert failure.fields == {"actuator": "motor back", "can_fly_on": False, "action": "LAND"}
+    assert {k: failure.fields[k] for k in ("actuator", "can_fly_on", "action")} == \
+        {"actuator": "motor back", "can_fly_on": False, "action": "LAND"}
+    assert 0.2 < failure.fields["share"] < 0.4   # the motor gives about 30% of its thrust
     assert failure.severity is Severity.EMERGENCY
     assert flight.core.supervisor.actuator_fault == "motor back failed" and flight.core.controller == "idle"
     assert not flight.core.armed and flight.core.navigator.landed

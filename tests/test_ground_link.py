@@ -2,7 +2,6 @@
 
 import itertools
 import math
-import re
 import socket
 import subprocess
 import sys
@@ -12,6 +11,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.summary import AutopilotSummary
 from vectorpilot_cli.harness import launch
 from vectorpilot.ground_station import GroundError, GroundStation
 from vectorpilot.mission import NAV_WAYPOINT, MissionItem
@@ -221,9 +221,7 @@ def test_a_flooding_ground_station_is_shed_and_the_others_are_still_served(tmp_p
         stop.set()
         flooder.join(5)
         processes.stop()
-    summary = (tmp_path / "autopilot.log").read_text()
-    shed = re.search(r"(\d+) shed from senders further ahead than it serves", summary)
-    assert shed and int(shed.group(1)) > 1000, summary
+    assert AutopilotSummary.read(processes.autopilot_summary).ground.shed > 1000
 
 
 def test_with_a_signing_key_only_signed_messages_command_and_replays_are_refused(tmp_path):
@@ -259,9 +257,7 @@ def test_with_a_signing_key_only_signed_messages_command_and_replays_are_refused
         assert value.param_value == pytest.approx(3.0)
     finally:
         processes.stop()
-    summary = (tmp_path / "autopilot.log").read_text()
-    rejected = int(re.search(r"(\d+) rejected for want of a valid signature", summary).group(1))
-    assert rejected >= 3
+    assert AutopilotSummary.read(processes.autopilot_summary).ground.rejected_unsigned >= 3
 
 
 def new_signed_encoder(key):

@@ -15,6 +15,7 @@ from vectorpilot.config import ConfigError
 from vectorpilot.flight_log import load_log
 from replay.resim import resimulate
 from replay.stream import stream
+from sitl.summary import SimSummary
 from vectorpilot.simlink import new_mavlink, parse_datagram
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
@@ -197,7 +198,7 @@ def test_a_killed_autopilot_leaves_a_log_readable_to_within_a_second_of_the_kill
         processes.sitl.wait(timeout=10)
     finally:
         processes.stop()
-    served = int(re.search(r"served (\d+) frames", (tmp_path / "sitl.log").read_text()).group(1))
+    served = SimSummary.read(processes.sitl_summary).frames_sent
     record = load_log(processes.log_path)
     assert not record.complete and "did not close it" in record.note or "truncated" in record.note
     last = record.topic("/tick")[-1]["time_s"]

@@ -13,7 +13,7 @@ import argparse
 import importlib
 import sys
 
-from vectorpilot.command_line import run_parsed
+from vectorpilot.command_line import OneLineParser, run_parsed
 
 # name -> (module with add_arguments(parser) and run(args), one-line help)
 COMMANDS = {
@@ -29,14 +29,6 @@ COMMANDS = {
     "evaluate": ("vectorpilot_cli.subcommands.evaluate", "the paper's experiments (reward curves, fault ablation, thrown starts, waypoints)"),
     "bench": ("vectorpilot_cli.subcommands.bench", "benchmarks: `bench env` steps/s of the environments beside raw mj_step"),
 }
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose usage errors are one line on stderr (exit code 2), as the program's other
-    errors are: the usage is one `--help` away."""
-
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
