@@ -51,7 +51,7 @@ ACTUATOR_FAILURE_ACTIONS = {1: FlightMode.HOLD, 2: FlightMode.LAND, 3: FlightMod
 NO_DATA = "no data from the simulator"
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(slots=True)
 class ControlStep:
     """The first half of a tick, handed to the second: what was decided and how long the tick was."""
 
@@ -304,19 +304,21 @@ class FlightCore:
         flying_policy = self.policy is not None and self.controller == POLICY
         return TickRecord(
             time_s=s.time_s, time_usec=frame.time_usec,
-            state=StateRecord(f32(s.position_m), f32(s.velocity_mps), f32(s.quaternion_wxyz), f32(s.angular_velocity_rads),
-                              f32(s.tilt_rad), f32(s.rotor_thrust_n)),
-            sensors=SensorRecord(f32(frame.specific_force_mps2), f32(frame.angular_rate_rads), f32(frame.magnetic_field_gauss),
-                                 frame.pressure_hpa, None if self.gps is None else list(self.gps.geodetic)),
+            state=StateRecord(position_m=f32(s.position_m), velocity_mps=f32(s.velocity_mps),
+                              quaternion_wxyz=f32(s.quaternion_wxyz), angular_velocity_rads=f32(s.angular_velocity_rads),
+                              tilt_rad=f32(s.tilt_rad), rotor_thrust_n=f32(s.rotor_thrust_n)),
+            sensors=SensorRecord(specific_force_mps2=f32(frame.specific_force_mps2), angular_rate_rads=f32(frame.angular_rate_rads),
+                                 magnetic_field_gauss=f32(frame.magnetic_field_gauss), pressure_hpa=frame.pressure_hpa,
+                                 gps=None if self.gps is None else list(self.gps.geodetic)),
             estimate="state" if self.estimator is None else EstimateRecord(
-                f32(estimate.position_m), f32(estimate.velocity_mps), f32(estimate.quaternion_wxyz),
-                f32(estimate.angular_velocity_rads)),
-            setpoint=None if sp is None else SetpointRecord(sp.position_m, sp.yaw_rad),
+                position_m=f32(estimate.position_m), velocity_mps=f32(estimate.velocity_mps),
+                quaternion_wxyz=f32(estimate.quaternion_wxyz), angular_velocity_rads=f32(estimate.angular_velocity_rads)),
+            setpoint=None if sp is None else SetpointRecord(position_m=sp.position_m, yaw_rad=sp.yaw_rad),
             observation=f32(self.policy.last_observation) if flying_policy else None,
             action=f32(self.policy.last_action) if flying_policy else None,
-            command=CommandRecord(command.thrust_n, command.tilt_rate_rads),
+            command=CommandRecord(thrust_n=command.thrust_n, tilt_rate_rads=command.tilt_rate_rads),
             controller=self.controller, reason=self.reason, armed=self.armed, mode=nav.mode.name, landed=nav.landed,
-            mission=MissionProgress(nav.current, len(nav.items), nav.finished, len(self.reached)))
+            mission=MissionProgress(current=nav.current, total=len(nav.items), finished=nav.finished, reached=len(self.reached)))
 
 
 def _float32(values: np.ndarray) -> np.ndarray:

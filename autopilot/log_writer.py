@@ -62,15 +62,16 @@ class FlightLog:
             self._written_since_flush = 0
 
     def tick(self, record: TickRecord) -> None:
-        """One /tick record (orjson writes the typed record as it is), and the pose at 25 Hz."""
-        self.time_ns = int(round(record.time_s * 1e9))
+        """One /tick record, and the pose at 25 Hz."""
+        self.time_ns = int(round(record["time_s"] * 1e9))
         self._add("/tick", record)
         if self.time_ns < self._next_pose_ns:
             return
         self._next_pose_ns = self.time_ns + POSE_PERIOD_NS
         stamp = _stamp(self.time_ns)
-        x, y, z = (float(v) for v in record.state.position_m)
-        w, qx, qy, qz = (float(v) for v in record.state.quaternion_wxyz)
+        state = record["state"]
+        x, y, z = (float(v) for v in state["position_m"])
+        w, qx, qy, qz = (float(v) for v in state["quaternion_wxyz"])
         self._add("/pose", {"timestamp": stamp, "frame_id": "world", "pose": {
             "position": {"x": x, "y": y, "z": z}, "orientation": {"x": qx, "y": qy, "z": qz, "w": w}}})
         self._add("/tf", {"timestamp": stamp, "parent_frame_id": "world", "child_frame_id": "base_link",

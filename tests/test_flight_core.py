@@ -74,7 +74,8 @@ def test_a_takeoff_climbs_to_the_takeoff_altitude_and_switches_itself_to_hold():
     modes = [e.fields["mode"] for e in flight.kinds(EventKind.MODE)]
     assert modes == ["TAKEOFF", "HOLD"]
     assert abs(flight.world.frame().state.position_m[2] - 1.5) < 0.15
-    assert flight.records[-1].mode == "HOLD" and flight.records[-1].armed and not flight.records[-1].landed
+    last = flight.records[-1]
+    assert last["mode"] == "HOLD" and last["armed"] and not last["landed"]
 
 
 @pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
@@ -92,7 +93,7 @@ def test_a_mission_is_flown_item_by_item_and_ends_landed_and_disarmed(vehicle):
     assert not flight.core.armed and flight.core.navigator.finished
     assert flight.kinds(EventKind.LANDED)
     assert {e.fields["controller"] for e in flight.kinds(EventKind.CONTROLLER)} == {"pid", "policy"}
-    assert flight.records[-1].mission.reached == 3
+    assert flight.records[-1]["mission"]["reached"] == 3
 
 
 def test_the_battery_drains_with_thrust_and_a_critical_battery_lands_the_vehicle():
@@ -195,4 +196,4 @@ def test_a_non_finite_policy_output_is_caught_the_same_tick():
     flight.core.inject_policy_failure(True)
     flight.run(0.01)
     assert flight.core.controller == "pid" and flight.core.reason == "policy output not finite"
-    assert math.isfinite(float(np.sum(flight.records[-1].command.thrust_n)))
+    assert math.isfinite(float(np.sum(flight.records[-1]["command"]["thrust_n"])))
