@@ -27,6 +27,7 @@ COMMANDS = {
     "train": ("vectorpilot_cli.subcommands.train", "train a policy with PPO (quadcopter, then the tilt-rotor from it)"),
     "experiment": ("vectorpilot_cli.subcommands.experiment", "train Developmental-NN and Conventional-NN over seeds, one process per core"),
     "evaluate": ("vectorpilot_cli.subcommands.evaluate", "the paper's experiments (reward curves, fault ablation, thrown starts, waypoints)"),
+    "export": ("vectorpilot_cli.subcommands.export", "a policy as ONNX (with its self-test), or a Stable-Baselines3 model as a policy"),
     "bench": ("vectorpilot_cli.subcommands.bench", "benchmarks: `bench env` steps/s of the environments beside raw mj_step"),
 }
 
