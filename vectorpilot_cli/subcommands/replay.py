@@ -4,7 +4,8 @@ Prints a summary (vehicle, duration, mode and controller timelines with every sw
 reason, mission items reached and when, tracking error, deadline misses, the simulator's
 faults, warnings); `--plot DIR` and `--csv DIR` write figures and tables; `--stream
 udp:HOST:PORT` re-sends the recorded telemetry live; `--resim` re-runs the logged commands
-through the simulator and reports the divergence; `--compare A B` sets two flights side by side.
+through the simulator and reports the divergence; `--ulog FILE.ulg` writes the flight as a PX4
+ULog for Flight Review and PlotJuggler; `--compare A B` sets two flights side by side.
 A truncated log (a crash) is read up to its last intact chunk, and says so.
 """
 
@@ -21,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stream", metavar="udp:HOST:PORT", help="re-send the recorded telemetry as MAVLink")
     parser.add_argument("--speed", type=float, default=1.0, help="with --stream: times the recorded pace (default 1)")
     parser.add_argument("--resim", action="store_true", help="re-simulate the logged commands and report the divergence")
+    parser.add_argument("--ulog", metavar="FILE.ulg", help="write the flight as a PX4 ULog (Flight Review, PlotJuggler)")
     parser.add_argument("--compare", action="store_true", help="compare two logs")
 
 
@@ -35,7 +37,11 @@ def run(args: argparse.Namespace) -> int:
         print("replay: one log at a time (or --compare A B)", file=sys.stderr)
         return 2
     try:
-        topics = None if args.csv or args.stream else SUMMARY_TOPICS  # decode only what the summary needs
+        topics = None if args.csv or args.stream else set(SUMMARY_TOPICS)  # decode only what is needed
+        if topics is not None and args.ulog:
+            from replay.ulog import TOPICS as ULOG_TOPICS
+
+            topics |= ULOG_TOPICS
         records = [load_log(path, topics) for path in args.logs]
     except LogError as exc:
         print(f"replay: {exc}", file=sys.stderr)
@@ -58,6 +64,22 @@ def run(args: argparse.Namespace) -> int:
 
         for path in write_csv(record, args.csv):
             print(f"csv          {path}")
+    if args.ulog:
+        from replay.ulog import ULogError, write_ulog
+        from replay.ulog_format import ULogFormatError
+
+        try:
+            result = write_ulog(record, args.ulog)
+        except (ULogError, ULogFormatError) as exc:
+            print(f"replay --ulog: {exc}", file=sys.stderr)
+            return 2
+        except OSError as exc:
+            print(f"replay --ulog: {args.ulog}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+        print(f"ulog         {result.path}: {result.bytes / 1e6:.2f} MB, {len(result.samples)} topics, "
+              f"{result.parameters} parameters, {result.messages} logged messages")
+        for note in result.notes:
+            print(f"ulog         note: {note}")
     if args.resim:
         from replay.resim import resimulate
 
