@@ -16,13 +16,18 @@ def actor_arrays(actor: nn.Module) -> dict[str, np.ndarray]:
     return arrays
 
 
-def export_policy(actor: nn.Module, path: str | Path) -> Path:
+def write_policy(arrays: dict[str, np.ndarray], path: str | Path) -> Path:
+    """Write a policy file's arrays to `path` whole or not at all; returns `path`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **actor_arrays(actor))
+    np.savez(tmp, **arrays)
     tmp.replace(path)
     return path
+
+
+def export_policy(actor: nn.Module, path: str | Path) -> Path:
+    return write_policy(actor_arrays(actor), path)
 
 
 def numpy_actor(actor: nn.Module) -> NumpyActor:

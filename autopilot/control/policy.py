@@ -1,13 +1,23 @@
-"""The learned policy at run time: the actor's mean in numpy (no torch), as a controller.
+"""The learned policy at run time, as a controller: the actor's mean in numpy, or in onnxruntime.
 
-A policy file is an `.npz` written by `learn.export`: the actor's weights as float64
-arrays plus `architecture` ('quadcopter' or 'tiltrotor'), `obs_mean` and `obs_scale`
-(the policy sees (obs - obs_mean) / obs_scale). numpy at
-batch 1 is several times faster than eager torch, and the autopilot needs no torch.
+A policy file is chosen by its suffix. An `.npz` (written by `learn.export`, the fast path)
+holds the actor's weights as float64 arrays plus `architecture` and `obs_mean`, `obs_scale`
+(the policy sees (obs - obs_mean) / obs_scale). The architectures are the paper's
+'quadcopter' and 'tiltrotor' networks, and 'mlp': a plain chain of layers `mlp.0` ...
+`mlp.N` (the last is the output) with one `activation` between them and the output's
+`squash` ('tanh' or 'clip' to [-1, 1]), which is how a Stable-Baselines3 policy arrives
+(`learn.sb3_policy`). numpy at batch 1 is several times faster than eager torch, and the
+autopilot needs no torch.
+
+An `.onnx` (written by `learn.onnx_export`) is run by onnxruntime. It carries reference
+observations and the actions the numpy actor gave for them (metadata `vectorpilot.*`);
+loading replays them and refuses a file that disagrees by more than REFERENCE_TOLERANCE,
+as PX4's RAPTOR checks its checkpoints.
 """
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 
@@ -15,47 +25,92 @@ import numpy as np
 
 from vectorpilot.action import command_from_action
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
-from vectorpilot.observation import BASE_DIM, observe
+from vectorpilot.observation import BASE_DIM, observation_dim, observe
 from vectorpilot.vehicle import VehicleParams
 
 POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
 
 _LAYERS = {"quadcopter": ("a1", "a2", "out"), "tiltrotor": ("a1", "a2", "t1", "m1", "out")}
+ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0),
+               "elu": lambda x: np.where(x > 0.0, x, np.expm1(np.minimum(x, 0.0))),
+               "leaky_relu": lambda x: np.where(x > 0.0, x, 0.01 * x)}
+SQUASHES = ("tanh", "clip")
+
+REFERENCE_TOLERANCE = 1e-5
+META_PREFIX = "vectorpilot."  # the ONNX metadata keys: reference_obs, reference_action, architecture, source
 
 
 class PolicyError(ValueError):
     """A policy file that cannot be flown; the message says why."""
 
 
+def mlp_layers(weights: dict[str, np.ndarray]) -> list[str]:
+    """The 'mlp' architecture's layer names in order: mlp.0, mlp.1, ... (the last is the output)."""
+    count = 0
+    while f"mlp.{count}.weight" in weights:
+        count += 1
+    return [f"mlp.{i}" for i in range(count)]
+
+
 class NumpyActor:
     """The deterministic actor mean(obs) in float64 numpy."""
 
     def __init__(self, architecture: str, weights: dict[str, np.ndarray], obs_scale: np.ndarray,
-                 obs_mean: np.ndarray | None = None):
-        if architecture not in _LAYERS:
+                 obs_mean: np.ndarray | None = None, *, activation: str = "tanh", squash: str = "tanh"):
+        if architecture == "mlp":
+            layers = mlp_layers(weights)
+            if not layers:
+                raise PolicyError("policy architecture 'mlp' has no layer mlp.0")
+            if activation not in ACTIVATIONS:
+                raise PolicyError(f"unknown activation {activation!r} (known: {', '.join(ACTIVATIONS)})")
+            if squash not in SQUASHES:
+                raise PolicyError(f"unknown output squash {squash!r} (known: {', '.join(SQUASHES)})")
+        elif architecture not in _LAYERS:
             raise PolicyError(f"unknown policy architecture {architecture!r}")
-        missing = [f"{layer}.{kind}" for layer in _LAYERS[architecture] for kind in ("weight", "bias")
-                   if f"{layer}.{kind}" not in weights]
+        else:
+            layers = _LAYERS[architecture]
+        missing = [f"{layer}.{kind}" for layer in layers for kind in ("weight", "bias") if f"{layer}.{kind}" not in weights]
         if missing:
             raise PolicyError(f"policy is missing {missing[0]}")
         for name, array in weights.items():
             if not np.all(np.isfinite(array)):
                 raise PolicyError(f"policy weight {name} has non-finite values")
-        self.architecture = architecture
+        self.architecture, self.layers = architecture, tuple(layers)
+        self.activation, self.squash = activation, squash
         self.inv_scale = 1.0 / np.asarray(obs_scale, dtype=np.float64)
         self.mean = np.zeros_like(self.inv_scale) if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
         self._w = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in weights.items()}
-        self.obs_dim = self._w["a1.weight"].shape[1] + (self._w["t1.weight"].shape[1] if "t1.weight" in self._w else 0)
+        first = self._w[f"{layers[0]}.weight"]
+        self.obs_dim = first.shape[1] + (self._w["t1.weight"].shape[1] if architecture == "tiltrotor" else 0)
         if self.inv_scale.shape != (self.obs_dim,) or self.mean.shape != (self.obs_dim,):
             raise PolicyError(f"obs_scale/obs_mean have {self.inv_scale.size}/{self.mean.size} entries, "
                               f"the network takes {self.obs_dim}")
         if not (np.all(np.isfinite(self.inv_scale)) and np.all(np.isfinite(self.mean))):
             raise PolicyError("obs_scale/obs_mean have non-finite values")
-        self.act_dim = self._w["out.weight"].shape[0]
+        if architecture == "mlp":
+            self._check_chain()
+        self.act_dim = self._w[f"{layers[-1]}.weight"].shape[0]
+
+    def _check_chain(self) -> None:
+        width = self.obs_dim
+        for layer in self.layers:
+            weight, bias = self._w[f"{layer}.weight"], self._w[f"{layer}.bias"]
+            if weight.ndim != 2 or weight.shape[1] != width or bias.shape != (weight.shape[0],):
+                raise PolicyError(f"policy layer {layer} is {weight.shape} with bias {bias.shape}, "
+                                  f"the layer before gives {width}")
+            width = weight.shape[0]
+
+    @property
+    def weights(self) -> dict[str, np.ndarray]:
+        """The layers' float64 weights and biases by name ('a1.weight', 'mlp.0.bias', ...)."""
+        return dict(self._w)
 
     @classmethod
-    def load(cls, path: str | Path) -> "NumpyActor":
+    def load(cls, path: str | Path) -> "NumpyActor | OnnxActor":
+        """The actor in a policy file: an `.onnx` runs in onnxruntime (OnnxActor), anything else is an `.npz`."""
         path = Path(path)
+        if path.suffix.lower() == ".onnx":
+            return OnnxActor.load(path)
         if path.exists() and not zipfile.is_zipfile(path):
             raise PolicyError(f"{path}: not a policy file (not an .npz archive)")
         try:
@@ -71,8 +126,9 @@ class NumpyActor:
         except KeyError as exc:
             raise PolicyError(f"{path}: not a policy file (no {exc.args[0]})") from None
         obs_mean = arrays.pop("obs_mean", None)
+        options = {key: str(arrays.pop(key)) for key in ("activation", "squash") if key in arrays}
         try:
-            return cls(architecture, arrays, obs_scale, obs_mean)
+            return cls(architecture, arrays, obs_scale, obs_mean, **options)
         except PolicyError as exc:
             raise PolicyError(f"{path}: {exc}") from None
 
@@ -82,12 +138,89 @@ class NumpyActor:
         if self.architecture == "quadcopter":
             h = np.tanh(w["a1.weight"] @ x + w["a1.bias"])
             h = np.tanh(w["a2.weight"] @ h + w["a2.bias"])
-        else:
+        elif self.architecture == "tiltrotor":
             base = np.tanh(w["a1.weight"] @ x[:BASE_DIM] + w["a1.bias"])
             base = np.tanh(w["a2.weight"] @ base + w["a2.bias"])
             tilt = np.tanh(w["t1.weight"] @ x[BASE_DIM:] + w["t1.bias"])
             h = np.tanh(w["m1.weight"] @ np.concatenate([base, tilt]) + w["m1.bias"])
+        else:
+            return self._mlp(x)
         return np.tanh(w["out.weight"] @ h + w["out.bias"])
+
+    def _mlp(self, x: np.ndarray) -> np.ndarray:
+        w, act = self._w, ACTIVATIONS[self.activation]
+        for layer in self.layers[:-1]:
+            x = act(w[f"{layer}.weight"] @ x + w[f"{layer}.bias"])
+        out = w[f"{self.layers[-1]}.weight"] @ x + w[f"{self.layers[-1]}.bias"]
+        return np.tanh(out) if self.squash == "tanh" else np.clip(out, -1.0, 1.0)
+
+
+class OnnxActor:
+    """The actor as an ONNX graph in onnxruntime (one thread), proven on its stored reference at load.
+
+    Same interface as NumpyActor: obs_dim, act_dim, architecture, and obs (float64) -> action
+    (float64); the graph itself computes in float32.
+    """
+
+    def __init__(self, session, architecture: str = "onnx"):
+        inputs, outputs = session.get_inputs(), session.get_outputs()
+        if len(inputs) != 1 or len(outputs) != 1:
+            raise PolicyError(f"the graph has {len(inputs)} inputs and {len(outputs)} outputs, a policy has one each")
+        obs_dim, act_dim = inputs[0].shape[-1], outputs[0].shape[-1]
+        if not (isinstance(obs_dim, int) and isinstance(act_dim, int)):
+            raise PolicyError("the graph's observation and action widths are not fixed numbers")
+        self._session, self._input, self._output = session, inputs[0].name, [outputs[0].name]
+        self.obs_dim, self.act_dim, self.architecture = obs_dim, act_dim, architecture
+        self.self_test_error: float | None = None  # the largest difference the load's self-test found
+
+    @classmethod
+    def load(cls, path: str | Path) -> "OnnxActor":
+        path = Path(path)
+        if not path.exists():
+            raise PolicyError(f"{path}: no such policy file")
+        try:
+            import onnxruntime
+        except ImportError:
+            raise PolicyError(f"{path}: an .onnx policy needs onnxruntime, which is not installed") from None
+        options = onnxruntime.SessionOptions()
+        options.intra_op_num_threads = options.inter_op_num_threads = 1
+        options.log_severity_level = 3
+        try:
+            session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own unexported exception classes
+            raise PolicyError(f"{path}: not an ONNX model ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        meta = session.get_modelmeta().custom_metadata_map
+        try:
+            actor = cls(session, meta.get(META_PREFIX + "architecture", "onnx"))
+            actor.self_test_error = actor.self_test(meta)
+        except PolicyError as exc:
+            raise PolicyError(f"{path}: {exc}") from None
+        return actor
+
+    def self_test(self, meta: dict[str, str]) -> float:
+        """Replay the stored reference observations; refuse outputs off by more than REFERENCE_TOLERANCE.
+
+        Returns the largest difference found."""
+        try:
+            obs = np.asarray(json.loads(meta[META_PREFIX + "reference_obs"]), dtype=np.float64)
+            expected = np.asarray(json.loads(meta[META_PREFIX + "reference_action"]), dtype=np.float64)
+        except KeyError:
+            raise PolicyError("carries no reference observations and actions to check itself against") from None
+        except ValueError as exc:
+            raise PolicyError(f"its reference observations or actions are not JSON number arrays ({exc})") from None
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim or expected.shape != (obs.shape[0], self.act_dim):
+            raise PolicyError(f"its reference is {obs.shape} -> {expected.shape}, the graph maps "
+                              f"(n, {self.obs_dim}) -> (n, {self.act_dim})")
+        got = np.array([self(o) for o in obs])
+        error = float(np.max(np.abs(got - expected))) if np.all(np.isfinite(got)) else float("inf")
+        if not error <= REFERENCE_TOLERANCE:
+            raise PolicyError(f"fails its self-test: the graph's actions differ from the stored reference by "
+                              f"{error:.3g} (tolerance {REFERENCE_TOLERANCE:g})")
+        return error
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32).reshape(1, -1)
+        return self._session.run(self._output, {self._input: x})[0][0].astype(np.float64)
 
 
 def shipped_policy(vehicle: str) -> Path:
@@ -98,9 +231,12 @@ def shipped_policy(vehicle: str) -> Path:
 class PolicyController:
     """The policy as a controller: the shared observation in, the shared action scaling out."""
 
-    def __init__(self, params: VehicleParams, actor: NumpyActor):
+    def __init__(self, params: VehicleParams, actor: NumpyActor | OnnxActor):
         if actor.act_dim != params.n_actuators:
             raise PolicyError(f"policy drives {actor.act_dim} actuators, the {params.kind} has {params.n_actuators}")
+        if actor.obs_dim != observation_dim(params.has_tilt):
+            raise PolicyError(f"policy observes {actor.obs_dim} values, the {params.kind}'s observation has "
+                              f"{observation_dim(params.has_tilt)}")
         self.params = params
         self.actor = actor
         self.inject_non_finite = False  # failure injection (the SYS_FAIL_POLICY parameter): output NaN

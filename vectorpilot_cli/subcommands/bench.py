@@ -1,5 +1,5 @@
 """`vectorpilot bench env`: environment steps per second beside raw `mujoco.mj_step`;
-`vectorpilot bench inference`: the actor's batch-1 latency in numpy beside eager torch;
+`vectorpilot bench inference`: the actor's batch-1 latency in numpy beside onnxruntime and eager torch;
 `vectorpilot bench lockstep`: sitl + autopilot processes in lockstep, logging on, ticks per
 second beside a bare pymavlink UDP ping-pong between two processes, measured in turn;
 `vectorpilot bench realtime`: both processes in real time at 100 Hz, missed ticks and frame
@@ -100,13 +100,19 @@ def measure_env(vehicle: str, num_envs: int, seconds: float) -> dict[str, float]
 
 
 def measure_inference(vehicle: str, calls: int = 20000) -> dict[str, np.ndarray]:
-    """Per-call latency (s) of the shipped actor at batch 1: numpy (the autopilot's) and eager torch."""
+    """Per-call latency (s) of the shipped actor at batch 1: numpy (the autopilot's fast path),
+    onnxruntime (the same policy exported as ONNX, one thread) and eager torch (one thread)."""
+    import tempfile
+
     import torch
 
     from autopilot.control.policy import NumpyActor, shipped_policy
     from learn.networks import make_actor
+    from learn.onnx_export import export_onnx
 
     runtime = NumpyActor.load(shipped_policy(vehicle))
+    with tempfile.TemporaryDirectory() as folder:
+        onnx_actor = NumpyActor.load(export_onnx(shipped_policy(vehicle), Path(folder) / f"{vehicle}.onnx")[0])
     actor = make_actor(vehicle == "tiltrotor")
     with np.load(shipped_policy(vehicle)) as data:
         state = {k: torch.as_tensor(data[k], dtype=torch.float32) for k in actor.state_dict() if k in data.files}
@@ -114,7 +120,8 @@ def measure_inference(vehicle: str, calls: int = 20000) -> dict[str, np.ndarray]
     torch.set_num_threads(1)
     obs = np.random.default_rng(0).normal(size=(calls, runtime.obs_dim))
     out = {}
-    for name, fn in (("numpy", runtime), ("torch", lambda o: actor(torch.as_tensor(o, dtype=torch.float32)).numpy())):
+    for name, fn in (("numpy", runtime), ("onnxruntime", onnx_actor),
+                     ("torch", lambda o: actor(torch.as_tensor(o, dtype=torch.float32)).numpy())):
         times = np.empty(calls)
         with torch.inference_mode():
             for i in range(calls):
@@ -572,12 +579,17 @@ def run(args: argparse.Namespace) -> int:
         return 0
     args.seconds = args.seconds or 1.0
     if args.what == "inference":
-        print("actor inference at batch 1 (shipped policies), microseconds")
-        print(f"{'vehicle':<12} {'runtime':<8} {'p50':>7} {'p99':>7} {'max':>8}")
+        print(f"actor inference at batch 1 (shipped policies, one thread), microseconds; medians of {args.repeats} "
+              f"repeats of 18,000 timed calls; p99/numpy is taken per repeat")
+        print(f"{'vehicle':<12} {'runtime':<12} {'p50':>7} {'p99':>7} {'max':>8} {'p99/numpy':>10}")
         for vehicle in vehicles:
-            for name, times in measure_inference(vehicle).items():
-                us = times * 1e6
-                print(f"{vehicle:<12} {name:<8} {np.percentile(us, 50):>7.1f} {np.percentile(us, 99):>7.1f} {us.max():>8.1f}")
+            runs = [{name: times * 1e6 for name, times in measure_inference(vehicle).items()} for _ in range(args.repeats)]
+            for name in runs[0]:
+                p50 = statistics.median(np.percentile(r[name], 50) for r in runs)
+                p99 = statistics.median(np.percentile(r[name], 99) for r in runs)
+                ratio = statistics.median(np.percentile(r[name], 99) / np.percentile(r["numpy"], 99) for r in runs)
+                top = statistics.median(r[name].max() for r in runs)
+                print(f"{vehicle:<12} {name:<12} {p50:>7.1f} {p99:>7.1f} {top:>8.1f} {ratio:>9.2f}x")
         return 0
     print(f"environment steps/s, median of {args.repeats} x {args.seconds:g} s, observation and reward included; "
           f"vectorised N = {args.num_envs}")
