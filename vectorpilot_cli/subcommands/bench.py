@@ -5,7 +5,8 @@ second beside a bare pymavlink UDP ping-pong between two processes, measured in 
 `vectorpilot bench realtime`: both processes in real time at 100 Hz, missed ticks and frame
 lateness beside a bare sleep loop's lateness, measured at the same time;
 `vectorpilot bench replay [--log LOG]`: reading and summarising a flight log (by default a
-freshly recorded 10-minute hover) beside the mcap library's raw read of the same file.
+freshly recorded 10-minute hover) beside the mcap library's raw read of the same file, and
+writing it as a PX4 ULog (`replay --ulog`) beside reading the topics it is made from.
 
 Each repeat measures, back to back on the same compiled model (contacts and sensors
 off, as the learning task has them): raw `mj_step` in a tight loop with random commands,
@@ -369,14 +370,22 @@ def run_replay(log: str | None, seconds: float, repeats: int) -> None:
 
     from vectorpilot.flight_log import SUMMARY_TOPICS, load_log
     from replay.summary import format_summary, summarise
+    from replay.ulog import TOPICS as ULOG_TOPICS, write_ulog
 
     with tempfile.TemporaryDirectory() as folder:
         if log is None:
             print(f"recording a {seconds:g} s hover (lockstep, log on) ...", flush=True)
             _pair("tiltrotor", seconds, False, Path(folder))
             log = str(Path(folder) / "bench.mcap")
-        raw, ours, whole = [], [], []
+        raw, ours, whole, ulog_read, ulog_write = [], [], [], [], []
         for _ in range(repeats):
+            start = time.perf_counter()
+            full = load_log(log, ULOG_TOPICS)
+            ulog_read.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            ulog = write_ulog(full, Path(folder) / "bench.ulg")
+            ulog_write.append(time.perf_counter() - start)
+            del full
             start = time.perf_counter()
             with open(log, "rb") as handle:
                 count = sum(1 for _ in make_reader(handle).iter_messages())
@@ -393,6 +402,8 @@ def run_replay(log: str | None, seconds: float, repeats: int) -> None:
     print(f"  mcap raw read (no decoding)         {statistics.median(raw):>10,.0f} messages/s")
     print(f"  read + summary (`vectorpilot replay`) {statistics.median(ours):>8,.0f} messages/s  "
           f"({statistics.median(whole):.2f} s for the whole flight's summary)")
+    print(f"  ULog write (`replay --ulog`)        {statistics.median(ulog_write):>10.2f} s, {ulog.bytes / 1e6:.1f} MB "
+          f"({len(ulog.samples)} topics); beside reading its topics from the MCAP {statistics.median(ulog_read):.2f} s")
 
 
 def fuzz_flight(frames: int, realtime: bool, seconds: float, folder, seed: int = 0) -> dict:
