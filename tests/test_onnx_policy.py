@@ -112,10 +112,11 @@ def fly_policy(policy: Path, folder: Path, seconds: float = 2.0, vehicle: str = 
                                 "--gcs-bind", "127.0.0.1:0", "--gcs-target", f"127.0.0.1:{free_port()}",
                                 "--state-dir", str(folder / "state"), "--summary", str(folder / "autopilot.json")],
                                capture_output=True, text=True, timeout=120)
+        assert pilot.returncode == 0, pilot.stderr
         _, sitl_err = sitl.communicate(timeout=30)
     finally:
         sitl.kill()
-    assert pilot.returncode == 0, pilot.stderr
+        sitl.communicate()
     assert sitl.returncode == 0, sitl_err
     return AutopilotSummary.read(folder / "autopilot.json"), pilot.stdout
 
