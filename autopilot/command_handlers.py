@@ -2,7 +2,11 @@
 
 Every command gets an answer: ACCEPTED, DENIED or TEMPORARILY_REJECTED with a STATUSTEXT
 saying why, or UNSUPPORTED for a command this autopilot does not implement - never
-silence. Repeated commands (MAVSDK retries after 0.5 s) are idempotent. A parameter list
+silence. MAV_CMD_REQUEST_MESSAGE answers what QGroundControl asks for at connect (the
+message, then the ACK, as PX4 does): AUTOPILOT_VERSION, PROTOCOL_VERSION, AVAILABLE_MODES
+(param2 0 for all, else the mode's index), CURRENT_MODE, HOME_POSITION and every stream;
+COMPONENT_METADATA and COMPONENT_INFORMATION get UNSUPPORTED (no metadata files to serve),
+so QGroundControl moves on at once. MAVLink FTP gets its NAK (`autopilot.ftp`). Repeated commands (MAVSDK retries after 0.5 s) are idempotent. A parameter list
 is queued and sent a few values at a time within the ground link's time budget (as PX4
 streams it), so a request for all of them never holds up a control tick.
 """
@@ -15,15 +19,20 @@ from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot import ftp
+from autopilot.connect_messages import MSG_ID_AVAILABLE_MODES
 from autopilot.parameters import ParameterError
-from autopilot.telemetry import ON_REQUEST, STREAMS, autopilot_version
+from autopilot.telemetry import (MODES, ON_REQUEST, STREAMS, WITHOUT_STATUS, autopilot_version, available_modes,
+                                 home_position, protocol_version)
 from vectorpilot.events import EventKind, Severity
-from vectorpilot.modes import FlightMode
+from vectorpilot.modes import FlightMode, from_standard_mode
 
 FORCE_ARM_MAGIC = 21196
 PARAMETER_LISTS_QUEUED = 16   # whole parameter lists waiting to be sent, at most
 ACCEPTED, TEMPORARILY_REJECTED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RESULT_DENIED
 UNSUPPORTED, FAILED = mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED
+BEFORE_FIRST_FRAME = (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,   # answered before
+                      mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION)  # sim data
 
 
 class CommandHandler:
@@ -45,6 +54,9 @@ class CommandHandler:
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval,
             mavlink.MAV_CMD_REQUEST_MESSAGE: self._request_message,
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._send(autopilot_version),
+            mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION: lambda p: self._send(protocol_version),
+            mavlink.MAV_CMD_GET_HOME_POSITION: lambda p: self._send(home_position),
+            mavlink.MAV_CMD_DO_SET_STANDARD_MODE: self._set_standard_mode,
         }
 
     def handle(self, msg, peer) -> None:
@@ -53,6 +65,8 @@ class CommandHandler:
             self._command(msg, peer)
         elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             self._parameter(msg, peer)
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self.ground.port.send(ftp.nak(self.ground.mav, msg), peer[0])
         elif kind == "SET_MODE":
             mode = FlightMode.from_custom_mode(msg.custom_mode)
             if mode is None:
@@ -70,8 +84,7 @@ class CommandHandler:
         handler = self.handlers.get(msg.command)
         if handler is None:
             result = UNSUPPORTED
-        elif self.core.frame is None and msg.command not in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                                           mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+        elif self.core.frame is None and msg.command not in BEFORE_FIRST_FRAME:
             self.ground.say("not ready: no data from the simulator yet", Severity.WARNING, EventKind.COMMAND, command=msg.command)
             result = TEMPORARILY_REJECTED
         else:
@@ -84,9 +97,9 @@ class CommandHandler:
         self.ground.port.send(self.ground.mav.command_ack_encode(msg.command, result, 0, 0, peer[1], peer[2]), peer[0])
 
     def _send(self, encoder) -> int:
-        if self.core.frame is None and encoder is not autopilot_version:
+        if self.core.frame is None and encoder not in WITHOUT_STATUS:
             return TEMPORARILY_REJECTED
-        self.ground.port.send(encoder(self.ground.mav, self.core.status() if self.core.frame is not None else None))
+        self.ground.port.send(encoder(self.ground.mav, self.ground.status() if self.core.frame is not None else None))
         return ACCEPTED
 
     def _arm_disarm(self, p) -> int:
@@ -171,10 +184,28 @@ class CommandHandler:
         return ACCEPTED
 
     def _request_message(self, p) -> int:
+        if _whole(p[0], -1) == MSG_ID_AVAILABLE_MODES:
+            return self._available_modes(_whole(p[1]))
         encoder = ON_REQUEST.get(_whole(p[0], -1))
         if encoder is None:
             return UNSUPPORTED
         return self._send(encoder)
+
+    def _available_modes(self, index: int) -> int:
+        """AVAILABLE_MODES: index 0 all of them, 1 to the number of modes that one (QGroundControl asks one by one)."""
+        if not 0 <= index <= len(MODES):
+            self._refused(f"AVAILABLE_MODES: no mode {index} (modes 1 to {len(MODES)}, or 0 for all)")
+            return DENIED
+        for i in [index] if index else range(1, len(MODES) + 1):
+            self.ground.port.send(available_modes(self.ground.mav, i))
+        return ACCEPTED
+
+    def _set_standard_mode(self, p) -> int:
+        mode = from_standard_mode(_whole(p[0], -1))
+        if mode is None:
+            self._refused(f"standard mode {_whole(p[0], -1)} is not one this autopilot flies (AVAILABLE_MODES lists them)")
+            return FAILED
+        return self._mode(mode)
 
     def _refused(self, text: str, severity: Severity = Severity.WARNING) -> None:
         self.ground.say(text, severity, EventKind.COMMAND)

@@ -1,8 +1,10 @@
 """The ground side: the MAVLink conversation with ground tools, served within a time budget.
 
 It turns the flight core's events into what ground tools read (STATUSTEXT, chunked;
-MISSION_ITEM_REACHED; MISSION_CURRENT) and writes every event to the flight log; it sends
-the telemetry streams when they are due; it answers commands and parameters
+MISSION_ITEM_REACHED; MISSION_CURRENT; CURRENT_MODE on every change of mode and with every
+HEARTBEAT) and writes every event to the flight log; it sends the telemetry streams when
+they are due, from the flight core's snapshot with the landed state's phase, the geofence's
+state and the mode last asked for (`status()`); it answers commands and parameters
 (`autopilot.command_handlers`) and runs the mission protocol, storing an accepted mission
 before the flight core flies it. It reaches the flight core only through its public API.
 
@@ -27,10 +29,11 @@ from autopilot.mission_protocol import MissionProtocol
 from autopilot.mission_store import MissionStore
 from autopilot.parameters import ParameterTable
 from autopilot.statustext import StatusTextChunker
-from autopilot.telemetry import STREAMS, encode_mission_current
+from autopilot.telemetry import STREAMS, VehicleStatus, current_mode, encode_mission_current
 from autopilot.telemetry_schedule import TelemetrySchedule
 from vectorpilot.events import Event, EventKind, Severity
 from vectorpilot.mission import check_item
+from vectorpilot.modes import FlightMode
 from vectorpilot.timing import TimeBudget
 
 GROUND_SHARE = 0.25      # the ground link may use a quarter of the loop's wall time, averaged ...
@@ -59,14 +62,22 @@ class GroundService:
         self._last_heartbeat_wall = 0.0
         self._last_mission_poll = 0.0
         self._rejected_reported, self._rejected_said_wall = 0, 0.0
+        self.intended_mode = None            # the mode last asked for, kept when a failsafe leaves it (CURRENT_MODE)
 
     # -- events out --------------------------------------------------------------------
     def publish(self, events: list[Event]) -> None:
         """Each event into the log, and to the ground tools as the messages they read for it
         (texts wait for `flush()`, so a tick's go out together after its telemetry)."""
+        reaction = None   # the mode a failsafe or actuator reaction is switching to
         for event in events:
             if self.log:
                 self.log.event(event)
+            if event.kind in (EventKind.FAILSAFE, EventKind.ACTUATOR):
+                reaction = event.fields.get("mode") or event.fields.get("action")
+            elif event.kind is EventKind.MODE:
+                if event.fields.get("mode") != reaction:
+                    self.intended_mode = FlightMode[event.fields["mode"]]
+                self.port.send(current_mode(self.mav, self.status()))
             if event.kind is EventKind.ITEM_REACHED:
                 self.port.send(self.mav.mission_item_reached_encode(event.fields["seq"]))
             elif event.kind is EventKind.MISSION and event.fields.get("change") == "current":
@@ -87,6 +98,18 @@ class GroundService:
                 self.port.send(message)
         self._texts.clear()
 
+    def status(self) -> VehicleStatus:
+        """The flight core's snapshot, with what the ground side reports beside it: the landed
+        state's phase, the geofence's state and the mode last asked for."""
+        core = self.core
+        status = core.status()
+        fence = core.failsafe.settings.fence
+        status.taking_off, status.landing = core.navigator.taking_off, core.navigator.landing
+        status.fence_enabled = fence.max_horizontal_m > 0 or fence.max_altitude_m > 0
+        status.fence_breached = core.failsafe.outside_fence
+        status.intended_mode = self.intended_mode
+        return status
+
     def mission_current(self):
         core = self.core
         return encode_mission_current(self.mav, core.navigator.current, len(core.navigator.items), core.mission_state())
@@ -96,11 +119,12 @@ class GroundService:
         due = self.telemetry.due(time_s)
         if not due:
             return
-        status = self.core.status()
+        status = self.status()
         for msg_id in due:
+            self.port.send(STREAMS[msg_id][0](self.mav, status))
             if msg_id == HEARTBEAT:
                 self._last_heartbeat_wall = time.monotonic()
-            self.port.send(STREAMS[msg_id][0](self.mav, status))
+                self.port.send(current_mode(self.mav, status))
 
     @property
     def heard_s(self) -> float | None:
@@ -133,7 +157,9 @@ class GroundService:
             self._rejected_reported, self._rejected_said_wall = rejected, now
         if self.core.frame is not None and now - self._last_heartbeat_wall > HEARTBEAT_WALL_S:
             self._last_heartbeat_wall = now
-            self.port.send(STREAMS[HEARTBEAT][0](self.mav, self.core.status()))
+            status = self.status()
+            self.port.send(STREAMS[HEARTBEAT][0](self.mav, status))
+            self.port.send(current_mode(self.mav, status))
         self.flush()
 
     def work_queued(self) -> bool:

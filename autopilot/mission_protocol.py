@@ -7,7 +7,10 @@ and the first bad one ends the upload with its MAV_MISSION_RESULT code; the old 
 stays until a complete new one is accepted (and stored) - then MISSION_ACK(ACCEPTED).
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT, then the items the ground tool requests.
 MISSION_CLEAR_ALL and a count of 0 clear the mission. Only the plain mission type is
-supported: fences and rally points get UNSUPPORTED (their downloads a count of 0).
+supported: the geofence is a radius and a ceiling around home in parameters (GF_MAX_HOR_DIST,
+GF_MAX_VER_DIST, as PX4's parameter fence), with no fence or rally items, so their downloads
+are an empty list at once (a count of 0), uploads of items UNSUPPORTED, and AUTOPILOT_VERSION
+does not advertise MISSION_FENCE / MISSION_RALLY (QGroundControl then skips both).
 
 Pure apart from the clock value passed in: messages in, (message, address) pairs out.
 """
@@ -63,7 +66,8 @@ class MissionProtocol:
         if kind == "MISSION_REQUEST_LIST":
             if mission_type != MISSION:
                 return [(self.mav.mission_count_encode(peer[1], peer[2], 0, mission_type), peer[0])]
-            self.download = _Transfer(peer, len(self.mission()), last_sent=now)
+            if self.mission():
+                self.download = _Transfer(peer, len(self.mission()), last_sent=now)   # an empty list needs no ACK
             return [(self.mav.mission_count_encode(peer[1], peer[2], len(self.mission()), MISSION), peer[0])]
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             if mission_type != MISSION:
@@ -77,7 +81,7 @@ class MissionProtocol:
             return [(item_message(self.mav, items[msg.seq], msg.seq, self.current(), peer[1:],
                                   as_int=kind == "MISSION_REQUEST_INT"), peer[0])]
         if kind == "MISSION_ACK":
-            if self.download is not None and self.download.peer[0] == peer[0]:
+            if self.download is not None and self.download.peer[0] == peer[0] and mission_type == MISSION:
                 self.download = None
             return []
         if kind == "MISSION_CLEAR_ALL":

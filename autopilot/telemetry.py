@@ -1,10 +1,14 @@
 """Telemetry: the vehicle's status as the MAVLink messages ground tools read (pure encoders).
 
 Each encoder takes the MAVLink encoder and a `VehicleStatus` snapshot and returns one
-message; `STREAMS` names the default rate of each. Frames are converted in
-`vectorpilot.frames` only. SYS_STATUS reports the sensors the simulator provides as
-present, enabled and healthy, and the pre-arm bit as healthy when arming would pass,
-which is what MAVSDK's `health_all_ok` and `is_armable` read.
+message; `STREAMS` names the default rate of each, `ON_REQUEST` what MAV_CMD_REQUEST_MESSAGE
+may ask for. Frames are converted in `vectorpilot.frames` only. SYS_STATUS reports the
+sensors the simulator provides as present, enabled and healthy, and the pre-arm bit as
+healthy when arming would pass, which is what MAVSDK's `health_all_ok` and `is_armable`
+read; the geofence bit is present and enabled while a fence is set, and healthy unless the
+vehicle is outside it (MAVProxy says "fence breach" whenever that health bit is clear).
+EXTENDED_SYS_STATE's landed state follows what the navigator does, as PX4 reports it from
+its setpoint: on the ground, taking off, descending to land, or in the air.
 """
 
 from __future__ import annotations
@@ -18,7 +22,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from vectorpilot.frames import GeodeticOrigin, enu_to_ned, euler_ned_frd, quat_enu_flu_to_ned_frd
 from vectorpilot.messages import VehicleState
-from vectorpilot.modes import FlightMode, base_mode
+from autopilot.connect_messages import MSG_ID_CURRENT_MODE, MSG_ID_PROTOCOL_VERSION, AvailableModes, CurrentMode, ProtocolVersion
+from vectorpilot.modes import FlightMode, base_mode, mode_label, standard_mode
 
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -27,7 +32,11 @@ SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR
            | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_AHRS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY)
 PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+GEOFENCE = mavlink.MAV_SYS_STATUS_GEOFENCE
+MAVLINK_VERSION = 200   # this autopilot sends MAVLink 2 only (PROTOCOL_VERSION's version, min and max)
 FIRMWARE_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255   # 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+# no MISSION_FENCE / MISSION_RALLY (the geofence is GF_MAX_HOR_DIST / GF_MAX_VER_DIST, as PX4's parameter
+# fence) and no FTP (autopilot.ftp): QGroundControl then skips those downloads instead of waiting
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 
@@ -51,6 +60,11 @@ class VehicleStatus:
     battery_a: float
     battery_remaining: float   # 0-1
     gps: tuple[float, float, float] | None = None  # (lat, lon, alt) reported, with the sensor noise; None = true position
+    taking_off: bool = False          # climbing to the takeoff altitude (TAKEOFF, a mission's takeoff item)
+    landing: bool = False             # descending to land (LAND, a return's descent, a mission's land item)
+    fence_enabled: bool = False       # GF_MAX_HOR_DIST or GF_MAX_VER_DIST set
+    fence_breached: bool = False      # outside the geofence now
+    intended_mode: FlightMode | None = None   # the mode last asked for, unless a failsafe left it; None = unknown
 
     @property
     def time_boot_ms(self) -> int:
@@ -64,8 +78,9 @@ def heartbeat(mav, s: VehicleStatus):
 
 
 def sys_status(mav, s: VehicleStatus):
-    healthy = SENSORS | (PREARM if s.armable else 0)
-    return mav.sys_status_encode(SENSORS | PREARM, SENSORS | PREARM, healthy, 200, int(s.battery_v * 1000),
+    fence = GEOFENCE if s.fence_enabled else 0
+    healthy = SENSORS | (PREARM if s.armable else 0) | (0 if s.fence_breached else GEOFENCE)
+    return mav.sys_status_encode(SENSORS | PREARM | fence, SENSORS | PREARM | fence, healthy, 200, int(s.battery_v * 1000),
                                  int(s.battery_a * 100), int(round(s.battery_remaining * 100)), 0, 0, 0, 0, 0, 0)
 
 
@@ -138,10 +153,10 @@ def home_position(mav, s: VehicleStatus):
 def extended_sys_state(mav, s: VehicleStatus):
     if s.landed:
         landed = mavlink.MAV_LANDED_STATE_ON_GROUND
-    elif s.mode is FlightMode.TAKEOFF:
-        landed = mavlink.MAV_LANDED_STATE_TAKEOFF
-    elif s.mode is FlightMode.LAND:
+    elif s.landing:
         landed = mavlink.MAV_LANDED_STATE_LANDING
+    elif s.taking_off:
+        landed = mavlink.MAV_LANDED_STATE_TAKEOFF
     else:
         landed = mavlink.MAV_LANDED_STATE_IN_AIR
     return mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
@@ -154,6 +169,24 @@ def encode_mission_current(mav, seq: int, total: int, state: int):
 
 def mission_current(mav, s: VehicleStatus):
     return encode_mission_current(mav, s.mission_seq, s.mission_total, s.mission_state)
+
+
+def current_mode(mav, s: VehicleStatus):
+    intended = s.intended_mode.custom_mode if s.intended_mode is not None else 0
+    return CurrentMode(standard_mode(s.mode), s.mode.custom_mode, intended)
+
+
+MODES = tuple(FlightMode)   # AVAILABLE_MODES' index i (from 1) is MODES[i - 1]
+
+
+def available_modes(mav, index: int):
+    """AVAILABLE_MODES for mode `index`: every mode is user-selectable with DO_SET_MODE / SET_MODE."""
+    mode = MODES[index - 1]
+    return AvailableModes(len(MODES), index, standard_mode(mode), mode.custom_mode, 0, mode_label(mode).encode())
+
+
+def protocol_version(mav, s: VehicleStatus | None):
+    return ProtocolVersion(MAVLINK_VERSION, MAVLINK_VERSION, MAVLINK_VERSION)
 
 
 def autopilot_version(mav, s: VehicleStatus):
@@ -177,4 +210,8 @@ STREAMS = {
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: (extended_sys_state, 1.0),
     mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: (mission_current, 1.0),
 }
-ON_REQUEST = {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version, **{k: v[0] for k, v in STREAMS.items()}}
+# CURRENT_MODE goes out with each HEARTBEAT and on every change of mode (ground_service), not as a stream of
+# STREAMS: that table holds the common dialect's messages only
+ON_REQUEST = {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version, MSG_ID_PROTOCOL_VERSION: protocol_version,
+              MSG_ID_CURRENT_MODE: current_mode, **{k: v[0] for k, v in STREAMS.items()}}
+WITHOUT_STATUS = (autopilot_version, protocol_version)   # answered before the simulator's first frame too

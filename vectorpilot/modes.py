@@ -52,3 +52,30 @@ def base_mode(armed: bool) -> int:
     flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED \
         | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
     return flags | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+
+
+# MAVLink's standard modes (MAV_STANDARD_MODE) and the names PX4 gives its modes in AVAILABLE_MODES,
+# so that QGroundControl and MAVSDK list the modes this autopilot flies from what it announces.
+STANDARD_MODES = {
+    FlightMode.POSCTL: (mavlink.MAV_STANDARD_MODE_POSITION_HOLD, "Position"),
+    FlightMode.HOLD: (mavlink.MAV_STANDARD_MODE_NON_STANDARD, "Hold"),
+    FlightMode.MISSION: (mavlink.MAV_STANDARD_MODE_MISSION, "Mission"),
+    FlightMode.TAKEOFF: (mavlink.MAV_STANDARD_MODE_TAKEOFF, "Takeoff"),
+    FlightMode.LAND: (mavlink.MAV_STANDARD_MODE_LAND, "Land"),
+    FlightMode.RTL: (mavlink.MAV_STANDARD_MODE_SAFE_RECOVERY, "Return"),
+}
+
+
+def standard_mode(mode: FlightMode) -> int:
+    return STANDARD_MODES[mode][0]
+
+
+def mode_label(mode: FlightMode) -> str:
+    return STANDARD_MODES[mode][1]
+
+
+def from_standard_mode(standard: int) -> FlightMode | None:
+    """The mode MAV_CMD_DO_SET_STANDARD_MODE asks for; None for NON_STANDARD or one this autopilot lacks."""
+    if standard == mavlink.MAV_STANDARD_MODE_NON_STANDARD:
+        return None
+    return next((mode for mode, (number, _) in STANDARD_MODES.items() if number == standard), None)
