@@ -52,6 +52,11 @@ class Failsafe:
         self._battery_level = 0   # 0 fine, 1 low, 2 critical (each reported once)
         self._outside_fence = False
 
+    @property
+    def outside_fence(self) -> bool:
+        """Outside the geofence at the last check (SYS_STATUS reports it as the geofence's health)."""
+        return self._outside_fence
+
     def check(self, now_s: float, last_ground_heard_s: float | None, flying: bool,
               battery_remaining: float, from_home_m=None) -> list[FailsafeEvent]:
         """`from_home_m`: the vehicle's position relative to home (ENU), for the geofence."""

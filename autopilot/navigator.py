@@ -79,6 +79,19 @@ class Navigator:
         self._landed_for = 0.0
         self._pending: Guidance | None = None
 
+    @property
+    def landing(self) -> bool:
+        """Descending to land: LAND, the end of a return, a mission's land item (EXTENDED_SYS_STATE's LANDING)."""
+        return self._landing
+
+    @property
+    def taking_off(self) -> bool:
+        """Climbing to the takeoff altitude: TAKEOFF, or a mission's takeoff item (EXTENDED_SYS_STATE's TAKEOFF)."""
+        if self.mode is FlightMode.TAKEOFF:
+            return True
+        return self.mode is FlightMode.MISSION and not self.finished and self.current < len(self.items) \
+            and self.items[self.current].command == NAV_TAKEOFF and not self._item_reached
+
     # -- commands from the operator (the loop calls these; each returns an error string or None) --
     def set_mission(self, items: list[MissionItem]) -> None:
         """A new complete mission replaces the old one; progress restarts at item 0."""
