@@ -12,6 +12,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet torch==2.13.0
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	$(BIN)/python -m pip install --quiet --no-deps MAVProxy==1.8.75
+	npm ci --prefix tests/foxglove_client --no-audit --no-fund --loglevel=error
 	touch $(STAMP)
 
 install: $(STAMP)
