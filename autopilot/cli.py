@@ -14,6 +14,8 @@ import numpy as np
 from vectorpilot.simlink import SIM_HOST, SIM_PORT
 from vectorpilot.vehicle import VEHICLES
 
+FOXGLOVE_PORT = 8765  # the port Foxglove's "Open connection" offers
+
 
 def _endpoint(text: str) -> tuple[str, int]:
     host, _, port = text.rpartition(":")
@@ -21,6 +23,16 @@ def _endpoint(text: str) -> tuple[str, int]:
         return host or "127.0.0.1", int(port)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not HOST:PORT") from None
+
+
+def tcp_port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port (0-65535)")
+    return port
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,6 +51,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         f"and 127.0.0.1:{API_PORT}); repeatable")
     parser.add_argument("--state-dir", default="out/autopilot", help="the stored mission and parameters (default out/autopilot)")
     parser.add_argument("--log", help="MCAP flight log to write (default: none)")
+    parser.add_argument("--foxglove", type=tcp_port, nargs="?", const=FOXGLOVE_PORT, metavar="PORT",
+                        help=f"serve the log's channels live to Foxglove on ws://127.0.0.1:PORT (default {FOXGLOVE_PORT}, "
+                        "Foxglove's own; 0: any free port, printed at start)")
     parser.add_argument("--estimator", choices=["truth", "sensors"], default="truth",
                         help="truth: the simulator's state (the paper's assumption, default); sensors: a complementary "
                         "filter on the IMU, magnetometer, barometer and GPS")
@@ -73,12 +88,14 @@ def run(args: argparse.Namespace) -> int:
     options = AutopilotOptions(signing_key=key, controller=args.controller, policy_path=args.policy, sim_host=args.sim_host,
                                sim_port=args.sim_port, gcs_bind=args.gcs_bind, gcs_targets=args.gcs_target,
                                state_dir=args.state_dir, log_path=args.log, realtime=args.realtime, estimator=args.estimator,
-                               frame_timeout_s=args.timeout, log_metadata=_metadata(args.log_meta))
+                               frame_timeout_s=args.timeout, log_metadata=_metadata(args.log_meta), foxglove_port=args.foxglove)
     pilot = AutopilotProcess(params, options)
     signal.signal(signal.SIGTERM, _interrupt)  # a clean stop: the log gets its index
     address = pilot.port.address
     print(f"autopilot: {params.kind}, {options.controller}; sim link udp {args.sim_host}:{args.sim_port}; ground link udp "
           f"{address[0]}:{address[1]} -> {', '.join(f'{h}:{p}' for h, p in pilot.port.destinations())}", flush=True)
+    if pilot.live:
+        print(f"autopilot: live view on {pilot.live.url} (Foxglove: Open connection, Foxglove WebSocket)", flush=True)
     print("autopilot: tasks: " + "; ".join(f"{name} {rate}" for name, rate in pilot.task_table()), flush=True)
     for event in pilot.ground.said:
         print(f"autopilot: {event.text}", flush=True)
@@ -99,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
     if args.summary:
         summary.write(args.summary)
     print(summary.describe(), flush=True)
+    if pilot.live:
+        print(f"autopilot: {pilot.live.describe()}", flush=True)
     if summary.control.missed_at_monotonic_s:
         print("autopilot: missed ticks at monotonic t = " + " ".join(f"{t:.3f}" for t in summary.control.missed_at_monotonic_s),
               flush=True)

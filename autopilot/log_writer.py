@@ -1,18 +1,25 @@
-"""The flight log's writer: one MCAP file per flight, every tick, chunked and zstd-compressed.
+"""The flight log's writer: the log's channels, each message built and encoded once, logged to
+whatever listens: the MCAP file (one per flight, every tick, chunked and zstd-compressed) and
+the live view's WebSocket server (`autopilot.live_view`).
 
-The channels and schemas are the shared core's (`vectorpilot.flight_log`). Chunks are small
-and the file is flushed as each one is written, so a crash loses at most the last chunk;
-`close()` writes the index.
+The channels and schemas are the shared core's (`vectorpilot.flight_log`); they live on a
+foxglove-sdk `Context`, whose sinks are the file (foxglove-sdk's MCAP writer: measured faster
+per tick than the pure-Python `mcap` writer, README "Live view in Foxglove") and the live
+view's server. A channel nothing listens to (no file, no subscribed client) encodes nothing.
+Chunks are small and each goes to the file as it fills, so a crash loses at most the last
+chunk; `close()` writes the index.
 """
 
 from __future__ import annotations
 
+import collections
 import enum
 import json
 from pathlib import Path
 
+import foxglove
 import orjson
-from mcap.writer import CompressionType, Writer
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
 from vectorpilot.events import Event
 from vectorpilot.flight_log import SCHEMAS, TOPICS
@@ -20,6 +27,7 @@ from vectorpilot.tick_record import TickRecord
 
 CHUNK_BYTES = 128 * 1024  # about 0.9 s of flight: a crash loses at most that
 POSE_PERIOD_NS = 40_000_000  # 25 Hz is smooth in Foxglove's 3D panel and saves two thirds of the encoding
+TICK_TOPICS = ("/tick", "/pose", "/tf")
 
 
 def _stamp(time_ns: int) -> dict:
@@ -36,34 +44,47 @@ def _bytes_as_list(value):
 
 
 class FlightLog:
-    def __init__(self, path: str | Path, metadata: dict[str, str]):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="vectorpilot")
-        self._writer.add_metadata("flight", {k: str(v) for k, v in metadata.items()})
-        schema_ids = {name: self._writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
-                      for name, schema in SCHEMAS.items()}
-        self._channels = {topic: self._writer.register_channel(topic, "json", schema_ids[schema])
+    """The log's channels on their own foxglove `Context`; written to `path` when one is given."""
+
+    def __init__(self, path: str | Path | None, metadata: dict[str, str]):
+        self.path = Path(path) if path is not None else None
+        self.context = foxglove.Context()
+        self._channels = {topic: foxglove.Channel(topic, message_encoding="json", context=self.context, schema=foxglove.Schema(
+                              name=schema, encoding="jsonschema", data=json.dumps(SCHEMAS[schema]).encode())).base
                           for topic, schema in TOPICS.items()}
-        self._written_since_flush = 0
+        self._tick_channels = [self._channels[topic] for topic in TICK_TOPICS]
+        self._file = None
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.path.unlink(missing_ok=True)  # a new flight replaces the file, as open(path, "wb") did
+            # compression in this thread: the 2-core machine has no core to spare for zstd's workers
+            options = MCAPWriteOptions(chunk_size=CHUNK_BYTES, compression=MCAPCompression.Zstd, compression_threads=0,
+                                       profile="")
+            self._file = foxglove.open_mcap(str(self.path), context=self.context, writer_options=options)
+            self._file.write_metadata("flight", {k: str(v) for k, v in metadata.items()})
+        self.logged: collections.Counter[str] = collections.Counter()  # messages encoded and logged, by topic
         self._next_pose_ns = 0
         self.time_ns = 0
         self.closed = False
 
+    def wants_ticks(self) -> bool:
+        """Whether anything listens to the tick's channels: if not, the tick record need not be built."""
+        return any(channel.has_sinks() for channel in self._tick_channels)
+
     def _add(self, topic: str, message: dict) -> None:
-        # orjson writes numpy arrays directly and NaN as null, ten times faster than json (this runs every tick)
-        data = orjson.dumps(message, default=_bytes_as_list, option=orjson.OPT_SERIALIZE_NUMPY)
-        self._writer.add_message(self._channels[topic], self.time_ns, data, self.time_ns)
-        self._written_since_flush += len(data)
-        if self._written_since_flush > CHUNK_BYTES:
-            self._file.flush()
-            self._written_since_flush = 0
+        channel = self._channels[topic]
+        if channel.has_sinks():
+            # orjson writes numpy arrays directly and NaN as null, ten times faster than json (this runs every tick)
+            channel.log(orjson.dumps(message, default=_bytes_as_list, option=orjson.OPT_SERIALIZE_NUMPY), self.time_ns, None)
+            self.logged[topic] += 1
+
+    def clock(self, time_s: float) -> None:
+        """The tick's simulated time, for the messages that follow it (log time is simulation time)."""
+        self.time_ns = int(round(time_s * 1e9))
 
     def tick(self, record: TickRecord) -> None:
         """One /tick record, and the pose at 25 Hz."""
-        self.time_ns = int(round(record["time_s"] * 1e9))
+        self.clock(record["time_s"])
         self._add("/tick", record)
         if self.time_ns < self._next_pose_ns:
             return
@@ -87,12 +108,13 @@ class FlightLog:
                                         "altitude_m": home.altitude_m}, "items": [i.to_dict() for i in items]})
 
     def mavlink(self, direction: str, msg) -> None:
-        kind = msg.get_type()
-        fields = {name: getattr(msg, name) for name in msg.get_fieldnames()}
-        self._add(f"/mavlink/{direction}", {"type": kind, "fields": fields})
+        channel = self._channels[f"/mavlink/{direction}"]
+        if channel.has_sinks():
+            fields = {name: getattr(msg, name) for name in msg.get_fieldnames()}
+            self._add(f"/mavlink/{direction}", {"type": msg.get_type(), "fields": fields})
 
     def close(self) -> None:
         if not self.closed:
             self.closed = True
-            self._writer.finish()
-            self._file.close()
+            if self._file is not None:
+                self._file.close()

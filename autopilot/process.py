@@ -33,6 +33,7 @@ from autopilot.battery import BatterySettings
 from autopilot.flight_core import ControlStep, FlightCore
 from autopilot.ground_port import GCS_BIND_PORT, GroundPort
 from autopilot.ground_service import MISSION_TIMEOUT_POLL_S, GroundService
+from autopilot.live_view import LiveView
 from autopilot.log_writer import FlightLog
 from autopilot.mission_store import MissionStore, StoreError
 from autopilot.parameters import flight_parameters
@@ -58,6 +59,7 @@ class AutopilotOptions:
     gcs_targets: list[tuple[str, int]] | None = None
     state_dir: str = "out/autopilot"         # the stored mission and parameters
     log_path: str | None = None              # MCAP flight log (None: no log)
+    foxglove_port: int | None = None         # serve the log's channels live on ws://127.0.0.1:PORT (0: any free port)
     realtime: bool = False                   # enforce the policy's compute deadline
     estimator: str = "truth"                 # "truth" (the simulator's state) or "sensors" (autopilot.estimator)
     log_metadata: dict = dataclasses.field(default_factory=dict)  # written into the log (e.g. the sitl's faults)
@@ -78,7 +80,9 @@ class AutopilotProcess:
                                       battery=opts.battery)
         metadata = {"vehicle": params.kind, "controller": opts.controller, "policy": str(opts.policy_path or "shipped"),
                     "estimator": opts.estimator, "realtime": str(opts.realtime), **opts.log_metadata}
-        self.log = FlightLog(opts.log_path, metadata) if opts.log_path else None
+        # the log's channels: to the file, and to the live view's clients (built when either is asked for)
+        self.log = FlightLog(opts.log_path, metadata) if opts.log_path or opts.foxglove_port is not None else None
+        self.live = LiveView(self.log.context, opts.foxglove_port) if opts.foxglove_port is not None else None
         self.port = GroundPort(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID, opts.gcs_bind, opts.gcs_targets,
                                on_traffic=self.log.mavlink if self.log else None, signing_key=opts.signing_key)
         store = MissionStore(opts.state_dir)
@@ -112,8 +116,10 @@ class AutopilotProcess:
         rate = f"{1.0 / self.params.timestep_s:g} Hz (each simulator frame)"
         tasks = [(f"estimator ({self.core.estimator_kind})", rate), ("navigator", rate),
                  ("supervisor: " + ("policy + PID" if self.core.policy else "PID"), rate)]
-        if self.log:
+        if self.log and self.log.path:
             tasks.append(("flight log", rate))
+        if self.live:
+            tasks.append((f"live view {self.live.url}", f"{rate}, to subscribed clients"))
         for msg_id, interval in self.ground.telemetry.intervals.items():
             if interval > 0:
                 tasks.append((f"telemetry {mavlink.mavlink_map[msg_id].msgname}", f"{1.0 / interval:g} Hz"))
@@ -173,9 +179,12 @@ class AutopilotProcess:
 
     def _after_tick(self, control: ControlStep, time_s: float) -> None:
         """The tick's second half, while the simulator steps: record, events, telemetry."""
-        record = self.core.conclude(control, time.monotonic(), self.ground.heard_s, record=self.log is not None)
+        log = self.log
+        record = self.core.conclude(control, time.monotonic(), self.ground.heard_s, record=log is not None and log.wants_ticks())
         if record is not None:
-            self.log.tick(record)
+            log.tick(record)
+        elif log is not None:
+            log.clock(time_s)  # the events that follow are stamped with this tick's time
         self.ground.publish(self.core.take_events())
         self.ground.send_telemetry(time_s)
         self.ground.flush()
@@ -217,5 +226,7 @@ class AutopilotProcess:
         self.ground.flush()
         self.sim.close()
         self.port.close()
+        if self.live:
+            self.live.close()
         if self.log:
             self.log.close()

@@ -67,7 +67,7 @@ class AutopilotSummary:
             ground=GroundCounts(port.received, port.malformed, port.incomplete, port.rejected_unsigned, port.shed),
             hover_setpoint_m=[float(v) for v in hover_m] if hover_m is not None else None,
             hover_error_m=float(np.linalg.norm(position - hover_m)) if hover_m is not None and position is not None else None,
-            log=str(process.log.path) if process.log else None)
+            log=str(process.log.path) if process.log and process.log.path else None)
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=1)

@@ -19,6 +19,8 @@ from vectorpilot_cli.harness import launch
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from autopilot.cli import FOXGLOVE_PORT, tcp_port
+
     parser.add_argument("mission", nargs="?", default="paper_tour",
                         help="a QGroundControl .plan or QGC WPL 110 file, or a bundled mission by name: "
                              f"{', '.join(bundled_missions())} (default paper_tour)")
@@ -32,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--autopilot-arg", action="append", default=[], metavar="ARG",
                         help="extra argument for `vectorpilot autopilot` (repeatable)")
     parser.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up (default 300)")
+    parser.add_argument("--foxglove", type=tcp_port, nargs="?", const=FOXGLOVE_PORT, metavar="PORT",
+                        help=f"the autopilot serves the flight live to Foxglove on ws://127.0.0.1:PORT (default "
+                        f"{FOXGLOVE_PORT}; passed through as `vectorpilot autopilot --foxglove PORT`)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,8 +54,12 @@ def run(args: argparse.Namespace) -> int:
     items = mission.items
     ends_landed = items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
     print(f"fly: {args.mission}: {len(items)} items; {args.vehicle}, {args.controller}; logs in {out}", flush=True)
+    live = ["--foxglove", str(args.foxglove)] if args.foxglove is not None else []
     processes = launch(out, args.vehicle, controller=args.controller, policy=args.policy, seed=args.seed,
-                       sitl_args=args.sitl_arg, autopilot_args=args.autopilot_arg)
+                       sitl_args=args.sitl_arg, autopilot_args=[*args.autopilot_arg, *live])
+    if live:
+        where = f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else f"a free port ({out / 'autopilot.log'} says which)"
+        print(f"fly: live view on {where} (Foxglove: Open connection, Foxglove WebSocket)", flush=True)
     sitl, pilot, log_path = processes.sitl, processes.autopilot, processes.log_path
     started = time.monotonic()
     completed, problem = False, ""
