@@ -20,6 +20,7 @@ servo in rad/s (instance 1): the natural output units PX4's message asks for.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 from importlib import metadata as package_metadata
 from pathlib import Path
@@ -98,7 +99,16 @@ class ULogError(ValueError):
 
 def write_ulog(record: FlightRecord, path: str | Path) -> ULogResult:
     """Write `record` (read with at least `TOPICS`) as a ULog file at `path`."""
-    path = Path(path)
+    collecting = gc.isenabled()
+    gc.disable()  # the record's millions of dicts would be rescanned by every collection the arrays trigger
+    try:
+        return _write(record, Path(path))
+    finally:
+        if collecting:
+            gc.enable()
+
+
+def _write(record: FlightRecord, path: Path) -> ULogResult:
     ticks = record.topic("/tick")
     if not ticks:
         raise ULogError(f"{record.path}: no /tick messages, nothing to write as a ULog")
@@ -151,14 +161,15 @@ class _Tick:
         state = [t["state"] for t in ticks]
         self.flew_on_estimate = any(t["estimate"] != "state" for t in ticks)
         estimate = [s if t["estimate"] == "state" else t["estimate"] for t, s in zip(ticks, state)]
-        self.state = {key: np.array([s[key] for s in state], dtype=np.float64)
-                      for key in ("position_m", "velocity_mps", "quaternion_wxyz", "angular_velocity_rads")}
-        self.estimate = {key: np.array([e[key] for e in estimate], dtype=np.float64) for key in self.state}
+        widths = {"position_m": 3, "velocity_mps": 3, "quaternion_wxyz": 4, "angular_velocity_rads": 3}
+        self.state = {key: _vectors([s[key] for s in state], width) for key, width in widths.items()}
+        self.estimate = {key: _vectors([e[key] for e in estimate], width) for key, width in widths.items()}
         sensors = [t["sensors"] for t in ticks]
-        self.sensors = {key: np.array([s[key] for s in sensors], dtype=np.float64)
-                        for key in ("specific_force_mps2", "angular_rate_rads", "magnetic_field_gauss", "pressure_hpa")}
+        self.sensors = {key: _vectors([s[key] for s in sensors], 3)
+                        for key in ("specific_force_mps2", "angular_rate_rads", "magnetic_field_gauss")}
+        self.sensors["pressure_hpa"] = np.fromiter((s["pressure_hpa"] for s in sensors), np.float64, n)
         nan = (math.nan, math.nan, math.nan)
-        self.setpoint = np.array([t["setpoint"]["position_m"] if t["setpoint"] else nan for t in ticks], dtype=np.float64)
+        self.setpoint = _vectors([t["setpoint"]["position_m"] if t["setpoint"] else nan for t in ticks], 3)
         self.setpoint_yaw = np.array([t["setpoint"]["yaw_rad"] if t["setpoint"] else math.nan for t in ticks])
         self.thrust = _padded([t["command"]["thrust_n"] for t in ticks])
         self.tilt_rate = _padded([t["command"]["tilt_rate_rads"] for t in ticks])
@@ -167,6 +178,14 @@ class _Tick:
         self.armed = [t["armed"] for t in ticks]
         self.mode = [t["mode"] for t in ticks]
         self.landed = [t["landed"] for t in ticks]
+
+
+def _vectors(rows: list[list], width: int) -> np.ndarray:
+    """Equal-length lists -> an (n, width) array (a null, NaN in the log, becomes NaN)."""
+    values = np.array(rows, dtype=np.float64)
+    if values.shape != (len(rows), width):
+        raise ULogError(f"expected {width} values per tick, got an array of shape {values.shape}")
+    return values
 
 
 def _padded(rows: list[list]) -> tuple[np.ndarray, np.ndarray]:
@@ -178,7 +197,7 @@ def _padded(rows: list[list]) -> tuple[np.ndarray, np.ndarray]:
     for width in np.unique(counts):
         if width:
             chosen = np.flatnonzero(counts == width)
-            values[chosen, :width] = np.array([rows[i] for i in chosen], dtype=np.float64)
+            values[chosen, :width] = _vectors([rows[i] for i in chosen], int(width))
     return counts, values
 
 
