@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.battery import Battery, BatterySettings
 from autopilot.control.pid import CascadedPID
-from autopilot.control.policy import NumpyActor, PolicyController, PolicyError, shipped_policy
+from autopilot.control.policy import PolicyController, PolicyError, load_actor, shipped_policy
 from autopilot.estimator import SensorEstimator
 from autopilot.failsafe import Failsafe
 from autopilot.health import ActuatorHealth
@@ -103,7 +103,7 @@ class FlightCore:
         if controller == "pid":
             return None
         try:
-            return PolicyController(self.params, NumpyActor.load(path or shipped_policy(self.params.kind)))
+            return PolicyController(self.params, load_actor(path or shipped_policy(self.params.kind)))
         except PolicyError as exc:
             self._emit(EventKind.NOTE, f"policy not loaded, PID flies: {exc}", Severity.ERROR)
             return None

@@ -66,11 +66,11 @@ def test_bad_vehicle_file_gets_a_one_line_error(tmp_path, text):
     assert str(path) in result.stderr
 
 
-def test_bench_inference_prints_numpy_beside_torch():
-    result = run([*VECTORPILOT, "bench", "inference", "--vehicle", "quadcopter"])
+def test_bench_inference_prints_numpy_beside_onnxruntime_and_torch():
+    result = run([*VECTORPILOT, "bench", "inference", "--vehicle", "quadcopter", "--repeats", "1"])
     assert result.returncode == 0, result.stderr
     rows = [line.split() for line in result.stdout.splitlines()[2:]]
-    assert [r[:2] for r in rows] == [["quadcopter", "numpy"], ["quadcopter", "torch"]]
+    assert [r[:2] for r in rows] == [["quadcopter", "numpy"], ["quadcopter", "onnxruntime"], ["quadcopter", "torch"]]
     assert all(float(r[2]) > 0 for r in rows)
 
 

@@ -12,7 +12,8 @@ import onnx
 import pytest
 from onnx import numpy_helper
 
-from autopilot.control.policy import META_PREFIX, NumpyActor, OnnxActor, PolicyController, PolicyError, shipped_policy
+from autopilot.control.policy import (META_PREFIX, NumpyActor, OnnxActor, PolicyController, PolicyError, load_actor,
+                                      shipped_policy)
 from autopilot.summary import AutopilotSummary
 from learn.onnx_export import export_onnx
 from vectorpilot.vehicle import load_vehicle
@@ -29,7 +30,7 @@ def exported(tmp_path_factory):
 
 @pytest.mark.parametrize("vehicle", VEHICLES)
 def test_onnxruntime_gives_the_numpy_actor_s_actions_within_1e_5(exported, vehicle):
-    numpy_actor, onnx_actor = NumpyActor.load(shipped_policy(vehicle)), NumpyActor.load(exported[vehicle])
+    numpy_actor, onnx_actor = NumpyActor.load(shipped_policy(vehicle)), load_actor(exported[vehicle])
     assert isinstance(onnx_actor, OnnxActor) and onnx_actor.self_test_error <= 1e-5
     assert (onnx_actor.obs_dim, onnx_actor.act_dim) == (numpy_actor.obs_dim, numpy_actor.act_dim)
     obs = np.random.default_rng(7).normal(size=(500, numpy_actor.obs_dim)) * 3.0
@@ -63,7 +64,7 @@ def _tampered(source: Path, target: Path) -> Path:
 
 def test_a_tampered_onnx_file_is_refused_with_one_line(exported, tmp_path):
     with pytest.raises(PolicyError, match="fails its self-test") as info:
-        NumpyActor.load(_tampered(exported["quadcopter"], tmp_path / "tampered.onnx"))
+        load_actor(_tampered(exported["quadcopter"], tmp_path / "tampered.onnx"))
     assert "\n" not in str(info.value)
 
 
@@ -72,10 +73,10 @@ def test_an_onnx_file_without_a_reference_is_refused(exported, tmp_path):
     del model.metadata_props[:]
     onnx.save(model, tmp_path / "bare.onnx")
     with pytest.raises(PolicyError, match="no reference"):
-        NumpyActor.load(tmp_path / "bare.onnx")
+        load_actor(tmp_path / "bare.onnx")
     (tmp_path / "junk.onnx").write_bytes(b"not a graph")
     with pytest.raises(PolicyError, match="not an ONNX model"):
-        NumpyActor.load(tmp_path / "junk.onnx")
+        load_actor(tmp_path / "junk.onnx")
 
 
 def test_the_export_command_writes_an_onnx_that_loads_and_refuses_a_missing_policy(tmp_path):
@@ -84,7 +85,7 @@ def test_the_export_command_writes_an_onnx_that_loads_and_refuses_a_missing_poli
                            "--onnx", str(out)], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "self-test passed" in done.stdout
-    assert NumpyActor.load(out).self_test_error <= 1e-5
+    assert load_actor(out).self_test_error <= 1e-5
     missing = subprocess.run([sys.executable, "-m", "vectorpilot", "export", str(tmp_path / "none.npz"),
                               "--onnx", str(tmp_path / "none.onnx")], capture_output=True, text=True, timeout=60)
     assert missing.returncode == 2 and missing.stderr.strip().endswith("no such policy file")
@@ -92,8 +93,8 @@ def test_the_export_command_writes_an_onnx_that_loads_and_refuses_a_missing_poli
 
 
 def test_loading_an_onnx_policy_imports_neither_torch_nor_mujoco(exported):
-    probe = ("import sys; from autopilot.control.policy import NumpyActor; "
-             f"NumpyActor.load({str(exported['tiltrotor'])!r}); "
+    probe = ("import sys; from autopilot.control.policy import load_actor; "
+             f"load_actor({str(exported['tiltrotor'])!r}); "
              "print(sorted({m.split('.')[0] for m in sys.modules} & {'torch', 'mujoco', 'learn', 'sitl'}))")
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr

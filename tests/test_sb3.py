@@ -13,7 +13,7 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.env_checker import check_env
 from torch import nn
 
-from autopilot.control.policy import NumpyActor, PolicyError
+from autopilot.control.policy import PolicyError, load_actor
 from learn.envs import ENV_IDS, register_envs
 from learn.onnx_export import export_onnx
 from learn.sb3_policy import check_observations, convert_sb3
@@ -48,7 +48,7 @@ def trained(tmp_path_factory):
 
 
 def _assert_equals_predict(model, policy_path, vehicle):
-    actor = NumpyActor.load(policy_path)
+    actor = load_actor(policy_path)
     obs = np.random.default_rng(11).normal(size=(300, actor.obs_dim)) * 2.0
     expected, _ = model.predict(obs, deterministic=True)
     np.testing.assert_allclose(np.array([actor(o) for o in obs]), expected, atol=1e-5)
@@ -79,7 +79,7 @@ def test_a_non_default_net_arch_and_activation_convert_exactly(tmp_path):
     _assert_equals_predict(model, out, "quadcopter")
     onnx_path, _ = export_onnx(out, tmp_path / "elu.onnx")
     obs = check_observations(18)
-    np.testing.assert_allclose([NumpyActor.load(onnx_path)(o) for o in obs], model.predict(obs, deterministic=True)[0],
+    np.testing.assert_allclose([load_actor(onnx_path)(o) for o in obs], model.predict(obs, deterministic=True)[0],
                                atol=1e-5)
 
 

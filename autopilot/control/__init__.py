@@ -12,10 +12,10 @@ CONTROLLERS = ("pid", "policy")
 def make_controller(params: VehicleParams, kind: str, policy: str | Path | None = None):
     """The cascaded PID, or a policy (the shipped one for the vehicle unless `policy` names a file)."""
     from autopilot.control.pid import CascadedPID
-    from autopilot.control.policy import NumpyActor, PolicyController, shipped_policy
+    from autopilot.control.policy import PolicyController, load_actor, shipped_policy
 
     if kind == "pid":
         return CascadedPID(params)
     if kind == "policy":
-        return PolicyController(params, NumpyActor.load(policy or shipped_policy(params.kind)))
+        return PolicyController(params, load_actor(policy or shipped_policy(params.kind)))
     raise ValueError(f"unknown controller {kind!r} (known: {', '.join(CONTROLLERS)})")

@@ -106,11 +106,9 @@ class NumpyActor:
         return dict(self._w)
 
     @classmethod
-    def load(cls, path: str | Path) -> "NumpyActor | OnnxActor":
-        """The actor in a policy file: an `.onnx` runs in onnxruntime (OnnxActor), anything else is an `.npz`."""
+    def load(cls, path: str | Path) -> "NumpyActor":
+        """The actor in an `.npz` policy file (`load_actor` picks the runtime by the file)."""
         path = Path(path)
-        if path.suffix.lower() == ".onnx":
-            return OnnxActor.load(path)
         if path.exists() and not zipfile.is_zipfile(path):
             raise PolicyError(f"{path}: not a policy file (not an .npz archive)")
         try:
@@ -253,3 +251,9 @@ class PolicyController:
             self.last_action = np.full(self.actor.act_dim, np.nan)
             return ActuatorCommand(thrust_n=np.full(4, np.nan), tilt_rate_rads=np.full(self.params.n_actuators - 4, np.nan))
         return command_from_action(self.last_action, self.params)
+
+
+def load_actor(path: str | Path) -> NumpyActor | OnnxActor:
+    """The actor in a policy file, chosen by its suffix: an `.onnx` runs in onnxruntime, anything
+    else is an `.npz` run in numpy."""
+    return OnnxActor.load(path) if Path(path).suffix.lower() == ".onnx" else NumpyActor.load(path)

@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from autopilot.control.pid import CascadedPID
-    from autopilot.control.policy import NumpyActor, PolicyController
+    from autopilot.control.policy import PolicyController, load_actor
     from learn.evaluate import (best_seed, fault_ablation, fly_waypoints, hover_scores, reward_curves, steps_to_fraction,
                                 write_ablation, write_hover)
     from learn.experiment import run_dirs
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     for name, key in (("Developmental-NN", "developmental"), ("Conventional-NN", "conventional")):
         path = chosen[key] / "policy.npz"
         if path.exists():
-            controllers[name] = functools.partial(PolicyController, tilt, NumpyActor.load(path))
+            controllers[name] = functools.partial(PolicyController, tilt, load_actor(path))
     table = fault_ablation(tilt, controllers, trials=args.trials, processes=args.processes)
     write_ablation(table, args.trials, out, PAPER_ABLATION)
     summary["ablation"] = table
