@@ -11,7 +11,7 @@ from autopilot.mission_store import MissionStore, StoreError
 from autopilot.parameters import ParameterError, ParameterTable
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.mission import NAV_TAKEOFF, NAV_WAYPOINT, MissionItem, check_item
-from vectorpilot.missionfile import (BUNDLED_MISSIONS, MissionFile, MissionFileError, find_mission, load_mission,
+from vectorpilot.missionfile import (BUNDLED_MISSIONS, MissionFileError, find_mission, load_mission,
                                      save_mission)
 
 MISSIONS = BUNDLED_MISSIONS

@@ -2,7 +2,6 @@
 a file whose graph disagrees with its stored reference is refused, and the autopilot process
 flies a `.onnx` in lockstep over the sim link."""
 
-import json
 import subprocess
 import sys
 from pathlib import Path

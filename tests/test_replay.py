@@ -176,7 +176,6 @@ def test_recorded_telemetry_streams_out_as_live_mavlink(logs):
 
 
 def test_a_killed_autopilot_leaves_a_log_readable_to_within_a_second_of_the_kill(tmp_path):
-    import re
     import time
 
     from vectorpilot_cli.harness import launch
