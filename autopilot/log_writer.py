@@ -49,6 +49,7 @@ class FlightLog:
     def __init__(self, path: str | Path | None, metadata: dict[str, str]):
         self.path = Path(path) if path is not None else None
         self.context = foxglove.Context()
+        # each channel's BaseChannel: our bytes straight to the sinks, past the wrapper's type checks (this runs every tick)
         self._channels = {topic: foxglove.Channel(topic, message_encoding="json", context=self.context, schema=foxglove.Schema(
                               name=schema, encoding="jsonschema", data=json.dumps(SCHEMAS[schema]).encode())).base
                           for topic, schema in TOPICS.items()}
@@ -56,11 +57,10 @@ class FlightLog:
         self._file = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.path.unlink(missing_ok=True)  # a new flight replaces the file, as open(path, "wb") did
             # compression in this thread: the 2-core machine has no core to spare for zstd's workers
             options = MCAPWriteOptions(chunk_size=CHUNK_BYTES, compression=MCAPCompression.Zstd, compression_threads=0,
                                        profile="")
-            self._file = foxglove.open_mcap(str(self.path), context=self.context, writer_options=options)
+            self._file = foxglove.open_mcap(str(self.path), allow_overwrite=True, context=self.context, writer_options=options)
             self._file.write_metadata("flight", {k: str(v) for k, v in metadata.items()})
         self.logged: collections.Counter[str] = collections.Counter()  # messages encoded and logged, by topic
         self._next_pose_ns = 0
