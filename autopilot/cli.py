@@ -41,7 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", default="tiltrotor", help=f"{' or '.join(VEHICLES)}, or a vehicle YAML file")
     parser.add_argument("--controller", choices=["policy", "pid"], default="policy",
                         help="policy: the RL actor with PID fallback (default); pid: the PID alone")
-    parser.add_argument("--policy", help="policy .npz (default: the shipped policy of the vehicle)")
+    parser.add_argument("--policy", help="policy file: .npz (numpy) or .onnx (onnxruntime, self-tested at load); "
+                        "default: the shipped policy of the vehicle")
     parser.add_argument("--sim-host", default=SIM_HOST)
     parser.add_argument("--sim-port", type=int, default=SIM_PORT)
     parser.add_argument("--gcs-bind", type=_endpoint, default=("127.0.0.1", GCS_BIND_PORT), metavar="HOST:PORT",

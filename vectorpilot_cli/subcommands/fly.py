@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"{', '.join(bundled_missions())} (default paper_tour)")
     parser.add_argument("--vehicle", default="tiltrotor", help=f"{' or '.join(VEHICLES)}, or a vehicle YAML file")
     parser.add_argument("--controller", choices=["policy", "pid"], default="policy")
-    parser.add_argument("--policy", help="policy .npz for the autopilot (default: the shipped one)")
+    parser.add_argument("--policy", help="policy .npz or .onnx for the autopilot (default: the shipped one)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out/fly", help="folder for the flight log and the process logs (default out/fly)")
     parser.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",

@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=6.0, help="flight time in simulated seconds (default 6)")
     parser.add_argument("--faulty-servos", type=int, default=0, choices=range(5), help="tilt servos with the paper's fault")
     parser.add_argument("--controller", choices=["pid", "policy"], default="pid", help="who flies (default pid)")
-    parser.add_argument("--policy", metavar="NPZ", help="policy file (default: the shipped one for the vehicle)")
+    parser.add_argument("--policy", metavar="FILE", help="policy .npz or .onnx (default: the shipped one for the vehicle)")
     parser.add_argument("--plot", metavar="PNG", help="write the flight's figure here")
     parser.add_argument("--trials", type=int, metavar="N", help="score N seeded training starts (seeds 0..N-1) instead")
     parser.add_argument("--processes", type=int, default=2, help="with --trials: local processes (default 2)")
