@@ -22,7 +22,7 @@ import orjson
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
 from vectorpilot.events import Event
-from vectorpilot.flight_log import SCHEMAS, TOPICS
+from vectorpilot.flight_log import PARAMETERS_KEY, SCHEMAS, TOPICS
 from vectorpilot.tick_record import TickRecord
 
 CHUNK_BYTES = 128 * 1024  # about 0.9 s of flight: a crash loses at most that
@@ -66,6 +66,12 @@ class FlightLog:
         self._next_pose_ns = 0
         self.time_ns = 0
         self.closed = False
+
+    def parameters(self, values: dict[str, float]) -> None:
+        """The parameters in force at the start, as the metadata record "parameters" (one key,
+        `PARAMETERS_KEY`, holding them as JSON): a log then has them even when no ground tool asked."""
+        if self._file is not None:
+            self._file.write_metadata("parameters", {PARAMETERS_KEY: json.dumps(values)})
 
     def wants_ticks(self) -> bool:
         """Whether anything listens to the tick's channels: if not, the tick record need not be built."""

@@ -89,6 +89,9 @@ class AutopilotProcess:
         self.ground = GroundService(core, self.port, flight_parameters(core, opts.state_dir), store, self.log)
         for warning in self.ground.parameters.load():
             self.ground.say(warning, Severity.WARNING, EventKind.PARAMETER)
+        if self.log:
+            table = self.ground.parameters
+            self.log.parameters({name: table.get(name).get() for name in table.names()})
         try:
             core.navigator.items = store.load()
         except StoreError as exc:

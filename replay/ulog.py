@@ -8,8 +8,8 @@ vehicle_air_data, vehicle_magnetometer, actuator_outputs); vehicle_status,
 vehicle_land_detected and our own vectorpilot_controller (which controller flies and why) are
 written at every change and once a second between; battery_status at each logged
 BATTERY_STATUS. When the autopilot flew on its sensor estimate, the simulator's truth goes to
-PX4's *_groundtruth topics. Parameters come from the PARAM_VALUEs the autopilot sent (initial
-values, then changes in time); the log's events become logged messages at their severity; the
+PX4's *_groundtruth topics. Parameters: those the log recorded at the start (or, in an older
+log, the first PARAM_VALUE the autopilot sent of each), then the changes the PARAM_VALUEs show; the log's events become logged messages at their severity; the
 log's metadata becomes info messages (vectorpilot_log_vehicle, ...).
 
 actuator_outputs carries the commanded thrust per rotor in newtons (instance 0, rotors in the
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import json
 import math
 from importlib import metadata as package_metadata
 from pathlib import Path
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from vectorpilot.environment import pressure_altitude_m
-from vectorpilot.flight_log import FlightRecord
+from vectorpilot.flight_log import PARAMETERS_KEY, FlightRecord
 from vectorpilot.frames import GeodeticOrigin, enu_to_ned, euler_ned_frd, flu_to_frd, quat_enu_flu_to_ned_frd
 from vectorpilot.modes import FlightMode
 from vectorpilot.rotations import euler_to_quat
@@ -124,7 +125,7 @@ def _write(record: FlightRecord, path: Path) -> ULogResult:
     dense = _full_rate_topics(samples, origin)
     sparse = _status_topics(samples, _system_type(outgoing)) + _battery(outgoing)
     start_us = int(samples.time_us[0])
-    initial, changes = _parameters(outgoing, start_us, notes)
+    initial, changes = _parameters(record, outgoing, start_us, notes)
     events = [(time_ns // 1000, m) for topic, time_ns, m in record.messages if topic == "/events"]
 
     topics = [(topic, instance) for topic, instance, _rows in dense + sparse]
@@ -350,11 +351,14 @@ def _system_type(outgoing: list[tuple[int, dict]]) -> int:
     return MAV_TYPE_QUADROTOR
 
 
-def _parameters(outgoing: list[tuple[int, dict]], start_us: int, notes: list[str]):
-    """Initial parameter values (the first PARAM_VALUE of each) and later changes (time, name, value)."""
+def _parameters(record: FlightRecord, outgoing: list[tuple[int, dict]], start_us: int, notes: list[str]):
+    """Initial parameter values (those the log recorded at the start, else the first PARAM_VALUE of
+    each) and later changes (time, name, value)."""
     initial: dict[str, float] = {}
+    if PARAMETERS_KEY in record.metadata:
+        initial = {name: float(value) for name, value in json.loads(record.metadata[PARAMETERS_KEY]).items()}
     changes: list[tuple[int, str, float]] = []
-    current: dict[str, float] = {}
+    current: dict[str, float] = dict(initial)
     for t, m in outgoing:
         if m["type"] != "PARAM_VALUE":
             continue
@@ -378,5 +382,6 @@ def _info(record: FlightRecord) -> dict[str, str]:
     info = {"sys_name": "VectorPilot", "ver_hw": "VECTORPILOT_SITL",
                                   "ver_sw": f"vectorpilot {version} (ULog written by `vectorpilot replay --ulog`)"}
     for key, value in sorted(record.metadata.items()):
-        info[f"vectorpilot_log_{key}"] = value
+        if key != PARAMETERS_KEY:   # those are the ULog's parameters
+            info[f"vectorpilot_log_{key}"] = value
     return info

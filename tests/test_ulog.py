@@ -231,15 +231,17 @@ def test_the_file_follows_the_ulog_layout_message_by_message(flight):
                                              "vehicle_local_position_setpoint", "vectorpilot_controller"} <= set(subscribed.values())
 
 
-def test_a_sensor_estimate_flight_carries_groundtruth_and_the_tilt_servos(tmp_path):
+def test_a_sensor_estimate_flight_carries_groundtruth_the_tilt_servos_and_the_starting_parameters(tmp_path):
     result = subprocess.run([sys.executable, "-m", "vectorpilot", "fly", str(MISSIONS / "hover.plan"), "--vehicle",
                              "tiltrotor", "--autopilot-arg=--estimator=sensors", "--out", str(tmp_path)],
                             capture_output=True, text=True, timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     written = replay(tmp_path / "flight.mcap", "--ulog", tmp_path / "tilt.ulg")
     assert written.returncode == 0, written.stderr
-    assert "note: no PARAM_VALUE on /mavlink/out" in written.stdout  # said, not silently missing
     ulog, ticks = ULog(str(tmp_path / "tilt.ulg")), load_log(tmp_path / "flight.mcap").topic("/tick")
+    # no ground tool asked for the parameters in this flight: the ULog has those the log recorded at the start
+    assert "no PARAM_VALUE" not in written.stdout
+    assert len(ulog.initial_parameters) == 55 and ulog.initial_parameters["MIS_TAKEOFF_ALT"] == pytest.approx(2.0)
     estimate = np.array([t["state"]["position_m"] if t["estimate"] == "state" else t["estimate"]["position_m"]
                          for t in ticks])
     truth = np.array([t["state"]["position_m"] for t in ticks])

@@ -56,6 +56,7 @@ TOPICS = {"/tick": "vectorpilot.Tick", "/pose": "foxglove.PoseInFrame", "/tf": "
           "/events": "foxglove.Log", "/mavlink/in": "vectorpilot.Mavlink", "/mavlink/out": "vectorpilot.Mavlink",
           "/mission": "vectorpilot.Mission"}
 INFO, WARNING, ERROR = LOG_INFO, LOG_WARNING, LOG_ERROR
+PARAMETERS_KEY = "parameters"   # the metadata key whose JSON holds the parameters in force at the start
 
 
 
