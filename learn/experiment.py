@@ -28,7 +28,7 @@ def developmental_pipeline(cfg: PPOConfig, seed: int, root: Path) -> dict:
     quad = train(load_vehicle("quadcopter"), cfg, seed=seed, out_dir=dirs["quadcopter"])
     export_policy(quad.agent.actor, dirs["quadcopter"] / "policy.npz")
     quad_seconds = time.perf_counter() - start
-    dev = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=developmental_agent(quad.agent, cfg),
+    dev = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=developmental_agent(quad.agent, cfg, seed),
                 out_dir=dirs["developmental"])
     export_policy(dev.agent.actor, dirs["developmental"] / "policy.npz")
     return {"seed": seed, "method": "developmental", "quad_seconds": quad_seconds,
@@ -40,7 +40,8 @@ def conventional_run(cfg: PPOConfig, seed: int, root: Path) -> dict:
     """The same tilt-rotor actor trained from scratch for the same number of steps."""
     dirs = run_dirs(root, seed)
     start = time.perf_counter()
-    conv = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=conventional_agent(cfg), out_dir=dirs["conventional"])
+    conv = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=conventional_agent(cfg, seed),
+                 out_dir=dirs["conventional"])
     export_policy(conv.agent.actor, dirs["conventional"] / "policy.npz")
     return {"seed": seed, "method": "conventional", "tilt_seconds": time.perf_counter() - start, "steps": conv.global_step}
 

@@ -5,9 +5,16 @@ tilt-rotor's, and the Conventional-NN baseline that starts from scratch.
   layer Xavier-initialised in [-0.1, 0.1].
 - Critic: C2 and the output layer copied from the quadcopter critic; C1 re-initialised
   for 22 inputs; the whole critic keeps training.
+
+The new layers are drawn from a generator seeded by the run's seed alone, not from torch's
+global one, whose state depends on what ran before in the process: so one seed gives one
+tilt-rotor whichever command trains it (`experiment`, or `train --from-quadcopter`), and
+whichever worker ran which job first.
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import torch
 
@@ -16,13 +23,22 @@ from learn.ppo import Agent, PPOConfig
 from vectorpilot.observation import BASE_DIM, TILT_DIM
 
 
-def developmental_agent(quad: Agent, cfg: PPOConfig) -> Agent:
+@contextlib.contextmanager
+def _seeded(seed: int):
+    """torch's global generator set to `seed` inside, and given back as it was afterwards."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        yield
+
+
+def developmental_agent(quad: Agent, cfg: PPOConfig, seed: int) -> Agent:
     if not isinstance(quad.actor, QuadActor):
         raise ValueError("developmental transfer starts from a quadcopter agent")
-    actor = TiltActor(hidden=quad.actor.a1.out_features)
-    critic = Critic(TILT_DIM, hidden=quad.critic.c1.out_features)
-    for layer in (actor.t1, actor.m1, actor.out, critic.c1):
-        xavier_small(layer)
+    with _seeded(seed):
+        actor = TiltActor(hidden=quad.actor.a1.out_features)
+        critic = Critic(TILT_DIM, hidden=quad.critic.c1.out_features)
+        for layer in (actor.t1, actor.m1, actor.out, critic.c1):
+            xavier_small(layer)
     with torch.no_grad():
         actor.a1.load_state_dict(quad.actor.a1.state_dict())
         actor.a2.load_state_dict(quad.actor.a2.state_dict())
@@ -37,6 +53,7 @@ def developmental_agent(quad: Agent, cfg: PPOConfig) -> Agent:
     return Agent(True, cfg, actor=actor, critic=critic)
 
 
-def conventional_agent(cfg: PPOConfig) -> Agent:
-    """The same tilt-rotor networks, every layer initialised and trained from scratch."""
-    return Agent(True, cfg)
+def conventional_agent(cfg: PPOConfig, seed: int) -> Agent:
+    """The same tilt-rotor networks, every layer initialised (from `seed`) and trained from scratch."""
+    with _seeded(seed):
+        return Agent(True, cfg)

@@ -54,7 +54,7 @@ def trained_quad():
 def test_developmental_transfer_copies_and_freezes_a1_a2_and_copies_the_critic():
     cfg = tiny_config()
     quad = trained_quad()
-    dev = developmental_agent(quad, cfg)
+    dev = developmental_agent(quad, cfg, 0)
     for layer in ("a1", "a2"):
         for name, p in getattr(dev.actor, layer).named_parameters():
             torch.testing.assert_close(p, getattr(quad.actor, layer).get_parameter(name))
@@ -71,7 +71,7 @@ def test_developmental_transfer_copies_and_freezes_a1_a2_and_copies_the_critic()
 
 def test_frozen_layers_get_no_gradient_and_do_not_change_in_training():
     cfg = tiny_config()
-    dev = developmental_agent(trained_quad(), cfg)
+    dev = developmental_agent(trained_quad(), cfg, 0)
     before = {k: v.clone() for k, v in dev.state_dict().items()}
     loss = dev.actor(torch.randn(16, 22)).sum() + dev.critic(torch.randn(16, 22)).sum()
     loss.backward()
@@ -87,7 +87,7 @@ def test_frozen_layers_get_no_gradient_and_do_not_change_in_training():
 
 
 def test_conventional_agent_trains_every_layer():
-    agent = conventional_agent(tiny_config())
+    agent = conventional_agent(tiny_config(), 0)
     assert all(p.requires_grad for p in agent.parameters())
     assert isinstance(agent.actor, TiltActor)
 
@@ -171,6 +171,41 @@ def test_developmental_training_from_the_command_line(tmp_path):
     assert wrong.returncode == 2 and "a tiltrotor checkpoint, expected quadcopter" in wrong.stderr
 
 
+def test_a_seed_draws_the_same_new_layers_whatever_ran_before_it():
+    cfg, quad = tiny_config(), trained_quad()
+    first, conventional = developmental_agent(quad, cfg, 7), conventional_agent(cfg, 7)
+    torch.rand(1000)  # another job's draws in the same worker
+    again, conventional_again = developmental_agent(quad, cfg, 7), conventional_agent(cfg, 7)
+    for a, b in ((first, again), (conventional, conventional_again)):
+        assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    other = developmental_agent(quad, cfg, 8)
+    assert not torch.equal(first.actor.t1.weight, other.actor.t1.weight)
+
+
+def test_one_seed_trains_one_tilt_rotor_through_experiment_and_through_train_from_quadcopter(tmp_path):
+    from learn.experiment import developmental_pipeline, run_dirs
+
+    import yaml
+
+    from learn.ppo import CONFIG_DIR
+
+    config = tmp_path / "tiny.yaml"  # the fast configuration, TINY in steps
+    config.write_text(yaml.safe_dump({**yaml.safe_load((CONFIG_DIR / "fast.yaml").read_text()), **TINY}))
+    developmental_pipeline(load_config(str(config)), 5, tmp_path / "experiment")
+    common = [sys.executable, "-m", "vectorpilot", "train", "--config", str(config), "--seed", "5", "--no-progress"]
+    quad_out, tilt_out = tmp_path / "quad", tmp_path / "tilt"
+    assert subprocess.run(common + ["--vehicle", "quadcopter", "--out", str(quad_out)], capture_output=True,
+                          timeout=300).returncode == 0
+    tilt = subprocess.run(common + ["--vehicle", "tiltrotor", "--from-quadcopter", str(quad_out / "checkpoint.pt"),
+                                    "--out", str(tilt_out)], capture_output=True, text=True, timeout=300)
+    assert tilt.returncode == 0, tilt.stderr
+    through_experiment = np.load(run_dirs(tmp_path / "experiment", 5)["developmental"] / "policy.npz")
+    through_train = np.load(tilt_out / "policy.npz")
+    assert sorted(through_experiment.files) == sorted(through_train.files)
+    for name in through_train.files:
+        np.testing.assert_array_equal(through_experiment[name], through_train[name], err_msg=name)
+
+
 @pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
 def test_shipped_policies_load_and_fly_a_thrown_start(vehicle):
     from autopilot.control.policy import shipped_policy
@@ -188,7 +223,7 @@ def test_observation_normalisation_learns_statistics_and_keeps_frozen_inputs():
     quad = train(load_vehicle("quadcopter"), cfg, seed=0).agent
     assert quad.actor.obs_mean.abs().sum() > 0  # running statistics replaced the fixed scales
     torch.testing.assert_close(quad.actor.obs_mean, quad.critic.obs_mean)
-    dev = developmental_agent(quad, cfg)
+    dev = developmental_agent(quad, cfg, 0)
     before = dev.actor.obs_mean[:18].clone(), dev.actor.obs_scale[:18].clone()
     trained = train(load_vehicle("tiltrotor"), cfg, seed=0, agent=dev).agent
     torch.testing.assert_close(trained.actor.obs_mean[:18], before[0], rtol=0, atol=0)

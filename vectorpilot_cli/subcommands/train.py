@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         quad_ckpt = _load_checkpoint(args.from_quadcopter, "quadcopter")
         quad = Agent(False, cfg)
         quad.load_state_dict(quad_ckpt["agent"], strict=False)
-        agent = developmental_agent(quad, cfg)
+        agent = developmental_agent(quad, cfg, args.seed)
     if args.resume is not None:
         resume = _load_checkpoint(args.resume, args.vehicle)
         if agent is None:
