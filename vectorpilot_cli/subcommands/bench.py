@@ -6,7 +6,9 @@ second beside a bare pymavlink UDP ping-pong between two processes, measured in 
 lateness beside a bare sleep loop's lateness, measured at the same time;
 `vectorpilot bench replay [--log LOG]`: reading and summarising a flight log (by default a
 freshly recorded 10-minute hover) beside the mcap library's raw read of the same file, and
-writing it as a PX4 ULog (`replay --ulog`) beside reading the topics it is made from.
+writing it as a PX4 ULog (`replay --ulog`) beside reading the topics it is made from;
+`vectorpilot bench flights`: the bundled missions flown over a grid of conditions, PID beside
+the policy (`vectorpilot_cli.flight_bench`).
 
 Each repeat measures, back to back on the same compiled model (contacts and sensors
 off, as the learning task has them): raw `mj_step` in a tight loop with random commands,
@@ -34,7 +36,9 @@ if TYPE_CHECKING:  # read only once a flight has run: `bench env` and `--help` l
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("what", choices=["env", "inference", "lockstep", "realtime", "replay", "fuzz", "load"],
+    from vectorpilot_cli import flight_bench
+
+    parser.add_argument("what", choices=["env", "inference", "lockstep", "realtime", "replay", "fuzz", "load", "flights"],
                         help="what to measure")
     parser.add_argument("--rate", type=float, default=10_000.0, help="load: the flooding ground station's messages/s")
     parser.add_argument("--frames", type=int, default=1_000_000, help="fuzz: hostile datagrams to fire (default 1,000,000)")
@@ -46,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--num-envs", type=int, default=64, help="vehicles in the vectorised environment")
     parser.add_argument("--rt-priority", type=int, default=0, metavar="N", help="realtime, load: run both processes SCHED_FIFO at N")
     parser.add_argument("--vehicle", choices=VEHICLES, action="append", help="measure only this vehicle (repeatable)")
+    flight_bench.add_arguments(parser)
 
 
 def _rate(step, seconds: float, per_call: int) -> float:
@@ -523,6 +528,10 @@ def load_flight(rate_hz: float, folder, rt_priority: int = 0) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.what == "flights":
+        from vectorpilot_cli import flight_bench
+
+        return flight_bench.run(args)
     vehicles = args.vehicle or list(VEHICLES)
     args.repeats = args.repeats or {"replay": 3, "load": 3}.get(args.what, 5)
     if args.what == "load":
