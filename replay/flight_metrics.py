@@ -131,16 +131,22 @@ def flight_metrics(ticks: list[dict], items: list[MissionItem], home: GeodeticOr
         touchdown_speed_mps=touchdown, landing_error_m=landing_error)
 
 
-def touchdown_speed_mps(ticks: list[dict], rest_height_m: float, contact_margin_m: float = 0.01) -> float | None:
-    """The descent speed on the tick before the centre of mass comes back within `contact_margin_m`
-    of its resting height (`rest_height_m`, where it stood when it armed) for the last time:
-    the speed it met the ground with. (On the tick the navigator declares `landed` the vehicle
-    has been still for its landed time, so the speed there is near zero by construction.)"""
+def touchdown_speed_mps(ticks: list[dict], rest_height_m: float, contact_margin_m: float = 0.01,
+                        final_m: float = 0.1) -> float | None:
+    """The speed the vehicle met the ground with: the fastest descent over its last `final_m`, from
+    its last time that high above its resting height (`rest_height_m`, where it stood when it
+    armed) to its first tick within `contact_margin_m` of it, whatever it bounced after. (On the
+    tick the navigator declares `landed` the vehicle has been still for its landed time, so the
+    speed there is near zero by construction.)"""
     heights = np.array([t["state"]["position_m"][2] for t in ticks])
-    above = np.flatnonzero(heights > rest_height_m + contact_margin_m)
-    if len(above) == 0 or above[-1] + 1 >= len(ticks):
+    high = np.flatnonzero(heights > rest_height_m + final_m)
+    if len(high) == 0:
         return None
-    return float(max(0.0, -ticks[above[-1]]["state"]["velocity_mps"][2]))
+    down = np.flatnonzero(heights[high[-1]:] <= rest_height_m + contact_margin_m)
+    if len(down) == 0:
+        return None
+    final = ticks[high[-1]:high[-1] + down[0] + 1]
+    return float(max(0.0, max(-t["state"]["velocity_mps"][2] for t in final)))
 
 
 def logged_mission(record: FlightRecord) -> tuple[list[MissionItem], GeodeticOrigin]:

@@ -75,6 +75,14 @@ def test_the_touchdown_speed_is_the_descent_speed_at_ground_contact_not_at_the_l
     assert metrics.landed and metrics.completed
 
 
+def test_a_bounce_after_contact_does_not_change_the_touchdown_speed():
+    ticks = hop(land_at=(4, 0), descent_mps=0.8)
+    settled = next(i for i, t in enumerate(ticks) if t["time_s"] >= 9)
+    ticks[settled + 1] = tick(9.1, (4, 0, GROUND + 0.03), velocity=(0, 0, 0.05), current=2)   # up 3 cm, slowly
+    metrics = flight_metrics(ticks, MISSION, HOME, {0, 1, 2}, GROUND, 3.0)
+    assert metrics.touchdown_speed_mps == pytest.approx(0.8)
+
+
 def test_the_landing_error_is_the_horizontal_distance_from_the_land_item():
     metrics = flight_metrics(hop(land_at=(4.3, 0.4)), MISSION, HOME, {0, 1, 2}, GROUND, 3.0)
     assert metrics.landing_error_m == pytest.approx(0.5, abs=1e-6)
