@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml tests/foxglove_client/package-lock.json
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,tflite]' torch==2.13.0
 	$(BIN)/python -m pip install --quiet --no-deps MAVProxy==1.8.75
 	npm ci --prefix tests/foxglove_client --no-audit --no-fund --loglevel=error
 	touch $(STAMP)
