@@ -14,18 +14,13 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import socket
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from vectorpilot_cli.harness import free_port
 
 
 def ticks_per_s(checkout: Path, vehicle: str, seconds: float) -> float:

@@ -19,8 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from lockstep_pairs import free_port  # noqa: E402
+from vectorpilot_cli.harness import free_port
 
 # name: (vehicle, simulated seconds, sitl arguments, autopilot arguments)
 FLIGHTS = {
