@@ -121,10 +121,16 @@ class GroundService:
             return
         status = self.status()
         for msg_id in due:
-            self.port.send(STREAMS[msg_id][0](self.mav, status))
             if msg_id == HEARTBEAT:
-                self._last_heartbeat_wall = time.monotonic()
-                self.port.send(current_mode(self.mav, status))
+                self._heartbeat(status)
+            else:
+                self.port.send(STREAMS[msg_id][0](self.mav, status))
+
+    def _heartbeat(self, status) -> None:
+        """HEARTBEAT and CURRENT_MODE beside it, from the stream or the wall clock."""
+        self._last_heartbeat_wall = time.monotonic()
+        self.port.send(STREAMS[HEARTBEAT][0](self.mav, status))
+        self.port.send(current_mode(self.mav, status))
 
     @property
     def heard_s(self) -> float | None:
@@ -144,7 +150,7 @@ class GroundService:
                     self.port.malformed += 1
                     self.say(f"ignored a {msg.get_type()}: {type(exc).__name__}: {exc}", Severity.WARNING)
             self.budget.spend(time.monotonic() - now, time.monotonic())
-        if now - self._last_mission_poll > MISSION_TIMEOUT_POLL_S:
+        if self.timers_due(now):
             self._last_mission_poll = now
             for reply, address in self.mission_protocol.poll(now):
                 self.port.send(reply, address)
@@ -156,10 +162,7 @@ class GroundService:
                      EventKind.LINK, link="ground", state="unsigned rejected", count=rejected - self._rejected_reported)
             self._rejected_reported, self._rejected_said_wall = rejected, now
         if self.core.frame is not None and now - self._last_heartbeat_wall > HEARTBEAT_WALL_S:
-            self._last_heartbeat_wall = now
-            status = self.status()
-            self.port.send(STREAMS[HEARTBEAT][0](self.mav, status))
-            self.port.send(current_mode(self.mav, status))
+            self._heartbeat(self.status())
         self.flush()
 
     def work_queued(self) -> bool:
