@@ -62,7 +62,3 @@ class Event:
         if self.severity <= Severity.ERROR:
             return LOG_ERROR
         return LOG_WARNING if self.severity <= Severity.WARNING else LOG_INFO
-
-
-def note(text: str, severity: Severity = Severity.INFO, **fields) -> Event:
-    return Event(EventKind.NOTE, text, severity, fields)

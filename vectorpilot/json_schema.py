@@ -27,7 +27,10 @@ def type_schema(hint, meta: dict | None = None) -> dict:
     origin = typing.get_origin(hint)
     if origin is typing.Annotated:
         inner, *extras = typing.get_args(hint)
-        return type_schema(inner, {**meta, **next((e for e in extras if isinstance(e, dict)), {})})
+        own = next((e for e in extras if isinstance(e, dict)), {})
+        schema = type_schema(inner, {**meta, **own})
+        description = "; ".join(p for p in (own.get("doc", ""), own.get("unit") and f"unit {own['unit']}") if p)
+        return {**schema, "description": description} if description else schema
     if origin in (typing.Union, types.UnionType):
         options = [a for a in typing.get_args(hint) if a is not type(None)]
         schemas = [type_schema(a, meta) for a in options]
@@ -56,13 +59,7 @@ def type_schema(hint, meta: dict | None = None) -> dict:
 
 def schema_of(record: type) -> dict:
     """The JSON schema of the TypedDict `record`, every key required."""
-    properties = {}
-    for name, hint in typing.get_type_hints(record, include_extras=True).items():
-        schema = type_schema(hint)
-        meta = next((e for e in typing.get_args(hint)[1:] if isinstance(e, dict)), {}) \
-            if typing.get_origin(hint) is typing.Annotated else {}
-        description = "; ".join(p for p in (meta.get("doc", ""), meta.get("unit") and f"unit {meta['unit']}") if p)
-        properties[name] = {**schema, "description": description} if description else schema
+    properties = {name: type_schema(hint) for name, hint in typing.get_type_hints(record, include_extras=True).items()}
     schema = {"type": "object", "required": list(properties), "properties": properties}
     if record.__doc__:
         schema["description"] = " ".join(record.__doc__.split())
