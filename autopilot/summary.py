@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vectorpilot.timing import describe_durations
+
 
 @dataclasses.dataclass
 class ControlTiming:
@@ -94,7 +96,7 @@ class AutopilotSummary:
             text += f"; {self.wall_s:.2f} s wall from the first frame to the last ({self.ticks_per_s:.0f} ticks/s)"
         c, r = self.control, self.control.frame_to_command
         text += (f"; control ticks: {c.missed} missed ({c.passed_over} frames passed over for a newer one), "
-                 f"frame-to-command p50 {r['p50_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms, max {r['max_ms']:.3f} ms")
+                 f"frame-to-command {describe_durations(r)}")
         if self.hover_error_m is not None:
             text += f"; {self.hover_error_m * 100:.1f} cm from the setpoint"
         g = self.ground

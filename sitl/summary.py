@@ -8,6 +8,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from vectorpilot.timing import describe_durations
+
 if TYPE_CHECKING:  # a reader of summaries needs no simulator
     from sitl.server import LinkCounters
 
@@ -65,7 +67,7 @@ class SimSummary:
         if not self.lateness["count"]:
             return lines
         lines.append(f"sitl: real time: {self.late_frames} frames without an answer in time; frame lateness "
-                     f"{_describe_ms(self.lateness)}; frame sent to answer arrived {_describe_ms(self.answer_delay)}")
+                     f"{describe_durations(self.lateness)}; frame sent to answer arrived {describe_durations(self.answer_delay)}")
         if self.safed_at_s:
             shown = ", ".join(f"{t:.2f}" for t in self.safed_at_s[:SHOWN])
             lines.append(f"sitl: the autopilot went silent: motors cut at t = {shown}{_more(self.safed_at_s)} s")
@@ -76,11 +78,6 @@ class SimSummary:
                               for late in self.late_log[:SHOWN])
             lines.append(f"sitl: late frames at t = {shown}{_more(self.late_log)}")
         return lines
-
-
-def _describe_ms(durations: dict) -> str:
-    """As `DurationHistogram.describe_ms()` words it."""
-    return f"p50 {durations['p50_ms']:.3f} ms, p99 {durations['p99_ms']:.3f} ms, max {durations['max_ms']:.3f} ms"
 
 
 def _more(shown: list) -> str:

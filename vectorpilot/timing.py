@@ -110,8 +110,12 @@ class DurationHistogram:
                 "max_ms": self.max_s * 1e3}
 
     def describe_ms(self) -> str:
-        return (f"p50 {self.percentile(50) * 1e3:.3f} ms, p99 {self.percentile(99) * 1e3:.3f} ms, "
-                f"max {self.max_s * 1e3:.3f} ms")
+        return describe_durations(self.as_dict())
+
+
+def describe_durations(durations: dict) -> str:
+    """`DurationHistogram.as_dict()`'s figures in words (also read back from a JSON summary)."""
+    return f"p50 {durations['p50_ms']:.3f} ms, p99 {durations['p99_ms']:.3f} ms, max {durations['max_ms']:.3f} ms"
 
 
 class TickDeadlines:
