@@ -25,6 +25,7 @@ from autopilot.parameters import ParameterError
 from autopilot.telemetry import (MODES, ON_REQUEST, STREAMS, WITHOUT_STATUS, autopilot_version, available_modes,
                                  home_position, protocol_version)
 from vectorpilot.events import EventKind, Severity
+from vectorpilot.mission import CONDITION_YAW, FRAME_MISSION, MissionItem, check_item
 from vectorpilot.modes import FlightMode, from_standard_mode
 
 FORCE_ARM_MAGIC = 21196
@@ -45,9 +46,10 @@ class CommandHandler:
         self.handlers = {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
             mavlink.MAV_CMD_NAV_TAKEOFF: self._takeoff,
-            mavlink.MAV_CMD_NAV_LAND: lambda p: self._mode(FlightMode.LAND),
+            mavlink.MAV_CMD_NAV_LAND: lambda p: self._facing(p[3], self._mode(FlightMode.LAND)),
             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p: self._mode(FlightMode.RTL),
-            mavlink.MAV_CMD_NAV_LOITER_UNLIM: lambda p: self._mode(FlightMode.HOLD),
+            mavlink.MAV_CMD_NAV_LOITER_UNLIM: lambda p: self._facing(p[3], self._mode(FlightMode.HOLD)),
+            mavlink.MAV_CMD_CONDITION_YAW: self._condition_yaw,
             mavlink.MAV_CMD_DO_SET_MODE: self._do_set_mode,
             mavlink.MAV_CMD_MISSION_START: self._mission_start,
             mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: self._set_current,
@@ -135,7 +137,24 @@ class CommandHandler:
             except ParameterError as exc:
                 self._refused(f"takeoff denied: {exc}")
                 return DENIED
-        return self._mode(FlightMode.TAKEOFF)
+        return self._facing(p[3], self._mode(FlightMode.TAKEOFF))
+
+    def _facing(self, heading_deg: float, result: int) -> int:
+        """After an accepted TAKEOFF, LAND or LOITER_UNLIM: face its param4 (a heading in degrees; NaN keeps the heading)."""
+        if result == ACCEPTED and self.core.armed and math.isfinite(heading_deg):
+            self.core.navigator.condition_yaw(heading_deg)
+        return result
+
+    def _condition_yaw(self, p) -> int:
+        problem = check_item(MissionItem(CONDITION_YAW, FRAME_MISSION, *p[:4]), self.core.origin)
+        if problem is not None:
+            self._refused(problem[1])
+            return DENIED
+        if not self.core.armed:
+            self._refused("CONDITION_YAW denied: not armed")
+            return DENIED
+        self.core.navigator.condition_yaw(p[0], p[1], int(p[2]), bool(p[3]))
+        return ACCEPTED
 
     def _mode(self, mode: FlightMode) -> int:
         if self.core.navigator.mode is mode and mode is not FlightMode.MISSION:

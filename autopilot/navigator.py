@@ -8,6 +8,13 @@ turns them into events for the ground tools and the log.
 Far targets are flown through a moving carrot (docs/architecture.md): a point that travels toward
 the target at the commanded speed and never leads the vehicle by more than
 `carrot_lead_m`, so the policy always sees an error inside the envelope it was trained on.
+
+The setpoint's heading (its yaw: internal frame, 0 = east, counter-clockwise) turns at most
+`yaw_rate_max_rads` toward a target (PX4's MPC_YAWRAUTO_MAX), starting from the vehicle's
+heading at arming. The target comes from the mission (param4 of a waypoint, takeoff or land;
+CONDITION_YAW), a command, or, where an item leaves it NaN, from the heading mode
+(MPC_YAW_MODE, PX4's values). HOLD, POSCTL, TAKEOFF and LAND keep the target they find; a
+return faces home on its way back (PX4's RTL).
 """
 
 from __future__ import annotations
@@ -19,11 +26,15 @@ import numpy as np
 
 from autopilot.control.carrot import carrot
 from vectorpilot.config import param
-from vectorpilot.frames import GeodeticOrigin
+from vectorpilot.frames import GeodeticOrigin, yaw_from_heading_deg
 from vectorpilot.messages import Setpoint, VehicleState
-from vectorpilot.mission import (DO_CHANGE_SPEED, NAV_LAND, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT,
-                                 MissionItem, local_position_m)
+from vectorpilot.mission import (CONDITION_YAW, DO_CHANGE_SPEED, NAV_LAND, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF,
+                                 NAV_WAYPOINT, POSITIONAL, MissionItem, item_heading_deg, local_position_m)
 from vectorpilot.modes import FlightMode
+from vectorpilot.rotations import matrix_to_euler, quat_to_matrix
+
+# MPC_YAW_MODE: the heading of an item whose param4 is NaN (PX4's values)
+YAW_TOWARD_WAYPOINT, YAW_TOWARD_HOME, YAW_AWAY_FROM_HOME, YAW_ALONG_TRAJECTORY, YAW_WAYPOINT_FIRST, YAW_FIXED = range(6)
 
 
 @dataclasses.dataclass
@@ -40,6 +51,15 @@ class NavigatorSettings:
     rtl_altitude_m: float = param(3.0, unit="m", lo=0.5, hi=100.0, doc="return altitude above home", ground="RTL_RETURN_ALT")
     carrot_lead_m: float = param(1.0, unit="m", lo=0.1, hi=1.5, doc="how far the setpoint may lead the vehicle",
                                  ground="NAV_CARROT_LEAD")
+    yaw_mode: int = param(0, lo=0, hi=5, ground="MPC_YAW_MODE",
+                          doc="heading where an item gives none: 0 toward the waypoint, 1 toward home, 2 away from home, "
+                              "3 along the trajectory, 4 toward the waypoint turning first, 5 fixed")
+    yaw_rate_max_rads: float = param(math.radians(45.0), unit="rad/s", lo=math.radians(5.0), hi=math.radians(360.0),
+                                     ground="MPC_YAWRAUTO_MAX", scale=180.0 / math.pi,
+                                     doc="how fast the setpoint's heading turns, deg/s")
+    heading_lock_m: float = 1.0            # nearer than this (horizontally) to what it faces, the heading is kept
+    heading_speed_mps: float = 0.5         # slower than this, "along the trajectory" keeps the heading
+    yaw_first_error_rad: float = math.radians(12.0)  # MPC_YAW_MODE 4 moves on within this (PX4's MIS_YAW_ERR)
     ground_height_m: float = 0.04          # the centre of mass above the ground when landed
     landed_height_m: float = 0.15          # below this, slow and descending = landed
     landed_time_s: float = 0.5
@@ -78,6 +98,11 @@ class Navigator:
         self._landing = False
         self._landed_for = 0.0
         self._pending: Guidance | None = None
+        self._yaw: float | None = None           # the setpoint's heading, turning toward the target
+        self._yaw_target: float | None = None    # None: the heading mode decides, tick by tick
+        self._yaw_turn = 0                       # CONDITION_YAW's way round: 1 counter-clockwise, -1 clockwise, 0 shortest
+        self._yaw_rate: float | None = None      # CONDITION_YAW's rate until it arrives (None: yaw_rate_max_rads)
+        self._yaw_carry = False                  # a CONDITION_YAW item's heading holds through the next positional item
 
     @property
     def landing(self) -> bool:
@@ -96,14 +121,14 @@ class Navigator:
     def set_mission(self, items: list[MissionItem]) -> None:
         """A new complete mission replaces the old one; progress restarts at item 0."""
         self.items = list(items)
-        self.current, self.finished = 0, False
+        self.current, self.finished, self._yaw_carry = 0, False, False
         if self.mode is FlightMode.MISSION:
             self._start_item()
 
     def set_current(self, seq: int) -> str | None:
         if not 0 <= seq < max(1, len(self.items)):
             return f"item {seq} does not exist (the mission has {len(self.items)})"
-        self.current, self.finished = seq, False
+        self.current, self.finished, self._yaw_carry = seq, False, False
         if self.mode is FlightMode.MISSION:
             self._start_item()
         self._events().current_changed = True
@@ -117,7 +142,7 @@ class Navigator:
             self._events().current_changed = True
         self.mode = mode
         self._carrot = None
-        self._landing = False
+        self._landing = self._yaw_carry = False
         here = state.position_m.copy()
         s = self.settings
         if mode in (FlightMode.HOLD, FlightMode.POSCTL):
@@ -128,19 +153,48 @@ class Navigator:
             self._begin_landing(here)
         elif mode is FlightMode.RTL:
             self._goal = self._return_altitude(here)
+        if mode is FlightMode.RTL:
+            self._aim(None)
         elif mode is FlightMode.MISSION:
             self._start_item()
+        else:
+            self._keep_heading()
         return None
 
-    def goto(self, target_m: np.ndarray) -> None:
-        """Hold at `target_m` (DO_REPOSITION, or a scripted hover), flown through the carrot."""
+    def goto(self, target_m: np.ndarray, heading_deg: float = math.nan) -> None:
+        """Hold at `target_m` (DO_REPOSITION, or a scripted hover), flown through the carrot,
+        facing `heading_deg` (MAVLink degrees; NaN: keep the heading)."""
         self.mode = FlightMode.HOLD
         self._landing = False
         self._goal = np.asarray(target_m, dtype=float).copy()
+        if math.isfinite(heading_deg):
+            self._aim(yaw_from_heading_deg(heading_deg))
+        else:
+            self._keep_heading()
+
+    def condition_yaw(self, angle_deg: float, rate_degps: float = 0.0, direction: int = 0, relative: bool = False) -> None:
+        """MAV_CMD_CONDITION_YAW (a mission item or a command; `vectorpilot.mission` checks the values): turn
+        to `angle_deg` (MAVLink heading) the shortest way, or clockwise (`direction` 1) / counter-clockwise
+        (-1) however far; or, `relative`, by `angle_deg` from the setpoint's heading now, clockwise unless
+        `direction` is -1 (ArduPilot's reading: a relative 270 turns 270). At `rate_degps` (0:
+        MPC_YAWRAUTO_MAX, which it never exceeds). The heading holds until something else sets one.
+        As a mission item it is reached at once (PX4 waits for the heading): the turn goes on while
+        the next item is flown."""
+        rate = math.radians(rate_degps) if rate_degps > 0 else None
+        if relative and self._yaw is not None:
+            clockwise = direction != -1
+            target = math.remainder(self._yaw - math.radians(angle_deg) * (1.0 if clockwise else -1.0), 2 * math.pi)
+            self._aim(target, turn=-1 if clockwise else 1, rate=rate)
+        else:  # MAVLink's clockwise is the internal frame's negative turn
+            self._aim(yaw_from_heading_deg(angle_deg), turn=-int(direction), rate=rate)
 
     def arm(self, armed: bool, state: VehicleState) -> None:
-        """Arming on the ground sets home to where the vehicle stands (PX4 does the same)."""
+        """Arming on the ground sets home to where the vehicle stands (PX4 does the same); the
+        setpoint's heading starts from the vehicle's."""
         self._armed = armed
+        if armed:
+            self._yaw = self._yaw_target = _yaw_of(state)
+            self._yaw_turn, self._yaw_rate = 0, None
         if armed and self.landed:
             self.home_m = np.array([state.position_m[0], state.position_m[1], state.position_m[2] - self.settings.ground_height_m])
         if not armed:
@@ -167,12 +221,61 @@ class Navigator:
             if self.mode is FlightMode.MISSION and self.items and self.current < len(self.items) \
                     and self.items[self.current].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
                 self._item_done(out)
+        if self._yaw is None:
+            self._yaw = _yaw_of(state)
+        aligned = self._turn(state, dt)
         if self._goal is None:
-            return dataclasses.replace(out, setpoint=None if self.landed else Setpoint(position_m=here.copy()))
+            return dataclasses.replace(out, setpoint=None if self.landed else Setpoint(position_m=here.copy(), yaw_rad=self._yaw))
         if self.landed and self._goal[2] <= here[2] + 0.05:
             return dataclasses.replace(out, setpoint=None)
-        speed = self.settings.land_speed_mps if self._landing else self._speed
-        return dataclasses.replace(out, setpoint=Setpoint(position_m=self._advance_carrot(here, speed, dt)))
+        speed = self.settings.land_speed_mps if self._landing else self._speed if aligned else 0.0
+        return dataclasses.replace(out, setpoint=Setpoint(position_m=self._advance_carrot(here, speed, dt), yaw_rad=self._yaw))
+
+    # -- the heading ------------------------------------------------------------
+    def _aim(self, target: float | None, turn: int = 0, rate: float | None = None) -> None:
+        """A new heading target (None: the heading mode's, tick by tick); a direction and rate only for CONDITION_YAW."""
+        self._yaw_target, self._yaw_turn, self._yaw_rate = target, turn, rate
+
+    def _keep_heading(self) -> None:
+        """Keep a fixed target; a heading the mode was choosing stops where the setpoint is."""
+        if self._yaw_target is None:
+            self._aim(self._yaw)
+
+    def _turn(self, state: VehicleState, dt: float) -> bool:
+        """Turn the setpoint's heading toward its target; False while MPC_YAW_MODE 4 waits for the
+        vehicle to face the waypoint before it moves on."""
+        target, aligned = self._yaw_target, True
+        if target is None:
+            target = self._auto_heading(state)
+            if target is not None and self.settings.yaw_mode == YAW_WAYPOINT_FIRST and self.mode is FlightMode.MISSION:
+                aligned = abs(math.remainder(target - _yaw_of(state), 2 * math.pi)) < self.settings.yaw_first_error_rad
+        if target is None:
+            return aligned
+        rate = self.settings.yaw_rate_max_rads if self._yaw_rate is None else min(self._yaw_rate, self.settings.yaw_rate_max_rads)
+        self._yaw, arrived = turn_toward(self._yaw, target, rate * dt, self._yaw_turn)
+        if arrived:
+            self._yaw_turn, self._yaw_rate = 0, None
+        return aligned
+
+    def _auto_heading(self, state: VehicleState) -> float | None:
+        """Where the heading mode points now, or None to keep the heading (near what it faces, or slow)."""
+        s, here = self.settings, state.position_m
+        if self._landing or self._goal is None:
+            return None
+        returning = self.mode is FlightMode.RTL or (self.mode is FlightMode.MISSION and self.current < len(self.items)
+                                                    and self.items[self.current].command == NAV_RETURN_TO_LAUNCH)
+        if returning:  # PX4's RTL: climb and descend keeping the heading, face home on the way back
+            over_home = np.allclose(self._goal[:2], self.home_m[:2])
+            return _bearing(self.home_m[:2] - here[:2], s.heading_lock_m) if over_home else None
+        if s.yaw_mode in (YAW_TOWARD_WAYPOINT, YAW_WAYPOINT_FIRST):
+            return _bearing(self._goal[:2] - here[:2], s.heading_lock_m)
+        if s.yaw_mode == YAW_TOWARD_HOME:
+            return _bearing(self.home_m[:2] - here[:2], s.heading_lock_m)
+        if s.yaw_mode == YAW_AWAY_FROM_HOME:
+            return _bearing(here[:2] - self.home_m[:2], s.heading_lock_m)
+        if s.yaw_mode == YAW_ALONG_TRAJECTORY:
+            return _bearing(state.velocity_mps[:2], s.heading_speed_mps)
+        return None
 
     # -- internals ------------------------------------------------------------
     def _events(self) -> Guidance:
@@ -225,6 +328,7 @@ class Navigator:
         if self.current >= len(self.items):
             return
         item = self.items[self.current]
+        self._item_heading(item)
         here = self._carrot if self._carrot is not None else (self._goal if self._goal is not None else self.home_m)
         if item.command == NAV_RETURN_TO_LAUNCH:
             self._goal = None  # set on the first tick from the current position
@@ -235,6 +339,21 @@ class Navigator:
                 target[2] = np.nan  # descend after reaching the point at the current height
             self._goal = target
 
+    def _item_heading(self, item: MissionItem) -> None:
+        """The heading target of an item as it starts: its param4, else a CONDITION_YAW just before
+        it, else keep it (takeoff, MPC_YAW_MODE 5) or let the heading mode choose."""
+        if item.command not in POSITIONAL and item.command != NAV_RETURN_TO_LAUNCH:
+            return
+        heading, carried, self._yaw_carry = item_heading_deg(item), self._yaw_carry, False
+        if heading is not None:
+            self._aim(yaw_from_heading_deg(heading))
+        elif carried:
+            return
+        elif item.command == NAV_TAKEOFF or (self.settings.yaw_mode == YAW_FIXED and item.command != NAV_RETURN_TO_LAUNCH):
+            self._keep_heading()
+        else:
+            self._aim(None)
+
     def _run_mission(self, state: VehicleState, out: Guidance) -> None:
         s = self.settings
         here = state.position_m
@@ -243,6 +362,13 @@ class Navigator:
             if item.command == DO_CHANGE_SPEED:
                 if item.param2 > 0:
                     self._speed = float(item.param2)
+                out.reached.append(self.current)
+                if not self._item_done(out):
+                    return
+                continue
+            if item.command == CONDITION_YAW:
+                self.condition_yaw(item.param1, item.param2, int(item.param3), bool(item.param4))
+                self._yaw_carry = True
                 out.reached.append(self.current)
                 if not self._item_done(out):
                     return
@@ -285,6 +411,7 @@ class Navigator:
             self.finished = out.finished = True
             if not self.landed:
                 self.mode = out.mode_changed_to = FlightMode.HOLD
+                self._keep_heading()
             return False
         if not item.autocontinue:
             return False
@@ -292,3 +419,28 @@ class Navigator:
         out.current_changed = True
         self._start_item()
         return True
+
+
+def turn_toward(yaw: float, target: float, max_step: float, direction: int = 0) -> tuple[float, bool]:
+    """`yaw` turned toward `target` (rad) by at most `max_step`: the shortest way, or counter-clockwise
+    (`direction` 1) / clockwise (-1) however far that is; and whether it arrived."""
+    if direction == 0:
+        error = math.remainder(target - yaw, 2 * math.pi)
+    else:
+        error = direction * ((direction * (target - yaw)) % (2 * math.pi))
+        if abs(error) > 2 * math.pi - 1e-9:  # already there, up to rounding
+            error = 0.0
+    if abs(error) <= max_step:
+        return math.remainder(target, 2 * math.pi), True
+    return math.remainder(yaw + math.copysign(max_step, error), 2 * math.pi), False
+
+
+def _bearing(vector_xy: np.ndarray, shortest: float) -> float | None:
+    """The yaw of a horizontal vector, or None when it is shorter than `shortest` (no direction worth turning to)."""
+    if math.hypot(vector_xy[0], vector_xy[1]) < shortest:
+        return None
+    return math.atan2(vector_xy[1], vector_xy[0])
+
+
+def _yaw_of(state: VehicleState) -> float:
+    return float(matrix_to_euler(quat_to_matrix(state.quaternion_wxyz))[2])

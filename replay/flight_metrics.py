@@ -17,7 +17,8 @@ import numpy as np
 from vectorpilot.events import EventKind
 from vectorpilot.flight_log import FlightRecord, LogError
 from vectorpilot.frames import GeodeticOrigin, euler_ned_frd
-from vectorpilot.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH, POSITIONAL, MissionItem, local_position_m
+from vectorpilot.mission import (CONDITION_YAW, NAV_LAND, NAV_RETURN_TO_LAUNCH, POSITIONAL, MissionItem, item_heading_deg,
+                                 local_position_m)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,7 +39,7 @@ class FlightMetrics:
     flying_ticks: int                   # controller != idle
     policy_share: float                 # of the flying ticks
     cross_track_p95_m: float            # distance to the current item's leg of the planned path
-    heading_error_p95_deg: float | None  # on ticks whose item commands a yaw (param4 finite); None: no such item
+    heading_error_p95_deg: float | None  # on ticks whose item commands a heading (`commanded_headings`); None: no such item
     touchdown_speed_mps: float | None   # descent speed just before ground contact; None: no landing
     landing_error_m: float | None       # horizontal distance from the landing point; None: no landing
 
@@ -83,6 +84,29 @@ def distance_to_polyline(point: np.ndarray, polyline: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(p - closest, axis=1)))
 
 
+def commanded_headings(items: list[MissionItem]) -> list[float | None]:
+    """Per item, the heading (MAVLink degrees) the vehicle is told to face while it is current, as
+    the navigator sets it: the item's param4 (waypoint, takeoff, land), else that of a CONDITION_YAW
+    just before it (a relative one from the heading before); None where the heading mode decides."""
+    headings, last, carried = [], None, None
+    for item in items:
+        heading = None
+        if item.command == CONDITION_YAW:
+            if item.param4 == 0:
+                carried = item.param1
+            elif last is not None:
+                carried = last + (-item.param1 if item.param3 == -1 else item.param1)
+            else:
+                carried = None
+            last = carried
+        elif item.command in POSITIONAL or item.command == NAV_RETURN_TO_LAUNCH:
+            heading = item_heading_deg(item)
+            heading = carried if heading is None else heading
+            carried, last = None, heading
+        headings.append(heading)
+    return headings
+
+
 def heading_error_rad(quaternion_wxyz, yaw_deg: float) -> float:
     """The vehicle's heading (NED, clockwise from north) minus a mission yaw (param4, degrees), in [-pi, pi]."""
     heading = euler_ned_frd(np.asarray(quaternion_wxyz, dtype=float))[2]
@@ -103,6 +127,7 @@ def flight_metrics(ticks: list[dict], items: list[MissionItem], home: GeodeticOr
     start = np.asarray(ticks[armed_at]["state"]["position_m"], dtype=float)
     path = planned_path(items, home, start, ground_height_m, rtl_altitude_m)
     errors, headings = [], []
+    commanded = commanded_headings(items)
     for tick in flying:
         progress = tick["mission"]
         if not tick["armed"] or progress["total"] != len(items) or progress["finished"] \
@@ -110,8 +135,8 @@ def flight_metrics(ticks: list[dict], items: list[MissionItem], home: GeodeticOr
             continue
         position = tick["state"]["position_m"]
         errors.append(distance_to_polyline(position, path.legs[progress["current"]]))
-        yaw = items[progress["current"]].param4
-        if yaw is not None and math.isfinite(yaw):
+        yaw = commanded[progress["current"]]
+        if yaw is not None:
             headings.append(abs(heading_error_rad(tick["state"]["quaternion_wxyz"], yaw)))
     landed_at = next((i for i in range(armed_at, len(ticks)) if i > 0 and ticks[i]["landed"]
                       and not ticks[i - 1]["landed"]), None)

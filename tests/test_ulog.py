@@ -241,7 +241,7 @@ def test_a_sensor_estimate_flight_carries_groundtruth_the_tilt_servos_and_the_st
     ulog, ticks = ULog(str(tmp_path / "tilt.ulg")), load_log(tmp_path / "flight.mcap").topic("/tick")
     # no ground tool asked for the parameters in this flight: the ULog has those the log recorded at the start
     assert "no PARAM_VALUE" not in written.stdout
-    assert len(ulog.initial_parameters) == 55 and ulog.initial_parameters["MIS_TAKEOFF_ALT"] == pytest.approx(2.0)
+    assert len(ulog.initial_parameters) == 57 and ulog.initial_parameters["MIS_TAKEOFF_ALT"] == pytest.approx(2.0)
     estimate = np.array([t["state"]["position_m"] if t["estimate"] == "state" else t["estimate"]["position_m"]
                          for t in ticks])
     truth = np.array([t["state"]["position_m"] for t in ticks])

@@ -86,3 +86,14 @@ class GeodeticOrigin:
 def euler_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
     """Internal attitude -> MAVLink's roll, pitch, yaw (rad; yaw 0 = north, clockwise positive)."""
     return matrix_to_euler(quat_to_matrix(quat_enu_flu_to_ned_frd(q_enu_flu)))
+
+
+def yaw_from_heading_deg(heading_deg: float) -> float:
+    """A MAVLink heading (degrees, 0 = north, clockwise; mission param4, CONDITION_YAW) as the
+    internal yaw (rad about z up, 0 = east, counter-clockwise), in [-pi, pi]."""
+    return math.remainder(math.pi / 2 - math.radians(heading_deg), 2 * math.pi)
+
+
+def heading_deg_from_yaw(yaw_rad: float) -> float:
+    """The inverse of `yaw_from_heading_deg`: internal yaw -> MAVLink heading in [0, 360)."""
+    return math.degrees(math.pi / 2 - yaw_rad) % 360.0

@@ -23,11 +23,13 @@ NAV_RETURN_TO_LAUNCH = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
 NAV_LAND = mavlink.MAV_CMD_NAV_LAND
 NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF                # z = altitude
 DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED        # p2 speed m/s (-1 = no change)
+CONDITION_YAW = mavlink.MAV_CMD_CONDITION_YAW            # p1 heading deg, p2 rate deg/s, p3 direction, p4 relative
 
 COMMAND_NAMES = {NAV_WAYPOINT: "NAV_WAYPOINT", NAV_LOITER_TIME: "NAV_LOITER_TIME",
                  NAV_RETURN_TO_LAUNCH: "NAV_RETURN_TO_LAUNCH", NAV_LAND: "NAV_LAND", NAV_TAKEOFF: "NAV_TAKEOFF",
-                 DO_CHANGE_SPEED: "DO_CHANGE_SPEED"}
+                 DO_CHANGE_SPEED: "DO_CHANGE_SPEED", CONDITION_YAW: "CONDITION_YAW"}
 POSITIONAL = {NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF}
+HEADING_ITEMS = {NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF}    # param4 is a yaw (NAV_LOITER_TIME's is its xtrack)
 
 FRAME_GLOBAL = mavlink.MAV_FRAME_GLOBAL                              # altitude above mean sea level
 FRAME_GLOBAL_RELATIVE_ALT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT    # altitude above home
@@ -83,6 +85,8 @@ def check_item(item: MissionItem, home: GeodeticOrigin, fence: Fence | None = No
     """None if the item can be flown (inside `fence` if one is set), else (MAV_MISSION_RESULT, why)."""
     if item.command not in COMMAND_NAMES:
         return mavlink.MAV_MISSION_UNSUPPORTED, f"{item.name} is not supported (supported: {', '.join(COMMAND_NAMES.values())})"
+    if item.command == CONDITION_YAW:
+        return _check_condition_yaw(item)
     values = (item.param1, item.param2, item.param3, item.param4, item.latitude_deg, item.longitude_deg, item.altitude_m)
     codes = (mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID_PARAM2, mavlink.MAV_MISSION_INVALID_PARAM3,
              mavlink.MAV_MISSION_INVALID_PARAM4, mavlink.MAV_MISSION_INVALID_PARAM5_X,
@@ -116,6 +120,28 @@ def check_item(item: MissionItem, home: GeodeticOrigin, fence: Fence | None = No
     radius = fence.max_horizontal_m if fence and fence.max_horizontal_m > 0 else MAX_DISTANCE_FROM_HOME_M
     if distance > radius:
         return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"{item.name}: {distance:.0f} m from home, more than {radius:g} m"
+    return None
+
+
+def _check_condition_yaw(item: MissionItem) -> tuple[int, str] | None:
+    angle, rate, direction, relative = item.param1, item.param2, item.param3, item.param4
+    if not (math.isfinite(angle) and -360 <= angle <= 360):
+        return mavlink.MAV_MISSION_INVALID_PARAM1, f"CONDITION_YAW: angle (param1) {angle} deg is not a number in [-360, 360]"
+    if not (math.isfinite(rate) and rate >= 0):
+        return mavlink.MAV_MISSION_INVALID_PARAM2, f"CONDITION_YAW: rate (param2) {rate} deg/s is not >= 0 (0: the default rate)"
+    if direction not in (-1, 0, 1):
+        return mavlink.MAV_MISSION_INVALID_PARAM3, (f"CONDITION_YAW: direction (param3) {direction} is not -1 (counter-clockwise), "
+                                                    "0 (shortest) or 1 (clockwise)")
+    if relative not in (0, 1):
+        return mavlink.MAV_MISSION_INVALID_PARAM4, f"CONDITION_YAW: param4 {relative} is not 0 (absolute) or 1 (relative)"
+    return None
+
+
+def item_heading_deg(item: MissionItem) -> float | None:
+    """The heading a positional item commands (its param4, MAVLink degrees), or None: NaN (the
+    heading mode MPC_YAW_MODE decides), or an item whose param4 is not a yaw."""
+    if item.command in HEADING_ITEMS and math.isfinite(item.param4):
+        return float(item.param4)
     return None
 
 
