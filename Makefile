@@ -17,8 +17,11 @@ $(STAMP): pyproject.toml tests/foxglove_client/package-lock.json
 
 install: $(STAMP)
 
+# The demo flies as a real vehicle would: the sensor estimator on typical sensor noise;
+# `make demo ESTIMATOR=truth` flies on the simulator's state (the paper's assumption).
+ESTIMATOR ?= sensors
 demo: $(STAMP)
-	$(BIN)/vectorpilot fly missions/paper_tour.plan --vehicle tiltrotor --out out/demo
+	$(BIN)/vectorpilot fly missions/paper_tour.plan --vehicle tiltrotor --estimator $(ESTIMATOR) --out out/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

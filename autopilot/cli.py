@@ -55,9 +55,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--foxglove", type=tcp_port, nargs="?", const=FOXGLOVE_PORT, metavar="PORT",
                         help=f"serve the log's channels live to Foxglove on ws://127.0.0.1:PORT (default {FOXGLOVE_PORT}, "
                         "Foxglove's own; 0: any free port, printed at start)")
-    parser.add_argument("--estimator", choices=["truth", "sensors"], default="truth",
-                        help="truth: the simulator's state (the paper's assumption, default); sensors: a complementary "
-                        "filter on the IMU, magnetometer, barometer and GPS")
+    parser.add_argument("--estimator", choices=["truth", "sensors"], default="sensors",
+                        help="sensors: a complementary filter on the IMU, magnetometer, barometer and GPS that the "
+                        "simulator sends every frame (default, as a real vehicle flies); truth: the simulator's state "
+                        "(the paper's assumption)")
     parser.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing on the ground link: a 32-byte key "
                         "(raw or hex) readable by its owner only; unsigned messages may then only read")
     parser.add_argument("--log-meta", action="append", default=[], metavar="KEY=VALUE",

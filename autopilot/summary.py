@@ -33,6 +33,7 @@ class GroundCounts:
 class AutopilotSummary:
     vehicle: str
     controller: str
+    estimator: str                                # "truth" or "sensors" (`autopilot.estimator`)
     ticks: int
     time_s: float | None                          # simulated time of the last frame; None: no frame came
     ticks_by_controller: dict[str, int]
@@ -60,7 +61,8 @@ class AutopilotSummary:
             wall = process.last_frame_wall - process.first_frame_wall
             ticks_per_s = (core.ticks - 1) / max(wall, 1e-9)
         return cls(
-            vehicle=process.params.kind, controller=process.options.controller, ticks=core.ticks,
+            vehicle=process.params.kind, controller=process.options.controller, estimator=core.estimator_kind,
+            ticks=core.ticks,
             time_s=frame.state.time_s if frame is not None else None, ticks_by_controller=dict(core.ticks_by_controller),
             controller_switches=core.supervisor.switches, deadline_misses=core.supervisor.deadline_misses,
             final_position_m=[float(v) for v in position] if position is not None else None, wall_s=wall,
@@ -89,7 +91,8 @@ class AutopilotSummary:
         if self.time_s is None:
             return "autopilot: no frames from the simulator"
         counts = ", ".join(f"{name} {n}" for name, n in self.ticks_by_controller.items() if n)
-        text = (f"autopilot: {self.ticks} ticks to t = {self.time_s:.2f} s ({counts}); {self.controller_switches} controller "
+        text = (f"autopilot: {self.ticks} ticks to t = {self.time_s:.2f} s ({counts}) on the {self.estimator} estimator; "
+                f"{self.controller_switches} controller "
                 f"switches; {self.deadline_misses} deadline misses; final position "
                 f"{' '.join(repr(v) for v in self.final_position_m)}")
         if self.wall_s is not None:

@@ -122,7 +122,7 @@ def test_two_seeded_lockstep_runs_log_identical_state(tmp_path):
         sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", "tiltrotor", "--port", str(port),
                                  "--duration", "3", "--seed", "7"], stdout=subprocess.DEVNULL)
         subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", "tiltrotor", "--sim-port", str(port),
-                        "--hover", "0.5", "0", "1.5", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
+                        "--estimator", "truth", "--hover", "0.5", "0", "1.5", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
                         f"127.0.0.1:{free_port()}", "--state-dir", str(out), "--log", str(out / "log.mcap")],
                        check=True, capture_output=True, timeout=60)
         sitl.wait(timeout=30)
@@ -299,7 +299,7 @@ def test_a_mission_completes_over_a_lossy_late_duplicating_reordering_sim_link(t
 
 
 def test_a_weak_motor_is_reported_and_the_vehicle_flies_on(tmp_path):
-    result, messages = fly(tmp_path, str(MISSIONS / "square.plan"), "--sitl-arg=--motor-scale=1,1,0.6,1")
+    result, messages = fly(tmp_path, str(MISSIONS / "square.plan"), "--estimator", "truth", "--sitl-arg=--motor-scale=1,1,0.6,1")
     assert result.returncode == 0, result.stdout + result.stderr
     reports = [m["fields"] for topic, _, m in messages if topic == "/events" and m["kind"] == "actuator"]
     assert len(reports) == 1 and reports[0]["actuator"] == "motor back"

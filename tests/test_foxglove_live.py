@@ -67,7 +67,7 @@ def flight(tmp_path_factory):
     folder = tmp_path_factory.mktemp("foxglove")
     sim_port, live_port = free_port(), free_tcp_port()
     pilot = subprocess.Popen(runner(folder / "imports.json", "autopilot", [
-        "--sim-port", str(sim_port), "--hover", "0", "0", "2", "--timeout", "1", "--gcs-bind", "127.0.0.1:0",
+        "--sim-port", str(sim_port), "--estimator", "truth", "--hover", "0", "0", "2", "--timeout", "1", "--gcs-bind", "127.0.0.1:0",
         "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder / "state"), "--log", str(folder / "flight.mcap"),
         "--foxglove", str(live_port)]), cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     client = start_client(live_port, "--topics", "/tick,/pose,/events", "--connect-timeout", "60")

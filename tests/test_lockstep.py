@@ -22,7 +22,7 @@ def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int =
                                  *sitl_args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
-                                    "--sim-port", str(port), "--hover", "0", "0", "2", "--timeout", "1",
+                                    "--estimator", "truth", "--sim-port", str(port), "--hover", "0", "0", "2", "--timeout", "1",
                                     "--gcs-bind", "127.0.0.1:0", "--gcs-target", f"127.0.0.1:{free_port()}",
                                     "--state-dir", str(folder / "state"), "--summary", str(folder / "autopilot.json")],
                                    capture_output=True, text=True, timeout=120)

@@ -108,7 +108,7 @@ def fly_policy(policy: Path, folder: Path, seconds: float = 2.0, vehicle: str = 
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--policy", str(policy),
-                                "--sim-port", str(port), "--hover", "0", "0", "1", "--timeout", "1",
+                                "--estimator", "truth", "--sim-port", str(port), "--hover", "0", "0", "1", "--timeout", "1",
                                 "--gcs-bind", "127.0.0.1:0", "--gcs-target", f"127.0.0.1:{free_port()}",
                                 "--state-dir", str(folder / "state"), "--summary", str(folder / "autopilot.json")],
                                capture_output=True, text=True, timeout=120)

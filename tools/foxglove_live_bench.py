@@ -52,7 +52,7 @@ def hover(tree: Path, folder: Path, vehicle: str, seconds: float, live: bool, cl
     pilot = subprocess.Popen([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(sim_port),
                               "--hover", "0", "0", "2", "--timeout", "2", "--gcs-bind", "127.0.0.1:0",
                               "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder / "state"),
-                              "--log", str(folder / "flight.mcap"), "--summary", str(summary), *flags],
+                              "--log", str(folder / "flight.mcap"), "--summary", str(summary), "--estimator", "truth", *flags],
                              cwd=tree, stdout=output, stderr=subprocess.STDOUT, text=True)
     subscriber = None
     if client:

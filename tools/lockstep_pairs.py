@@ -31,7 +31,8 @@ def ticks_per_s(checkout: Path, vehicle: str, seconds: float) -> float:
                                  str(seconds)], cwd=checkout, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port), "--hover",
                                 "0", "0", "1", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
-                                f"127.0.0.1:{free_port()}", "--state-dir", f"{folder}/state", "--log", f"{folder}/f.mcap"],
+                                f"127.0.0.1:{free_port()}", "--state-dir", f"{folder}/state", "--log", f"{folder}/f.mcap",
+                                "--estimator", "truth"],
                                cwd=checkout, env=env, capture_output=True, text=True, timeout=seconds * 10 + 60)
         sitl.wait(timeout=30)
     found = re.search(r"\((\d+) ticks/s\)", pilot.stdout)

@@ -41,7 +41,8 @@ def fly(checkout: Path, out: Path, name: str) -> Path:
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port), "--hover",
                                 "1", "0.5", "2", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
-                                f"127.0.0.1:{free_port()}", "--state-dir", state, "--log", str(log), *pilot_args],
+                                f"127.0.0.1:{free_port()}", "--state-dir", state, "--log", str(log), "--estimator", "truth",
+                                *pilot_args],
                                cwd=checkout, env=env, capture_output=True, text=True, timeout=300)
         sitl.wait(timeout=60)
     if pilot.returncode != 0:

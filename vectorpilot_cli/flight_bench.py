@@ -99,9 +99,6 @@ def case_flags(case: Case, jitter_ms: float, gust_spec: str) -> tuple[list[str],
         pilot.append("--realtime")
         if case.delay_ms > 0:
             sitl += [f"--delay-ms={case.delay_ms:g}", f"--jitter-ms={jitter_ms:g}"]
-    if case.estimator == "sensors":
-        sitl.append("--sensor-noise=typical")
-        pilot += ["--estimator", "sensors"]
     if case.gust:
         sitl.append(f"--gust={gust_spec}")
     return sitl, pilot
@@ -122,8 +119,8 @@ def fly_case(case: Case, folder: Path, jitter_ms: float, gust_spec: str, policy:
         (folder / stale).unlink(missing_ok=True)
     sitl_args, pilot_args = case_flags(case, jitter_ms, gust_spec)
     flags = argparse.Namespace(mission=case.mission, vehicle=case.vehicle, controller=case.controller, policy=policy,
-                               seed=0, out=str(folder), sitl_arg=sitl_args, autopilot_arg=pilot_args, timeout=timeout_s,
-                               foxglove=None)
+                               estimator=case.estimator, sensor_noise=None, seed=0, out=str(folder), sitl_arg=sitl_args,
+                               autopilot_arg=pilot_args, timeout=timeout_s, foxglove=None)
     started = time.monotonic()
     with open(folder / "fly.txt", "w") as output, contextlib.redirect_stdout(output), contextlib.redirect_stderr(output):
         status = fly.run(flags)

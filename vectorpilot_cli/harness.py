@@ -1,6 +1,8 @@
 """The process harness: a sitl and autopilot pair started on free loopback ports, and stopped.
 
-`vectorpilot fly`, the benchmarks and the tests all start their flights through it.
+`vectorpilot fly`, the benchmarks and the tests all start their flights through it. The
+autopilot is always told its estimator: the truth unless a caller asks (the benchmarks' and
+the tests' figures were measured on it); `fly` asks for the sensors, as a real vehicle flies.
 """
 
 from __future__ import annotations
@@ -52,8 +54,9 @@ class Processes:
 
 
 def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int], *, controller: str = "policy",
-                    policy: str | None = None, extra: list[str] = (), log_name: str = "flight.mcap") -> subprocess.Popen:
-    command = [sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
+                    policy: str | None = None, estimator: str = "truth", extra: list[str] = (),
+                    log_name: str = "flight.mcap") -> subprocess.Popen:
+    command = [sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller, "--estimator", estimator,
                "--sim-port", str(sim_port), "--gcs-bind", "127.0.0.1:0", "--state-dir", str(out / "state"),
                "--log", str(out / log_name), "--summary", str(out / AUTOPILOT_SUMMARY), *extra]
     for port in gcs_ports:
@@ -64,8 +67,10 @@ def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int]
 
 
 def launch(out: Path, vehicle: str = "tiltrotor", *, controller: str = "policy", policy: str | None = None, seed: int = 0,
-           sitl_args: list[str] = (), autopilot_args: list[str] = (), extra_gcs_ports: list[int] = ()) -> Processes:
-    """Start sitl and autopilot on free loopback ports, logs and state under `out`."""
+           estimator: str = "truth", sitl_args: list[str] = (), autopilot_args: list[str] = (),
+           extra_gcs_ports: list[int] = ()) -> Processes:
+    """Start sitl and autopilot on free loopback ports, logs and state under `out`; `autopilot_args`
+    come after the harness's own flags, so they win (`--estimator` included)."""
     from sitl.cli import parse_arguments
 
     out.mkdir(parents=True, exist_ok=True)
@@ -77,7 +82,7 @@ def launch(out: Path, vehicle: str = "tiltrotor", *, controller: str = "policy",
     sitl = subprocess.Popen([sys.executable, "-m", "sitl", *sitl_argv], stdout=open(out / "sitl.log", "w"),
                             stderr=subprocess.STDOUT)
     pilot = start_autopilot(out, vehicle, sim_port, [gcs_port, *extra_gcs_ports], controller=controller, policy=policy,
-                            extra=[*notes, *autopilot_args])
+                            estimator=estimator, extra=[*notes, *autopilot_args])
     return Processes(sitl, pilot, sim_port, gcs_port, out / "flight.mcap", out / "state", Path(simulated.summary))
 
 

@@ -222,7 +222,8 @@ def read_summaries(autopilot_path: Path, sitl_path: Path, output: str) -> tuple[
 
 def _hover_processes(vehicle: str, simulated_s: float, realtime: bool, folder, ground_port: int = 0,
                      log: bool = True, rt_priority: int = 0):
-    """sitl and an autopilot that arms and hovers at (0, 0, 2), output piped, summaries written in `folder`."""
+    """sitl and an autopilot that arms and hovers at (0, 0, 2), output piped, summaries written in `folder`;
+    on the truth, as the figures the benchmarks are compared with were measured."""
     import subprocess
     import sys
 
@@ -236,7 +237,8 @@ def _hover_processes(vehicle: str, simulated_s: float, realtime: bool, folder, g
                             stdout=subprocess.PIPE, text=True)
     logging = ["--log", str(folder / "bench.mcap")] if log else []
     pilot = subprocess.Popen([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port),
-                              "--hover", "0", "0", "2", "--timeout", "2", "--gcs-bind", f"127.0.0.1:{ground_port}",
+                              "--hover", "0", "0", "2", "--timeout", "2", "--estimator", "truth",
+                              "--gcs-bind", f"127.0.0.1:{ground_port}",
                               "--gcs-target", f"127.0.0.1:{free_port()}", "--state-dir", str(folder),
                               "--summary", str(folder / AUTOPILOT_SUMMARY), *logging, *mode],
                              stdout=subprocess.PIPE, text=True)

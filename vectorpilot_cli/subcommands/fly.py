@@ -4,6 +4,10 @@ It starts both processes on free loopback ports, uploads the mission with the MA
 mission protocol, arms, starts it, follows MISSION_ITEM_REACHED until the mission is done
 (and the vehicle landed and disarmed if it ends with a landing), then stops both and prints
 a summary from the flight log. The exit status is nonzero if the mission did not complete.
+
+By default the autopilot flies on its sensor estimator and the simulator adds its typical
+sensor noise, as a real vehicle flies; `--estimator truth` flies on the simulator's state
+(the paper's assumption, and its experiments'), without noise unless `--sensor-noise` asks.
 """
 
 from __future__ import annotations
@@ -17,9 +21,17 @@ from vectorpilot.missionfile import bundled_missions
 from vectorpilot.vehicle import VEHICLES
 from vectorpilot_cli.harness import launch
 
+SENSOR_NOISE = ("none", "typical")   # `vectorpilot sitl --sensor-noise`
+
+
+def sensor_noise(args: argparse.Namespace) -> str:
+    """The noise asked for, else the one that goes with the estimator: a real vehicle's sensors are noisy."""
+    return args.sensor_noise or ("typical" if args.estimator == "sensors" else "none")
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from autopilot.cli import FOXGLOVE_PORT, tcp_port
+    from autopilot.estimator import ESTIMATORS
 
     parser.add_argument("mission", nargs="?", default="paper_tour",
                         help="a QGroundControl .plan or QGC WPL 110 file, or a bundled mission by name: "
@@ -27,6 +39,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", default="tiltrotor", help=f"{' or '.join(VEHICLES)}, or a vehicle YAML file")
     parser.add_argument("--controller", choices=["policy", "pid"], default="policy")
     parser.add_argument("--policy", help="policy .npz or .onnx for the autopilot (default: the shipped one)")
+    parser.add_argument("--estimator", choices=ESTIMATORS, default="sensors",
+                        help="what the autopilot flies on: sensors (default), its estimator on the simulator's sensors, "
+                        "as a real vehicle flies; truth, the simulator's state (the paper's assumption)")
+    parser.add_argument("--sensor-noise", choices=SENSOR_NOISE, metavar="|".join(SENSOR_NOISE),
+                        help="the simulator's sensor noise (`sitl --sensor-noise`; default: typical with the sensor "
+                        "estimator, none with the truth)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out/fly", help="folder for the flight log and the process logs (default out/fly)")
     parser.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
@@ -53,10 +71,13 @@ def run(args: argparse.Namespace) -> int:
     (out / "state" / "mission.json").unlink(missing_ok=True)
     items = mission.items
     ends_landed = items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
-    print(f"fly: {args.mission}: {len(items)} items; {args.vehicle}, {args.controller}; logs in {out}", flush=True)
+    noise = sensor_noise(args)
+    print(f"fly: {args.mission}: {len(items)} items; {args.vehicle}, {args.controller}, estimator {args.estimator}, "
+          f"sensor noise {noise}; logs in {out}", flush=True)
     live = ["--foxglove", str(args.foxglove)] if args.foxglove is not None else []
     processes = launch(out, args.vehicle, controller=args.controller, policy=args.policy, seed=args.seed,
-                       sitl_args=args.sitl_arg, autopilot_args=[*args.autopilot_arg, *live])
+                       estimator=args.estimator, sitl_args=["--sensor-noise", noise, *args.sitl_arg],
+                       autopilot_args=[*args.autopilot_arg, *live])
     if live:
         where = f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else f"a free port ({out / 'autopilot.log'} says which)"
         print(f"fly: live view on {where} (Foxglove: Open connection, Foxglove WebSocket)", flush=True)
@@ -122,7 +143,26 @@ def summary_line(log_path: Path, total_items: int, wall_s: float) -> str:
         return f"fly: the log {log_path} has no ticks"
     shares = ", ".join(f"{c} {share:.0%}" for c, share in s.controller_share.items()) or "none"
     simulated = s.duration_s + 0.01
-    return (f"fly: summary: {len(s.reached)}/{total_items} items reached; flight time {s.flight_s:.1f} s simulated "
+    return (f"fly: summary: {len(s.reached)}/{total_items} items reached; {flown_on(s.metadata)}; "
+            f"flight time {s.flight_s:.1f} s simulated "
             f"in {wall_s:.1f} s wall ({simulated / max(wall_s, 1e-9):.1f}x real time overall); tracking error mean "
             f"{s.tracking_mean_m:.2f} m, max {s.tracking_max_m:.2f} m (setpoint = carrot); controllers: {shares}; "
             f"{s.switches} controller switches; log {log_path} (`vectorpilot replay {log_path}` for the whole story)")
+
+
+def flown_on(metadata: dict) -> str:
+    """The estimator that flew and the sensors it had, from the log: what flew, whatever the flags said."""
+    import json
+
+    from sitl.sensors import TYPICAL
+
+    sensors = json.loads(metadata["sitl_faults"])["sensors"] if "sitl_faults" in metadata else None
+    if sensors is None:
+        noise = "sensor noise not recorded"
+    elif not any(sensors.values()):
+        noise = "no sensor noise"
+    elif sensors == TYPICAL:
+        noise = "typical sensor noise"
+    else:
+        noise = "sensor noise " + ", ".join(f"{name} {value:g}" for name, value in sensors.items() if value)
+    return f"estimator {metadata.get('estimator', '?')} ({noise})"
