@@ -20,7 +20,7 @@ import numpy as np
 
 from vectorpilot.config import param
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
-from vectorpilot.rotations import tilt_cosine
+from vectorpilot.rotations import tilt_cosine, yaw_of
 
 POLICY, PID = "policy", "pid"
 
@@ -36,13 +36,17 @@ class Envelope:
     tilt_deg: float = param(75.0, unit="deg", lo=5.0, hi=180.0, ground="SUP_ENV_TILT",
                             doc="policy envelope: tilt from vertical (starts at up to 60 deg roll/pitch)")
     rate_rads: float = param(6.0, unit="rad/s", lo=0.1, hi=50.0, ground="SUP_ENV_RATE", doc="policy envelope: body rate")
+    heading_deg: float = param(90.0, unit="deg", lo=5.0, hi=180.0, ground="SUP_ENV_HDG",
+                               doc="policy envelope: heading error, for a policy that tracks headings (trained within +-75 deg)")
     min_height_m: float = param(0.3, unit="m", lo=0.0, hi=5.0, ground="SUP_MIN_HGT",
-                                doc="policy envelope: height above home (no ground in training: the PID lifts off and lands)")
+                                doc="policy envelope: height above home for a policy that never trained on the ground "
+                                    "(the PID lifts off and lands); a ground-trained policy flies down to it")
     handback_fraction: float = 0.6       # handing back needs this fraction of every limit
     handback_s: float = param(1.0, unit="s", lo=0.0, hi=30.0, ground="SUP_HANDBACK_S",
                               doc="time inside the tight envelope before the policy flies again")
 
-    def violation(self, state: VehicleState, setpoint: Setpoint, ground_m: float, fraction: float = 1.0) -> str | None:
+    def violation(self, state: VehicleState, setpoint: Setpoint, ground_m: float, fraction: float = 1.0,
+                  ground_trained: bool = False, tracks_heading: bool = False) -> str | None:
         error = float(np.max(np.abs(setpoint.position_m - state.position_m)))
         if error > self.position_error_m * fraction:
             return f"position error {error:.2f} m beyond {self.position_error_m * fraction:.2f} m"
@@ -55,8 +59,12 @@ class Envelope:
         rate = float(np.linalg.norm(state.angular_velocity_rads))
         if rate > self.rate_rads * fraction:
             return f"body rate {rate:.1f} rad/s beyond {self.rate_rads * fraction:.1f} rad/s"
+        if tracks_heading:
+            heading = abs(math.degrees(math.remainder(yaw_of(state.quaternion_wxyz) - setpoint.yaw_rad, 2 * math.pi)))
+            if heading > self.heading_deg * fraction:
+                return f"heading error {heading:.0f} deg beyond {self.heading_deg * fraction:.0f} deg"
         height = min(state.position_m[2], setpoint.position_m[2]) - ground_m
-        if height < self.min_height_m / fraction:
+        if not ground_trained and height < self.min_height_m / fraction:
             return f"height {height:.2f} m below {self.min_height_m / fraction:.2f} m (no ground in training)"
         return None
 
@@ -96,14 +104,17 @@ class Supervisor:
         was = self.active
         reason = self._distrust(state, setpoint, ground_m)
         if reason is None and was == PID:
-            tight = self.envelope.violation(state, setpoint, ground_m, self.envelope.handback_fraction)
+            tight = self.envelope.violation(state, setpoint, ground_m, self.envelope.handback_fraction,
+                                            self._ground_trained, self._tracks_heading)
             self._clear_s = 0.0 if tight else self._clear_s + dt
             if self._clear_s < self.envelope.handback_s:
                 reason = self.reason  # the PID keeps flying, for the reason it took over, until the hysteresis passes
         command = None
         if reason is None:
+            if was == PID:
+                self.policy.reset()
             started = self.clock() if self.clock else 0.0
-            command = self.policy.update(state, setpoint, dt)
+            command = self.policy.update(state, self._policy_setpoint(setpoint, ground_m), dt)
             elapsed = self.clock() - started if self.clock else 0.0
             if not (np.all(np.isfinite(command.thrust_n)) and np.all(np.isfinite(command.tilt_rate_rads))):
                 reason, command = "policy output not finite", None
@@ -130,4 +141,21 @@ class Supervisor:
             return "operator request"
         if self.actuator_fault:
             return self.actuator_fault
-        return self.envelope.violation(state, setpoint, ground_m)
+        return self.envelope.violation(state, setpoint, ground_m, ground_trained=self._ground_trained,
+                                       tracks_heading=self._tracks_heading)
+
+    @property
+    def _ground_trained(self) -> bool:
+        return bool(getattr(self.policy, "ground", False))
+
+    @property
+    def _tracks_heading(self) -> bool:
+        layout = getattr(self.policy, "layout", None)
+        return bool(layout is not None and layout.heading_frame)
+
+    def _policy_setpoint(self, setpoint: Setpoint, ground_m: float) -> Setpoint:
+        """A ground-trained policy lands on a setpoint no lower than the ground plane, as it
+        trained (the navigator aims a landing under the ground so that the PID presses down)."""
+        if not self._ground_trained or setpoint.position_m[2] >= ground_m:
+            return setpoint
+        return dataclasses.replace(setpoint, position_m=np.array([setpoint.position_m[0], setpoint.position_m[1], ground_m]))

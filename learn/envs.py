@@ -1,10 +1,16 @@
 """Gymnasium environments for the hover task, single and vectorised, over `sitl.physics`.
 
-Observation: `vectorpilot.observation` (18-D quadcopter, 22-D tilt-rotor).
+Observation: `vectorpilot.observation` (18-D quadcopter, 22-D tilt-rotor in the paper's
+layout; the flight layout when `FlightConditions` are given).
 Action: `vectorpilot.action`, in [-1, 1] per actuator (4 thrusts, then 4 tilt rates).
 Reward: `learn.task.reward_terms`, equation (3) or (4); `info` carries each part under
 `reward_<part>` and the distance to the goal under `distance_m`.
 Termination: outside the bound cube or a non-finite state. Truncation: `max_steps`.
+
+With `FlightConditions` (the flight task) each episode also draws a heading to hold, a
+control delay, observation noise, a disturbance force and the airframe's dynamics, and
+some episodes start on the ground or end on it (contacts on); the policy sees the noisy
+observation, reward and termination the true one.
 
 | id                         | vehicle    | obs | act |
 |----------------------------|------------|-----|-----|
@@ -19,11 +25,13 @@ import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 
-from learn.task import HoverTask, distance_to_goal, out_of_bounds, reward_terms, sample_initial_state
+from learn.task import (FlightConditions, HoverTask, distance_to_goal, out_of_bounds, reward_terms, sample_ground_start,
+                        sample_initial_state, sensed_state, sensing_bias)
 from sitl.faults import FaultConfig, Randomisation
 from sitl.physics import VehicleBatch
 from vectorpilot.action import check_action, scale_action
-from vectorpilot.observation import build_observation, observation_dim
+from vectorpilot.observation import ROTATION, build_observation
+from vectorpilot.rotations import euler_to_quat, quat_multiply
 from vectorpilot.vehicle import VehicleParams, load_vehicle
 
 ENV_IDS = {"quadcopter": "VectorPilot/QuadHover-v0", "tiltrotor": "VectorPilot/TiltHover-v0"}
@@ -33,26 +41,62 @@ class HoverBatch:
     """N hover episodes in lockstep: the shared core of both environment classes."""
 
     def __init__(self, params: VehicleParams, task: HoverTask, n: int, faults: FaultConfig,
-                 randomisation: Randomisation):
-        self.params, self.task, self.n = params, task, n
+                 randomisation: Randomisation, conditions: FlightConditions = FlightConditions()):
+        self.params, self.task, self.n, self.conditions = params, task, n, conditions
+        self.layout = conditions.layout
+        spread = conditions.dynamics_spread
+        if spread:
+            band = (1.0 - spread, 1.0 + spread)
+            randomisation = Randomisation(mass_scale=band, inertia_scale=band, motor_time_constant_scale=band,
+                                          thrust_gain_scale=band)
         self.rngs = [seeding.np_random(None)[0] for _ in range(n)]
         self.vehicles = VehicleBatch(params, n, faults=faults, randomisation=randomisation,
-                                     contacts=False, sensors=False, rngs=self.rngs)
+                                     contacts=conditions.ground, sensors=False, rngs=self.rngs)
+        self.rest_height_m = _rest_height(params) if conditions.ground else 0.0
         self.goal = np.tile(np.asarray(task.goal_m, dtype=float), (n, 1))
+        self.goal_yaw = np.zeros(n)
         self.steps = np.zeros(n, dtype=np.int64)
         self.episodes = np.zeros(n, dtype=np.int64)
-        self.obs = np.zeros((n, observation_dim(params.has_tilt)))
+        dim = self.layout.dim(params.has_tilt)
+        self.obs = np.zeros((n, dim))          # what the policy sees
+        self.true_obs = np.zeros((n, dim))     # what reward and termination see
         self._no_tilt = np.zeros((n, 0))
+        act = params.n_actuators
+        self.history = np.zeros((n, max(conditions.action_history, 1), act))  # commanded actions, most recent first
+        self.pipeline = np.zeros((n, conditions.delay_steps_max + 1, act))    # commanded actions on their way to the rotors
+        self.delay = np.zeros(n, dtype=np.int64)
+        self.bias = np.zeros((n, 4, 3))    # position, velocity, attitude (rotation vector), rates
+        self.noise_rng = np.random.default_rng()  # the per-step noise of the whole batch (one draw a step)
 
     def seed(self, i: int, seed: int | None) -> None:
         self.rngs[i] = seeding.np_random(seed)[0]
         self.vehicles.rngs[i] = self.rngs[i]
+        if i == 0:
+            self.noise_rng = np.random.default_rng(None if seed is None else [seed, 1])
 
     def reset_envs(self, indices) -> np.ndarray:
         """Start a new episode in each of `indices`; returns the whole batch's observation."""
+        c = self.conditions
         for i in indices:
-            start = sample_initial_state(self.task, self.rngs[i], int(self.episodes[i]), self.params.has_tilt)
+            rng = self.rngs[i]
+            start = sample_initial_state(self.task, rng, int(self.episodes[i]), self.params.has_tilt)
+            goal = np.asarray(self.task.goal_m, dtype=float)
+            if c.enabled:
+                ground = sample_ground_start(c, self.task, rng, self.rest_height_m, start) if c.ground else None
+                if ground is not None:
+                    start, goal = ground
+                yaw = (2.0 * rng.random() - 1.0) * np.pi
+                offset = (2.0 * rng.random() - 1.0) * c.start_yaw_max_rad
+                start["quaternion_wxyz"] = quat_multiply(euler_to_quat(np.array([0.0, 0.0, yaw + offset])),
+                                                         start["quaternion_wxyz"])
+                self.goal_yaw[i] = yaw
+                self.delay[i] = rng.integers(0, c.delay_steps_max + 1)
+                self.bias[i] = sensing_bias(c, rng)
+                self.vehicles.push_n[i] = rng.standard_normal(3) * c.disturbance_force_g * self.params.mass_kg * 9.81
+            self.goal[i] = goal
             self.vehicles.reset(i, **start)
+            self.history[i] = 0.0
+            self.pipeline[i] = 0.0
             self.steps[i] = 0
             self.episodes[i] += 1
         return self.observe()
@@ -60,26 +104,61 @@ class HoverBatch:
     def observe(self) -> np.ndarray:
         v = self.vehicles
         tilt = v.tilt_rad if self.params.has_tilt else self._no_tilt
-        return build_observation(v.position_m, v.velocity_mps, v.quaternion_wxyz, v.angular_velocity_rads,
-                                 tilt, self.goal, out=self.obs)
+        history = self.history[:, :self.conditions.action_history]
+        build_observation(v.position_m, v.velocity_mps, v.quaternion_wxyz, v.angular_velocity_rads,
+                          tilt, self.goal, out=self.true_obs, layout=self.layout, goal_yaw_rad=self.goal_yaw,
+                          action_history=history)
+        if not self.conditions.enabled:
+            np.copyto(self.obs, self.true_obs)
+            return self.obs
+        white = self.noise_rng.standard_normal((self.n, 16))
+        seen = sensed_state(self.conditions, self.bias, white, v.position_m, v.velocity_mps, v.quaternion_wxyz,
+                            v.angular_velocity_rads, tilt)
+        return build_observation(*seen, self.goal, out=self.obs, layout=self.layout, goal_yaw_rad=self.goal_yaw,
+                                 action_history=history)
 
     def step(self, action: np.ndarray):
         a = check_action(action, self.params.n_actuators).reshape(self.n, self.params.n_actuators)
-        thrust, tilt_rate = scale_action(a, self.params)
+        clipped = np.clip(a, -1.0, 1.0)
+        applied = a
+        if self.conditions.enabled:
+            self.pipeline[:, 1:] = self.pipeline[:, :-1]
+            self.pipeline[:, 0] = clipped
+            applied = self.pipeline[np.arange(self.n), self.delay]
+            self.history[:, 1:] = self.history[:, :-1]
+            self.history[:, 0] = clipped
+        thrust, tilt_rate = scale_action(applied, self.params)
         self.vehicles.step(thrust, tilt_rate, self.task.control_substeps)
         self.steps += 1
         obs = self.observe()
-        terms = reward_terms(self.task, obs, np.clip(a, -1.0, 1.0))
+        truth = self.true_obs
+        terms = reward_terms(self.task, truth, clipped, self.layout)
         reward = sum(terms.values())
-        terminated = out_of_bounds(self.task, obs)
+        terminated = out_of_bounds(self.task, truth)
+        if self.conditions.ground:
+            terminated |= _capsized(truth, self.vehicles.position_m[:, 2] - self.rest_height_m)
         truncated = (self.steps >= self.task.max_steps) & ~terminated
         info = {f"reward_{k}": v for k, v in terms.items()}
-        info["distance_m"] = distance_to_goal(obs)
+        info["distance_m"] = distance_to_goal(truth)
         return obs, reward, terminated, truncated, info
 
 
-def _spaces(params: VehicleParams):
-    obs_space = gymnasium.spaces.Box(-np.inf, np.inf, (observation_dim(params.has_tilt),), np.float64)
+def _capsized(obs: np.ndarray, height_m: np.ndarray) -> np.ndarray:
+    """Tipped past 90 degrees near the ground: a crash (R[2, 2] is the body z axis's up component)."""
+    return (obs[:, ROTATION.start + 8] < 0.0) & (height_m < 0.3)
+
+
+def _rest_height(params: VehicleParams) -> float:
+    """Where the centre of mass settles with the rotors off on the ground (the landed height)."""
+    batch = VehicleBatch(params, 1, contacts=True, sensors=False)
+    batch.reset(0, position_m=(0.0, 0.0, 0.3), rotor_thrust_n=0.0)
+    for _ in range(200):
+        batch.step(np.zeros((1, 4)), np.zeros((1, 4)) if params.has_tilt else None)
+    return float(batch.position_m[0, 2])
+
+
+def _spaces(params: VehicleParams, conditions: FlightConditions = FlightConditions()):
+    obs_space = gymnasium.spaces.Box(-np.inf, np.inf, (conditions.layout.dim(params.has_tilt),), np.float64)
     act_space = gymnasium.spaces.Box(-1.0, 1.0, (params.n_actuators,), np.float32)
     return obs_space, act_space
 
@@ -130,12 +209,14 @@ class HoverVecEnv(gymnasium.vector.VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 64, vehicle: str | VehicleParams = "tiltrotor", task: HoverTask | None = None,
-                 faults: FaultConfig | None = None, randomisation: Randomisation | None = None):
+                 faults: FaultConfig | None = None, randomisation: Randomisation | None = None,
+                 conditions: FlightConditions = FlightConditions()):
         self.params = _resolve(vehicle)
         self.task = task or HoverTask()
         self.num_envs = num_envs
-        self.core = HoverBatch(self.params, self.task, num_envs, faults or FaultConfig(), randomisation or Randomisation())
-        self.single_observation_space, self.single_action_space = _spaces(self.params)
+        self.core = HoverBatch(self.params, self.task, num_envs, faults or FaultConfig(), randomisation or Randomisation(),
+                               conditions)
+        self.single_observation_space, self.single_action_space = _spaces(self.params, conditions)
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
         self.dt = self.task.control_substeps * self.params.timestep_s

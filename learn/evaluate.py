@@ -12,7 +12,7 @@ import numpy as np
 from autopilot.control.carrot import carrot
 from learn.envs import HoverBatch
 from learn.task import HoverTask
-from learn.trials import run_trials
+from learn.trials import TrialConditions, run_trials
 from sitl.faults import FaultConfig, Randomisation
 from vectorpilot.messages import Setpoint
 from vectorpilot.vehicle import VehicleParams
@@ -128,15 +128,17 @@ SELECTION_SEEDS = range(10_000, 10_200)   # choose the shipped seed on these sta
 REPORT_SEEDS = range(0, 200)              # ...and report on these, which played no part in choosing
 
 
-def hover_score(params: VehicleParams, make_controller, seeds, processes: int = 2) -> dict:
+def hover_score(params: VehicleParams, make_controller, seeds, processes: int = 2,
+                conditions: TrialConditions = TrialConditions()) -> dict:
     """The hover target on `seeds` of the paper's training start distribution (goal (0, 0, 5)):
     starts reached within 0.2 m inside 1500 steps, starts that left the cube, and the median
-    final distance of the rest. `make_controller` must be picklable."""
-    results = run_trials(params, HoverTask(), make_controller, seeds, processes=processes)
+    and 95th percentile final distance of the rest. `make_controller` must be picklable."""
+    results = run_trials(params, HoverTask(), make_controller, seeds, processes=processes, conditions=conditions)
     finals = [r.final_distance_m for r in results if not r.left_bounds]
     return {"reached": sum(r.reached for r in results), "of": len(results),
             "left_cube": sum(r.left_bounds for r in results),
-            "median_final_m": float(np.median(finals)) if finals else float("nan")}
+            "median_final_m": float(np.median(finals)) if finals else float("nan"),
+            "p95_final_m": float(np.percentile(finals, 95)) if finals else float("nan")}
 
 
 def hover_scores(runs: dict[int, dict[str, Path]], processes: int = 2, selection=SELECTION_SEEDS,
@@ -161,7 +163,7 @@ def hover_scores(runs: dict[int, dict[str, Path]], processes: int = 2, selection
             rows.append({"seed": seed, "vehicle": vehicle, "selection_reached": chosen_on["reached"],
                          "selection_of": chosen_on["of"], "report_reached": reported["reached"],
                          "report_of": reported["of"], "report_left_cube": reported["left_cube"],
-                         "report_median_final_m": reported["median_final_m"]})
+                         "report_median_final_m": reported["median_final_m"], "report_p95_final_m": reported["p95_final_m"]})
     return rows
 
 

@@ -10,9 +10,15 @@ from torch import nn
 from autopilot.control.policy import NumpyActor
 
 
-def actor_arrays(actor: nn.Module) -> dict[str, np.ndarray]:
+def actor_arrays(actor: nn.Module, ground: bool = False) -> dict[str, np.ndarray]:
+    """The weights, plus what the actor observes and (`ground`) whether it trained on the ground."""
     arrays = {k: v.detach().cpu().double().numpy() for k, v in actor.state_dict().items()}
     arrays["architecture"] = np.array("tiltrotor" if actor.act_dim == 8 else "quadcopter")
+    if actor.layout.heading_frame:
+        arrays["observation"] = np.array(actor.layout.name)
+        arrays["action_history"] = np.array(actor.layout.action_history)
+    if ground:
+        arrays["ground"] = np.array(True)
     return arrays
 
 
@@ -26,12 +32,11 @@ def write_policy(arrays: dict[str, np.ndarray], path: str | Path) -> Path:
     return path
 
 
-def export_policy(actor: nn.Module, path: str | Path) -> Path:
-    return write_policy(actor_arrays(actor), path)
+def export_policy(actor: nn.Module, path: str | Path, ground: bool = False) -> Path:
+    return write_policy(actor_arrays(actor, ground), path)
 
 
 def numpy_actor(actor: nn.Module) -> NumpyActor:
-    arrays = actor_arrays(actor)
-    architecture = str(arrays.pop("architecture"))
+    arrays = {k: v.detach().cpu().double().numpy() for k, v in actor.state_dict().items()}
     scale, mean = arrays.pop("obs_scale"), arrays.pop("obs_mean")
-    return NumpyActor(architecture, arrays, scale, mean)
+    return NumpyActor("tiltrotor" if actor.act_dim == 8 else "quadcopter", arrays, scale, mean, layout=actor.layout)

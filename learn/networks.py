@@ -7,6 +7,10 @@
 |                   | [A2, T1] -> M1 (64) -> 8, tanh output                               |
 | critic            | 18 or 22 -> C1 (64) -> C2 (64) -> 1                                  |
 
+The widths are the paper's layout; the flight layout (`vectorpilot.observation`) widens
+the base and tilt inputs by the action history and keeps the same split, so the
+developmental transfer works the same on it.
+
 Inputs are normalised inside the network by buffers (fixed scales from
 `observation_scale`, or running statistics), so a policy's normalisation travels with
 its weights.
@@ -22,21 +26,20 @@ import numpy as np
 import torch
 from torch import nn
 
-from vectorpilot.observation import BASE_DIM, E_OMEGA, E_P, E_TILT, E_V, ROTATION, TILT_DIM
+from vectorpilot.observation import E_OMEGA, E_P, E_V, PAPER, ROTATION, ObservationLayout
 
 HIDDEN = 64
 TILT_HIDDEN = 32
 
 
 def observation_scale(dim: int) -> np.ndarray:
-    """Typical magnitude of each observation entry: metres, 2 m/s, 1, 5 rad/s, 1 rad."""
+    """Typical magnitude of each observation entry: metres, 2 m/s, 1, 5 rad/s; tilts (rad)
+    and previous actions 1."""
     scale = np.ones(dim)
     scale[E_P] = 1.0
     scale[E_V] = 2.0
     scale[ROTATION] = 1.0
     scale[E_OMEGA] = 5.0
-    if dim == TILT_DIM:
-        scale[E_TILT] = 1.0
     return scale
 
 
@@ -70,13 +73,14 @@ class _Scaled(nn.Module):
 
 
 class QuadActor(_Scaled):
-    """18 -> A1 -> A2 -> 4: the quadcopter policy's mean action."""
+    """base -> A1 -> A2 -> 4: the quadcopter policy's mean action."""
 
-    obs_dim, act_dim = BASE_DIM, 4
+    act_dim = 4
 
-    def __init__(self, hidden: int = HIDDEN):
-        super().__init__(BASE_DIM)
-        self.a1 = orthogonal(nn.Linear(BASE_DIM, hidden))
+    def __init__(self, hidden: int = HIDDEN, layout: ObservationLayout = PAPER):
+        super().__init__(layout.base_dim)
+        self.layout, self.obs_dim = layout, layout.base_dim
+        self.a1 = orthogonal(nn.Linear(layout.base_dim, hidden))
         self.a2 = orthogonal(nn.Linear(hidden, hidden))
         self.out = orthogonal(nn.Linear(hidden, 4), 0.01)
 
@@ -86,22 +90,23 @@ class QuadActor(_Scaled):
 
 
 class TiltActor(_Scaled):
-    """A1, A2 on the 18-D base observation, T1 on the 4 tilt errors, M1 joining them -> 8."""
+    """A1, A2 on the base observation, T1 on the tilt part, M1 joining them -> 8."""
 
-    obs_dim, act_dim = TILT_DIM, 8
+    act_dim = 8
 
-    def __init__(self, hidden: int = HIDDEN, tilt_hidden: int = TILT_HIDDEN):
-        super().__init__(TILT_DIM)
-        self.a1 = orthogonal(nn.Linear(BASE_DIM, hidden))
+    def __init__(self, hidden: int = HIDDEN, tilt_hidden: int = TILT_HIDDEN, layout: ObservationLayout = PAPER):
+        super().__init__(layout.dim(True))
+        self.layout, self.obs_dim, self.base_dim = layout, layout.dim(True), layout.base_dim
+        self.a1 = orthogonal(nn.Linear(layout.base_dim, hidden))
         self.a2 = orthogonal(nn.Linear(hidden, hidden))
-        self.t1 = orthogonal(nn.Linear(TILT_DIM - BASE_DIM, tilt_hidden))
+        self.t1 = orthogonal(nn.Linear(layout.tilt_dim, tilt_hidden))
         self.m1 = orthogonal(nn.Linear(hidden + tilt_hidden, hidden))
         self.out = orthogonal(nn.Linear(hidden, 8), 0.01)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = self.normalise(obs)
-        base = torch.tanh(self.a2(torch.tanh(self.a1(x[..., :BASE_DIM]))))
-        tilt = torch.tanh(self.t1(x[..., BASE_DIM:]))
+        base = torch.tanh(self.a2(torch.tanh(self.a1(x[..., :self.base_dim]))))
+        tilt = torch.tanh(self.t1(x[..., self.base_dim:]))
         return torch.tanh(self.out(torch.tanh(self.m1(torch.cat([base, tilt], dim=-1)))))
 
 
@@ -122,5 +127,5 @@ class Critic(_Scaled):
         return self.out(torch.tanh(self.c2(torch.tanh(self.c1(x))))).squeeze(-1)
 
 
-def make_actor(has_tilt: bool, hidden: int = HIDDEN) -> nn.Module:
-    return TiltActor(hidden=hidden) if has_tilt else QuadActor(hidden=hidden)
+def make_actor(has_tilt: bool, hidden: int = HIDDEN, layout: ObservationLayout = PAPER) -> nn.Module:
+    return TiltActor(hidden=hidden, layout=layout) if has_tilt else QuadActor(hidden=hidden, layout=layout)

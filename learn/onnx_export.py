@@ -19,7 +19,6 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 from autopilot.control.policy import META_PREFIX, NumpyActor, OnnxActor, PolicyError
-from vectorpilot.observation import BASE_DIM
 
 OPSET = 17  # onnxruntime 1.16 and later run it; so do onnx2tf and onnx-tf on the way to TFLite
 REFERENCE_COUNT = 16
@@ -63,7 +62,7 @@ def policy_graph(actor: NumpyActor) -> onnx.ModelProto:
         y = g.dense(h, actor, "out", "tanh")
     elif actor.architecture == "tiltrotor":
         axis, start, split, end = (g.const(n, np.array([v], np.int64)) for n, v in
-                                   (("axis1", 1), ("start", 0), ("split", BASE_DIM), ("end", actor.obs_dim)))
+                                   (("axis1", 1), ("start", 0), ("split", actor.base_dim), ("end", actor.obs_dim)))
         base_in = g.node("Slice", [x, start, split, axis], "base_obs")
         tilt_in = g.node("Slice", [x, split, end, axis], "tilt_obs")
         base = g.dense(g.dense(base_in, actor, "a1", "tanh"), actor, "a2", "tanh")
@@ -108,7 +107,8 @@ def export_onnx(policy: str | Path, out: str | Path) -> tuple[Path, float]:
     model = policy_graph(actor)
     obs = reference_observations(actor)
     action = np.array([actor(o) for o in obs])
-    metadata = {"architecture": actor.architecture, "reference_obs": json.dumps(obs.tolist()),
+    metadata = {"architecture": actor.architecture, "observation": actor.layout.name,
+                "action_history": str(actor.layout.action_history), "ground": "true" if actor.ground else "false", "reference_obs": json.dumps(obs.tolist()),
                 "reference_action": json.dumps(action.tolist()), "source": policy.name,
                 "source_sha256": hashlib.sha256(policy.read_bytes()).hexdigest()}
     helper.set_model_props(model, {META_PREFIX + k: v for k, v in metadata.items()})

@@ -22,9 +22,8 @@ from torch import nn
 
 from learn.envs import HoverVecEnv
 from learn.networks import Critic, make_actor
-from learn.task import HoverTask
+from learn.task import FlightConditions, HoverTask
 from vectorpilot.config import load_yaml, param
-from vectorpilot.observation import BASE_DIM
 from vectorpilot.vehicle import VehicleParams
 
 CONFIG_DIR = Path(__file__).parent / "configs"
@@ -64,6 +63,15 @@ class PPOConfig:
     train_attitude_max_rad: float = param(math.pi / 3, unit="rad", lo=0.0, hi=math.pi, doc="HoverTask.start_attitude_max_rad during training (pi/3 = the paper's starts)")
     hidden: int = param(64, lo=4, hi=4096, doc="width of A1, A2, C1, C2 and M1")
     checkpoint_every: int = param(50, lo=1, hi=10**6, doc="updates between checkpoints")
+    alpha_yaw: float = param(0.0, lo=0.0, hi=1e6, doc="HoverTask.alpha_yaw during training (the flight task's heading reward)")
+    precision_bonus: float = param(0.0, lo=0.0, hi=1e6, doc="HoverTask.precision_bonus during training")
+    precision_scale_m: float = param(0.05, unit="m", lo=1e-3, hi=10.0, doc="HoverTask.precision_scale_m during training")
+    flight: FlightConditions = param(FlightConditions(), doc="the flight task's conditions (none: the paper's hover task)")
+
+    @property
+    def layout(self):
+        """The observation layout the policy trains on (the flight layout when any condition is set)."""
+        return self.flight.layout
 
 
 def load_config(name_or_path: str) -> PPOConfig:
@@ -97,7 +105,7 @@ class Agent(nn.Module):
 
     def __init__(self, has_tilt: bool, cfg: PPOConfig, actor: nn.Module | None = None, critic: nn.Module | None = None):
         super().__init__()
-        self.actor = actor if actor is not None else make_actor(has_tilt, cfg.hidden)
+        self.actor = actor if actor is not None else make_actor(has_tilt, cfg.hidden, cfg.layout)
         self.critic = critic if critic is not None else Critic(self.actor.obs_dim, cfg.hidden)
         log_std = torch.full((self.actor.act_dim,), math.log(cfg.init_sigma))
         if cfg.sigma == "learned":
@@ -139,8 +147,9 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
     task = HoverTask(control_substeps=cfg.control_substeps, so3_episodes=math.ceil(cfg.so3_episodes / cfg.num_envs),
                      goal_bonus=cfg.goal_bonus, goal_bonus_radius_m=cfg.goal_bonus_radius_m, bound_half_width_m=cfg.train_bound_m,
                      start_attitude_max_rad=cfg.train_attitude_max_rad, start_half_width_m=cfg.train_start_half_width_m,
-                     max_steps=cfg.train_max_steps)
-    envs = HoverVecEnv(cfg.num_envs, params, task=task)
+                     max_steps=cfg.train_max_steps, alpha_yaw=cfg.alpha_yaw, precision_bonus=cfg.precision_bonus,
+                     precision_scale_m=cfg.precision_scale_m)
+    envs = HoverVecEnv(cfg.num_envs, params, task=task, conditions=cfg.flight)
     agent = agent if agent is not None else Agent(params.has_tilt, cfg)
     trainable = [p for p in agent.parameters() if p.requires_grad]
     optimizer = torch.optim.Adam(trainable, lr=cfg.learning_rate, betas=tuple(cfg.adam_betas), eps=1e-5)
@@ -180,7 +189,7 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
             writer.writeheader()
     start_update = global_step // batch
     # Transferred, frozen layers keep the input normalisation they were trained with.
-    frozen_dims = BASE_DIM if not agent.actor.a1.weight.requires_grad else 0
+    frozen_dims = agent.actor.layout.base_dim if not agent.actor.a1.weight.requires_grad else 0
     stats = RunningStats(dim)
     start = time.perf_counter()
     for update in range(start_update, start_update + num_updates):

@@ -1,4 +1,5 @@
-"""The hover task of Sec. 3 of the paper: initial states, reward (3)/(4), termination.
+"""The hover task of Sec. 3 of the paper: initial states, reward (3)/(4), termination;
+and the flight conditions the flight task adds to it (`FlightConditions`).
 
 The task computes from state arrays and never steps physics (dm_control's split): the
 environments, the evaluation trials and the PID tests all share it.
@@ -12,8 +13,8 @@ import math
 import numpy as np
 
 from vectorpilot.config import ConfigError, param
-from vectorpilot.observation import E_OMEGA, E_P, E_TILT, E_V, ROTATION
-from vectorpilot.rotations import euler_to_quat, uniform_quaternion
+from vectorpilot.observation import E_OMEGA, E_P, E_V, PAPER, ROTATION, ObservationLayout, heading_error_rad
+from vectorpilot.rotations import euler_to_quat, quat_multiply, uniform_quaternion
 
 # Row-major indices of R[2, 0], R[2, 1], R[2, 2] inside the observation.
 _R20, _R21, _R22 = ROTATION.start + 6, ROTATION.start + 7, ROTATION.start + 8
@@ -44,6 +45,10 @@ class HoverTask:
     alpha_tilt: float = param(0.5, lo=0.0, hi=1e6, doc="weight of |e_tilt| (tilt-rotor, Eq. 4)")
     goal_bonus: float = param(0.0, lo=0.0, hi=1e6, doc="not in the paper (0): bonus per step within goal_bonus_radius_m, as the released code's +15")
     goal_bonus_radius_m: float = param(0.0866, unit="m", lo=0.0, hi=100.0, doc="radius of the goal bonus (released code: |(0.05, 0.05, 0.05)|)")
+    alpha_yaw: float = param(0.0, lo=0.0, hi=1e6, doc="not in the paper (0): weight of |heading error| (flight layout only)")
+    precision_bonus: float = param(0.0, lo=0.0, hi=1e6, doc="not in the paper (0): a bonus per step of this times "
+                                   "exp(-|e_p| / precision_scale_m), sharpest at the goal")
+    precision_scale_m: float = param(0.05, unit="m", lo=1e-3, hi=10.0, doc="length scale of the precision bonus")
 
     def __post_init__(self) -> None:
         if self.start_half_width_m >= self.bound_half_width_m:
@@ -85,9 +90,10 @@ def _norm(x: np.ndarray) -> np.ndarray:
     return np.sqrt(total)
 
 
-def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray) -> dict[str, np.ndarray]:
+def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray,
+                 layout: ObservationLayout = PAPER) -> dict[str, np.ndarray]:
     """The signed parts of reward (3), or (4) with a tilt observation; their sum is the reward."""
-    has_tilt = obs.shape[-1] > E_TILT.start
+    has_tilt = obs.shape[-1] > layout.dim(False)
     roll = np.arctan2(obs[..., _R21], obs[..., _R22])
     pitch = np.arcsin(np.clip(obs[..., _R20], -1.0, 1.0))
     terms = {
@@ -100,9 +106,13 @@ def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray) -> dict[s
         "pitch": -task.alpha_theta * np.abs(pitch),
     }
     if has_tilt:
-        terms["tilt"] = -task.alpha_tilt * _norm(obs[..., E_TILT])
+        terms["tilt"] = -task.alpha_tilt * _norm(obs[..., layout.tilt_slice()])
     if task.goal_bonus:
         terms["goal_bonus"] = np.where(_norm(obs[..., E_P]) < task.goal_bonus_radius_m, task.goal_bonus, 0.0)
+    if task.alpha_yaw and layout.heading_frame:
+        terms["heading"] = -task.alpha_yaw * np.abs(heading_error_rad(obs))
+    if task.precision_bonus:
+        terms["precision"] = task.precision_bonus * np.exp(-_norm(obs[..., E_P]) / task.precision_scale_m)
     return terms
 
 
@@ -115,3 +125,104 @@ def out_of_bounds(task: HoverTask, obs: np.ndarray) -> np.ndarray:
 
 def distance_to_goal(obs: np.ndarray) -> np.ndarray:
     return _norm(obs[..., E_P])
+
+
+WHITE_SHARE = 0.25   # white noise std per step, as a share of the episode bias's std
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightConditions:
+    """What the autopilot really meets, drawn per training episode; all off by default (the
+    paper's ideal conditions). Noise is a bias of the given standard deviation held for the
+    episode plus white noise of a quarter of it per step (`WHITE_SHARE`): the sensor
+    estimator's errors drift slowly (GPS) more than they jitter. Reward and termination see the true state."""
+
+    action_history: int = param(0, lo=0, hi=64, doc="previous actions in the observation (the flight layout)")
+    delay_steps_max: int = param(0, lo=0, hi=64, doc="actions reach the rotors after 0..this control periods, drawn per episode")
+    position_noise_m: float = param(0.0, unit="m", lo=0.0, hi=10.0, doc="observed position error: bias and white noise std")
+    velocity_noise_mps: float = param(0.0, unit="m/s", lo=0.0, hi=10.0, doc="observed velocity: bias and white noise std")
+    attitude_noise_rad: float = param(0.0, unit="rad", lo=0.0, hi=1.0, doc="observed attitude: small-rotation bias and white noise std")
+    rate_noise_rads: float = param(0.0, unit="rad/s", lo=0.0, hi=10.0, doc="observed body rates: bias and white noise std")
+    tilt_noise_rad: float = param(0.0, unit="rad", lo=0.0, hi=1.0, doc="observed tilt angles: white noise std")
+    disturbance_force_g: float = param(0.0, lo=0.0, hi=1.0, doc="a constant force per episode, std as a fraction of m g (RLtools: 1/20)")
+    dynamics_spread: float = param(0.0, lo=0.0, hi=0.5, doc="mass, inertia, motor lag and thrust gain each drawn in 1 +- this")
+    takeoff_fraction: float = param(0.0, lo=0.0, hi=1.0, doc="episodes that start at rest on the ground with the goal above")
+    landing_fraction: float = param(0.0, lo=0.0, hi=1.0, doc="episodes that start low with the goal at or under the ground")
+    start_yaw_max_rad: float = param(0.0, unit="rad", lo=0.0, hi=math.pi, doc="heading error at the start in +-this (0: the task's attitudes)")
+
+    def __post_init__(self) -> None:
+        if self.takeoff_fraction + self.landing_fraction > 1.0:
+            raise ConfigError(f"takeoff_fraction + landing_fraction ({self.takeoff_fraction + self.landing_fraction:g}) exceed 1")
+
+    @property
+    def layout(self) -> ObservationLayout:
+        return ObservationLayout(heading_frame=True, action_history=self.action_history) if self.enabled else PAPER
+
+    @property
+    def enabled(self) -> bool:
+        return self != FlightConditions()
+
+    @property
+    def ground(self) -> bool:
+        """Some episodes touch the ground: the physics needs contacts."""
+        return self.takeoff_fraction > 0 or self.landing_fraction > 0
+
+
+LANDING_AIM_BELOW_M = 0.06   # landing goals from this far under the landed height (the ground plane) ...
+
+
+def sample_ground_start(conditions: FlightConditions, task: HoverTask, rng: np.random.Generator, rest_height_m: float,
+                        start: dict) -> tuple[dict, np.ndarray] | None:
+    """A takeoff or landing episode instead of `start`, or None for an airborne one.
+
+    Takeoff: at rest on the ground (rotors idle), level, the goal 0.3-1.5 m above and up to
+    0.3 m aside (the navigator's carrot climbs from where the vehicle stands). Landing: 0.1-1.5 m
+    up, slow and near level, the goal from the ground plane (where the supervisor lets a
+    ground-trained policy aim a landing) to just above the landed height."""
+    u = rng.random(8)
+    kind = u[0]
+    if kind >= conditions.takeoff_fraction + conditions.landing_fraction:
+        return None
+    base = np.array([0.0, 0.0, rest_height_m])
+    yaw = (2.0 * u[1] - 1.0) * math.pi
+    if kind < conditions.takeoff_fraction:
+        goal = base + np.array([0.6 * u[2] - 0.3, 0.6 * u[3] - 0.3, 0.3 + 1.2 * u[4]])
+        state = {"position_m": base, "quaternion_wxyz": euler_to_quat(np.array([0.0, 0.0, yaw])),
+                 "velocity_mps": np.zeros(3), "angular_velocity_rads": np.zeros(3),
+                 "tilt_rad": np.zeros_like(start["tilt_rad"]), "rotor_thrust_n": 0.0}
+    else:
+        tilt_small = (2.0 * rng.random(3) - 1.0) * np.array([0.2, 0.2, 0.0])
+        position = base + np.array([0.0, 0.0, 0.1 + 1.4 * u[2]])
+        goal = np.array([0.6 * u[3] - 0.3, 0.6 * u[4] - 0.3, rest_height_m - LANDING_AIM_BELOW_M + 0.08 * u[5]])
+        goal[2] = min(goal[2], position[2])
+        state = {**start, "position_m": position, "quaternion_wxyz": euler_to_quat(tilt_small + np.array([0.0, 0.0, yaw])),
+                 "velocity_mps": start["velocity_mps"] * 0.5, "angular_velocity_rads": start["angular_velocity_rads"] * 0.3,
+                 "tilt_rad": start["tilt_rad"] * 0.3}
+    return state, goal
+
+
+def sensing_bias(conditions: FlightConditions, rng: np.random.Generator) -> np.ndarray:
+    """One episode's (4, 3) sensing bias: position, velocity, attitude rotation vector, rates."""
+    c = conditions
+    return rng.standard_normal((4, 3)) * np.array([c.position_noise_m, c.velocity_noise_mps, c.attitude_noise_rad,
+                                                  c.rate_noise_rads])[:, None]
+
+
+def sensed_state(conditions: FlightConditions, bias: np.ndarray, white: np.ndarray, position_m, velocity_mps,
+                 quaternion_wxyz, angular_velocity_rads, tilt_rad) -> tuple[np.ndarray, ...]:
+    """The state as the controller sees it: each of position, velocity, attitude (a small body
+    rotation) and body rates off by its episode bias plus white noise, the tilts by white noise.
+
+    `bias` (..., 4, 3): position, velocity, attitude rotation vector, rates, drawn per episode
+    with the conditions' standard deviations; `white` (..., 16): standard normal draws."""
+    c = conditions
+    std = np.array([c.position_noise_m, c.velocity_noise_mps, c.attitude_noise_rad, c.rate_noise_rads])
+    off = bias + white[..., :12].reshape(bias.shape) * (WHITE_SHARE * std)[:, None]
+    half = 0.5 * off[..., 2, :]
+    turn = np.concatenate([np.ones(half.shape[:-1] + (1,)), half], axis=-1)
+    turn /= np.linalg.norm(turn, axis=-1, keepdims=True)
+    tilt = np.asarray(tilt_rad)
+    if tilt.shape[-1]:
+        tilt = tilt + white[..., 12:16] * c.tilt_noise_rad
+    return (position_m + off[..., 0, :], velocity_mps + off[..., 1, :], quat_multiply(quaternion_wxyz, turn),
+            angular_velocity_rads + off[..., 3, :], tilt)

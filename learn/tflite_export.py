@@ -51,9 +51,9 @@ def torch_actor(actor: NumpyActor) -> nn.Module:
     """The actor's forward pass as a float32 torch module holding its weights (eval mode)."""
     w = actor.weights
     if actor.architecture == "quadcopter":
-        module = QuadActor(hidden=w["a1.weight"].shape[0])
+        module = QuadActor(hidden=w["a1.weight"].shape[0], layout=actor.layout)
     elif actor.architecture == "tiltrotor":
-        module = TiltActor(hidden=w["a1.weight"].shape[0], tilt_hidden=w["t1.weight"].shape[0])
+        module = TiltActor(hidden=w["a1.weight"].shape[0], tilt_hidden=w["t1.weight"].shape[0], layout=actor.layout)
     else:
         module = MlpActor(actor)
         w = {f"mlp.{i}.{kind}": w[f"{layer}.{kind}"] for i, layer in enumerate(actor.layers) for kind in ("weight", "bias")}

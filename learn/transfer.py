@@ -20,7 +20,6 @@ import torch
 
 from learn.networks import Critic, QuadActor, TiltActor, xavier_small
 from learn.ppo import Agent, PPOConfig
-from vectorpilot.observation import BASE_DIM, TILT_DIM
 
 
 @contextlib.contextmanager
@@ -35,16 +34,17 @@ def developmental_agent(quad: Agent, cfg: PPOConfig, seed: int) -> Agent:
     if not isinstance(quad.actor, QuadActor):
         raise ValueError("developmental transfer starts from a quadcopter agent")
     with _seeded(seed):
-        actor = TiltActor(hidden=quad.actor.a1.out_features)
-        critic = Critic(TILT_DIM, hidden=quad.critic.c1.out_features)
+        layout = quad.actor.layout
+        actor = TiltActor(hidden=quad.actor.a1.out_features, layout=layout)
+        critic = Critic(layout.dim(True), hidden=quad.critic.c1.out_features)
         for layer in (actor.t1, actor.m1, actor.out, critic.c1):
             xavier_small(layer)
     with torch.no_grad():
         actor.a1.load_state_dict(quad.actor.a1.state_dict())
         actor.a2.load_state_dict(quad.actor.a2.state_dict())
         for net, source in ((actor, quad.actor), (critic, quad.critic)):
-            net.obs_mean[:BASE_DIM] = source.obs_mean
-            net.obs_scale[:BASE_DIM] = source.obs_scale
+            net.obs_mean[:layout.base_dim] = source.obs_mean
+            net.obs_scale[:layout.base_dim] = source.obs_scale
         critic.c2.load_state_dict(quad.critic.c2.state_dict())
         critic.out.load_state_dict(quad.critic.out.state_dict())
     for layer in (actor.a1, actor.a2):

@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from learn.envs import HoverBatch
-from learn.task import HoverTask, distance_to_goal, out_of_bounds
+from learn.task import FlightConditions, HoverTask, distance_to_goal, out_of_bounds, sensed_state, sensing_bias
 from sitl.faults import FaultConfig, Randomisation
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.vehicle import ROTORS, VehicleParams
@@ -41,9 +41,32 @@ def faulty_servos_for(seed: int, count: int) -> tuple[str, ...]:
     return tuple(ROTORS[i] for i in sorted(rng.choice(4, size=count, replace=False)))
 
 
+@dataclasses.dataclass(frozen=True)
+class TrialConditions:
+    """What a trial's controller flies through: its commands reach the rotors `delay_steps`
+    control periods late, and it sees the state with the noise of `sensing` (a bias drawn
+    from the trial's seed, white noise per step; `learn.task.sensed_state`)."""
+
+    delay_steps: int = 0
+    sensing: FlightConditions = FlightConditions()
+
+    @classmethod
+    def flight(cls, delay_ms: float = 30.0, period_s: float = 0.01) -> "TrialConditions":
+        """The simulator's link delaying its frames by `delay_ms` in real time (`sitl --delay-ms`),
+        on the flight recipe's sensor noise: the state arrives that late and the command acts
+        from the next physics step, one more period."""
+        from learn.ppo import load_config
+
+        sensing = load_config("flight").flight
+        return cls(int(round(delay_ms * 1e-3 / period_s)) + 1,
+                   FlightConditions(position_noise_m=sensing.position_noise_m, velocity_noise_mps=sensing.velocity_noise_mps,
+                                    attitude_noise_rad=sensing.attitude_noise_rad, rate_noise_rads=sensing.rate_noise_rads,
+                                    tilt_noise_rad=sensing.tilt_noise_rad))
+
+
 def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, seed: int, *,
               n_faulty_servos: int = 0, faults: FaultConfig | None = None, record: bool = False,
-              stop_when_reached: bool = False) -> TrialResult:
+              stop_when_reached: bool = False, conditions: TrialConditions = TrialConditions()) -> TrialResult:
     """Fly one seeded hover trial for `task.max_steps` control steps (or until out of bounds)."""
     batch = HoverBatch(params, task, 1, faults or FaultConfig(), Randomisation())
     batch.seed(0, seed)
@@ -57,9 +80,15 @@ def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, se
     dt = task.control_substeps * params.timestep_s
     log = {k: [] for k in ("time_s", "position_m", "quaternion_wxyz", "tilt_rad", "thrust_n", "tilt_rate_rads")}
     reached_at, left = None, False
+    noise_rng = np.random.default_rng([seed, 4243])
+    bias = sensing_bias(conditions.sensing, noise_rng)
+    on_the_way: list[ActuatorCommand] = []
     for step in range(task.max_steps):
         state = batch.vehicles.state(0)
-        command = controller.update(state, setpoint, dt)
+        command = controller.update(_sensed(conditions, state, bias, noise_rng), setpoint, dt)
+        if conditions.delay_steps:
+            on_the_way.append(command)
+            command = on_the_way.pop(0) if len(on_the_way) > conditions.delay_steps else _hover(params)
         if record:
             log["time_s"].append(state.time_s)
             log["position_m"].append(state.position_m)
@@ -81,6 +110,21 @@ def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, se
     return TrialResult(seed=seed, reached=reached_at is not None,
                        steps_to_reach=reached_at, left_bounds=left,
                        final_distance_m=float(distance_to_goal(obs)[0]), faulty_servos=broken, trajectory=trajectory)
+
+
+def _sensed(conditions: TrialConditions, state: VehicleState, bias: np.ndarray, rng: np.random.Generator) -> VehicleState:
+    if not conditions.sensing.enabled:
+        return state
+    position, velocity, quat, rates, tilt = sensed_state(conditions.sensing, bias, rng.standard_normal(16), state.position_m,
+                                                         state.velocity_mps, state.quaternion_wxyz,
+                                                         state.angular_velocity_rads, state.tilt_rad)
+    return dataclasses.replace(state, position_m=position, velocity_mps=velocity, quaternion_wxyz=quat,
+                               angular_velocity_rads=rates, tilt_rad=tilt)
+
+
+def _hover(params: VehicleParams) -> ActuatorCommand:
+    """What the rotors hold before the first delayed command arrives."""
+    return ActuatorCommand(thrust_n=np.full(4, params.hover_thrust_n), tilt_rate_rads=np.zeros(params.n_actuators - 4))
 
 
 def _run_one(job) -> TrialResult:

@@ -1,15 +1,28 @@
-"""The one observation builder (Sec. 3.4 of the paper), shared by training and the autopilot.
+"""The one observation builder, shared by training and the autopilot, in two layouts.
+
+The paper's layout (`PAPER`, Sec. 3.4): errors in the world frame, nothing else.
 
 | index | name    | meaning                                        | unit  |
 |-------|---------|------------------------------------------------|-------|
 | 0:3   | e_p     | position - goal, world frame                    | m     |
-| 3:6   | e_v     | velocity - desired velocity (0), world frame    | m/s   |
+| 3:6   | e_v     | velocity - desired velocity, world frame        | m/s   |
 | 6:15  | R       | rotation matrix R_{B/E}, row-major flattened    | -     |
 | 15:18 | e_omega | body rates - desired rates (0), body frame      | rad/s |
 | 18:22 | e_tilt  | tilt angles - desired tilts (0), tilt-rotor only | rad   |
+
+The flight layout (`ObservationLayout(heading_frame=True, action_history=H)`): e_p, e_v
+and R are expressed in the setpoint's heading frame (the world turned by the setpoint's
+yaw about z, as PX4's RAPTOR does), so the heading error is part of R and one policy
+tracks any heading; and the last H actions follow, so a policy flying through a delayed
+link can tell what it has already commanded. The base part (what the quadcopter sees,
+and what the tilt-rotor's transferred layers see) is e_p, e_v, R, e_omega, then the H
+previous thrust actions (most recent first); the tilt-rotor's tilt part is e_tilt, then
+the H previous tilt-rate actions.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -23,35 +36,114 @@ E_OMEGA = slice(15, 18)
 E_TILT = slice(18, 22)
 BASE_DIM = 18
 TILT_DIM = 22
+STATE_DIM = 18            # e_p, e_v, R, e_omega: the part every layout starts with
+ROTORS = 4                # thrust actions, and tilt-rate actions of a tilt-rotor
 
 
-def observation_dim(has_tilt: bool) -> int:
-    return TILT_DIM if has_tilt else BASE_DIM
+@dataclasses.dataclass(frozen=True)
+class ObservationLayout:
+    """What a policy observes; a policy file records it (`name`, `action_history`)."""
+
+    heading_frame: bool = False
+    action_history: int = 0
+
+    def __post_init__(self) -> None:
+        if self.action_history < 0 or (self.action_history and not self.heading_frame):
+            raise ValueError(f"the paper's layout has no action history (got {self.action_history})")
+
+    @property
+    def name(self) -> str:
+        return "flight" if self.heading_frame else "paper"
+
+    @classmethod
+    def named(cls, name: str, action_history: int = 0) -> "ObservationLayout":
+        if name == "paper":
+            return cls()
+        if name == "flight":
+            return cls(True, action_history)
+        raise ValueError(f"unknown observation layout {name!r} (known: paper, flight)")
+
+    @property
+    def base_dim(self) -> int:
+        return STATE_DIM + ROTORS * self.action_history
+
+    @property
+    def tilt_dim(self) -> int:
+        return ROTORS + ROTORS * self.action_history
+
+    def dim(self, has_tilt: bool) -> int:
+        return self.base_dim + (self.tilt_dim if has_tilt else 0)
+
+    def tilt_slice(self) -> slice:
+        return slice(self.base_dim, self.base_dim + ROTORS)
+
+    def history_slices(self, has_tilt: bool) -> tuple[slice, slice | None]:
+        """Where the previous thrust actions and (tilt-rotor) tilt-rate actions sit."""
+        thrust = slice(STATE_DIM, self.base_dim)
+        tilt = slice(self.base_dim + ROTORS, self.dim(True)) if has_tilt else None
+        return thrust, tilt
+
+
+PAPER = ObservationLayout()
+
+
+def observation_dim(has_tilt: bool, layout: ObservationLayout = PAPER) -> int:
+    return layout.dim(has_tilt)
+
+
+def heading_rotation(yaw_rad) -> np.ndarray:
+    """(..., 3, 3) rotations of the world into the heading frame: Rz(-yaw)."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    rot = np.zeros(np.shape(yaw_rad) + (3, 3))
+    rot[..., 0, 0], rot[..., 0, 1], rot[..., 1, 0], rot[..., 1, 1], rot[..., 2, 2] = c, s, -s, c, 1.0
+    return rot
 
 
 def build_observation(position_m, velocity_mps, quaternion_wxyz, angular_velocity_rads,
-                      tilt_rad, goal_m, out: np.ndarray | None = None) -> np.ndarray:
+                      tilt_rad, goal_m, out: np.ndarray | None = None, *, layout: ObservationLayout = PAPER,
+                      goal_yaw_rad=0.0, action_history=None) -> np.ndarray:
     """Observation(s) from state arrays; every argument may carry a leading batch dimension.
 
-    `tilt_rad` of last dimension 0 gives the 18-D quadcopter observation, 4 the 22-D one.
+    `tilt_rad` of last dimension 0 gives a quadcopter's observation, 4 a tilt-rotor's.
+    The flight layout also takes the setpoint's yaw and the previous actions, shape
+    (..., action_history, n_actuators), most recent first.
     """
     position_m = np.asarray(position_m)
-    has_tilt = np.shape(tilt_rad)[-1] == 4
-    shape = position_m.shape[:-1] + (observation_dim(has_tilt),)
+    has_tilt = np.shape(tilt_rad)[-1] == ROTORS
+    shape = position_m.shape[:-1] + (layout.dim(has_tilt),)
     if out is None:
         out = np.empty(shape)
-    out[..., E_P] = position_m - goal_m
+    error = position_m - goal_m
+    rot = quat_to_matrix(quaternion_wxyz)
+    if layout.heading_frame:
+        turn = heading_rotation(np.broadcast_to(goal_yaw_rad, shape[:-1]))
+        error = np.einsum("...ij,...j->...i", turn, error)
+        velocity_mps = np.einsum("...ij,...j->...i", turn, velocity_mps)
+        rot = turn @ rot
+    out[..., E_P] = error
     out[..., E_V] = velocity_mps
-    out[..., ROTATION] = quat_to_matrix(quaternion_wxyz).reshape(shape[:-1] + (9,))
+    out[..., ROTATION] = rot.reshape(shape[:-1] + (9,))
     out[..., E_OMEGA] = angular_velocity_rads
     if has_tilt:
-        out[..., E_TILT] = tilt_rad
+        out[..., layout.tilt_slice()] = tilt_rad
+    if layout.action_history:
+        history = np.asarray(action_history)
+        thrust, tilt = layout.history_slices(has_tilt)
+        out[..., thrust] = history[..., :ROTORS].reshape(shape[:-1] + (-1,))
+        if has_tilt:
+            out[..., tilt] = history[..., ROTORS:].reshape(shape[:-1] + (-1,))
     return out
 
 
-def observe(state: VehicleState, setpoint: Setpoint) -> np.ndarray:
+def heading_error_rad(obs: np.ndarray) -> np.ndarray:
+    """The heading error a flight-layout observation carries (the yaw of R in the heading frame)."""
+    return np.arctan2(obs[..., ROTATION.start + 3], obs[..., ROTATION.start])
+
+
+def observe(state: VehicleState, setpoint: Setpoint, layout: ObservationLayout = PAPER,
+            action_history=None) -> np.ndarray:
     """The policy's observation of one vehicle state relative to a setpoint."""
-    obs = build_observation(state.position_m, state.velocity_mps - setpoint.velocity_mps,
-                            state.quaternion_wxyz, state.angular_velocity_rads, state.tilt_rad,
-                            setpoint.position_m)
-    return obs
+    return build_observation(state.position_m, state.velocity_mps - setpoint.velocity_mps,
+                             state.quaternion_wxyz, state.angular_velocity_rads, state.tilt_rad,
+                             setpoint.position_m, layout=layout, goal_yaw_rad=setpoint.yaw_rad,
+                             action_history=action_history)

@@ -63,6 +63,12 @@ def tilt_cosine(quat: np.ndarray) -> float:
     return float(1.0 - 2.0 * (x * x + y * y))
 
 
+def yaw_of(quat: np.ndarray) -> float:
+    """Heading of a (w, x, y, z) quaternion: the Z-Y-X yaw, counter-clockwise about world z."""
+    w, x, y, z = quat
+    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b of (..., 4) quaternions."""
     a = np.asarray(a, dtype=np.float64)

@@ -9,6 +9,11 @@ holds the actor's weights as float64 arrays plus `architecture` and `obs_mean`, 
 (`learn.sb3_policy`). numpy at batch 1 is several times faster than eager torch, and the
 autopilot needs no torch.
 
+A policy file also says what its actor observes (`observation`: 'paper', the default, or
+'flight' with `action_history` previous actions; `vectorpilot.observation`) and whether it
+trained taking off and landing (`ground`): the supervisor lets a ground-trained policy fly
+down to the ground.
+
 An `.onnx` (written by `learn.onnx_export`) is run by onnxruntime. It carries reference
 observations and the actions the numpy actor gave for them (metadata `vectorpilot.*`);
 loading replays them and refuses a file that disagrees by more than REFERENCE_TOLERANCE,
@@ -25,7 +30,7 @@ import numpy as np
 
 from vectorpilot.action import command_from_action
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
-from vectorpilot.observation import BASE_DIM, observation_dim, observe
+from vectorpilot.observation import PAPER, ObservationLayout, observe
 from vectorpilot.vehicle import VehicleParams
 
 POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
@@ -37,7 +42,8 @@ ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0),
 SQUASHES = ("tanh", "clip")
 
 REFERENCE_TOLERANCE = 1e-5
-META_PREFIX = "vectorpilot."  # the ONNX metadata keys: reference_obs, reference_action, architecture, source
+META_PREFIX = "vectorpilot."  # the ONNX metadata keys: reference_obs, reference_action, architecture, source,
+#                               observation, action_history, ground
 
 
 class PolicyError(ValueError):
@@ -52,11 +58,20 @@ def mlp_layers(weights: dict[str, np.ndarray]) -> list[str]:
     return [f"mlp.{i}" for i in range(count)]
 
 
+def layout_of(observation: str, action_history: int) -> ObservationLayout:
+    """The observation layout a policy file names, or a PolicyError."""
+    try:
+        return ObservationLayout.named(observation, action_history)
+    except ValueError as exc:
+        raise PolicyError(str(exc)) from None
+
+
 class NumpyActor:
     """The deterministic actor mean(obs) in float64 numpy."""
 
     def __init__(self, architecture: str, weights: dict[str, np.ndarray], obs_scale: np.ndarray,
-                 obs_mean: np.ndarray | None = None, *, activation: str = "tanh", squash: str = "tanh"):
+                 obs_mean: np.ndarray | None = None, *, activation: str = "tanh", squash: str = "tanh",
+                 layout: ObservationLayout = PAPER, ground: bool = False):
         if architecture == "mlp":
             layers = mlp_layers(weights)
             if not layers:
@@ -77,10 +92,12 @@ class NumpyActor:
                 raise PolicyError(f"policy weight {name} has non-finite values")
         self.architecture, self.layers = architecture, tuple(layers)
         self.activation, self.squash = activation, squash
+        self.layout, self.ground = layout, ground
         self.inv_scale = 1.0 / np.asarray(obs_scale, dtype=np.float64)
         self.mean = np.zeros_like(self.inv_scale) if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
         self._w = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in weights.items()}
         first = self._w[f"{layers[0]}.weight"]
+        self.base_dim = first.shape[1]
         self.obs_dim = first.shape[1] + (self._w["t1.weight"].shape[1] if architecture == "tiltrotor" else 0)
         if self.inv_scale.shape != (self.obs_dim,) or self.mean.shape != (self.obs_dim,):
             raise PolicyError(f"obs_scale/obs_mean have {self.inv_scale.size}/{self.mean.size} entries, "
@@ -126,7 +143,9 @@ class NumpyActor:
         obs_mean = arrays.pop("obs_mean", None)
         options = {key: str(arrays.pop(key)) for key in ("activation", "squash") if key in arrays}
         try:
-            return cls(architecture, arrays, obs_scale, obs_mean, **options)
+            layout = layout_of(str(arrays.pop("observation", "paper")), int(arrays.pop("action_history", 0)))
+            ground = bool(arrays.pop("ground", False))
+            return cls(architecture, arrays, obs_scale, obs_mean, layout=layout, ground=ground, **options)
         except PolicyError as exc:
             raise PolicyError(f"{path}: {exc}") from None
 
@@ -137,9 +156,9 @@ class NumpyActor:
             h = np.tanh(w["a1.weight"] @ x + w["a1.bias"])
             h = np.tanh(w["a2.weight"] @ h + w["a2.bias"])
         elif self.architecture == "tiltrotor":
-            base = np.tanh(w["a1.weight"] @ x[:BASE_DIM] + w["a1.bias"])
+            base = np.tanh(w["a1.weight"] @ x[:self.base_dim] + w["a1.bias"])
             base = np.tanh(w["a2.weight"] @ base + w["a2.bias"])
-            tilt = np.tanh(w["t1.weight"] @ x[BASE_DIM:] + w["t1.bias"])
+            tilt = np.tanh(w["t1.weight"] @ x[self.base_dim:] + w["t1.bias"])
             h = np.tanh(w["m1.weight"] @ np.concatenate([base, tilt]) + w["m1.bias"])
         else:
             return self._mlp(x)
@@ -160,7 +179,7 @@ class OnnxActor:
     (float64); the graph itself computes in float32.
     """
 
-    def __init__(self, session, architecture: str = "onnx"):
+    def __init__(self, session, architecture: str = "onnx", layout: ObservationLayout = PAPER, ground: bool = False):
         inputs, outputs = session.get_inputs(), session.get_outputs()
         if len(inputs) != 1 or len(outputs) != 1:
             raise PolicyError(f"the graph has {len(inputs)} inputs and {len(outputs)} outputs, a policy has one each")
@@ -169,6 +188,7 @@ class OnnxActor:
             raise PolicyError("the graph's observation and action widths are not fixed numbers")
         self._session, self._input, self._output = session, inputs[0].name, [outputs[0].name]
         self.obs_dim, self.act_dim, self.architecture = obs_dim, act_dim, architecture
+        self.layout, self.ground = layout, ground
         self.self_test_error: float | None = None  # the largest difference the load's self-test found
 
     @classmethod
@@ -189,7 +209,9 @@ class OnnxActor:
             raise PolicyError(f"{path}: not an ONNX model ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
         meta = session.get_modelmeta().custom_metadata_map
         try:
-            actor = cls(session, meta.get(META_PREFIX + "architecture", "onnx"))
+            layout = layout_of(meta.get(META_PREFIX + "observation", "paper"), int(meta.get(META_PREFIX + "action_history", "0")))
+            actor = cls(session, meta.get(META_PREFIX + "architecture", "onnx"), layout,
+                        meta.get(META_PREFIX + "ground", "false") == "true")
             actor.self_test_error = actor.self_test(meta)
         except PolicyError as exc:
             raise PolicyError(f"{path}: {exc}") from None
@@ -227,26 +249,36 @@ def shipped_policy(vehicle: str) -> Path:
 
 
 class PolicyController:
-    """The policy as a controller: the shared observation in, the shared action scaling out."""
+    """The policy as a controller: the shared observation in, the shared action scaling out.
+
+    A flight-layout policy remembers its last actions; `reset` (the policy taking over)
+    fills that memory with the hover action, as training starts every episode."""
 
     def __init__(self, params: VehicleParams, actor: NumpyActor | OnnxActor):
+        layout = getattr(actor, "layout", PAPER)
         if actor.act_dim != params.n_actuators:
             raise PolicyError(f"policy drives {actor.act_dim} actuators, the {params.kind} has {params.n_actuators}")
-        if actor.obs_dim != observation_dim(params.has_tilt):
-            raise PolicyError(f"policy observes {actor.obs_dim} values, the {params.kind}'s observation has "
-                              f"{observation_dim(params.has_tilt)}")
+        if actor.obs_dim != layout.dim(params.has_tilt):
+            raise PolicyError(f"policy observes {actor.obs_dim} values, the {params.kind}'s {layout.name} observation "
+                              f"has {layout.dim(params.has_tilt)}")
         self.params = params
         self.actor = actor
+        self.layout = layout
+        self.ground = bool(getattr(actor, "ground", False))
         self.inject_non_finite = False  # failure injection (the SYS_FAIL_POLICY parameter): output NaN
         self.last_observation = np.zeros(actor.obs_dim)
         self.last_action = np.zeros(actor.act_dim)
+        self.history = np.zeros((layout.action_history, actor.act_dim))
 
     def reset(self) -> None:
-        """The policy is memoryless."""
+        self.history[:] = 0.0
 
     def update(self, state: VehicleState, setpoint: Setpoint, dt: float) -> ActuatorCommand:
-        self.last_observation = observe(state, setpoint)
+        self.last_observation = observe(state, setpoint, self.layout, self.history)
         self.last_action = self.actor(self.last_observation)
+        if self.layout.action_history:
+            self.history[1:] = self.history[:-1]
+            self.history[0] = np.clip(self.last_action, -1.0, 1.0)
         if self.inject_non_finite:
             self.last_action = np.full(self.actor.act_dim, np.nan)
             return ActuatorCommand(thrust_n=np.full(4, np.nan), tilt_rate_rads=np.full(self.params.n_actuators - 4, np.nan))

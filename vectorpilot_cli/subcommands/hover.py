@@ -26,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", metavar="PNG", help="write the flight's figure here")
     parser.add_argument("--trials", type=int, metavar="N", help="score N seeded training starts (seeds 0..N-1) instead")
     parser.add_argument("--processes", type=int, default=2, help="with --trials: local processes (default 2)")
+    parser.add_argument("--delay-ms", type=float, metavar="MS", help="with --trials: fly through a sim link delaying the "
+                        "state by MS in real time, on the sensor estimator's noise (the flight conditions)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -88,9 +90,14 @@ def score(params, args: argparse.Namespace) -> int:
     from learn.evaluate import hover_score
     from learn.task import HoverTask
 
+    from learn.trials import TrialConditions
+
+    conditions = TrialConditions() if args.delay_ms is None else TrialConditions.flight(args.delay_ms)
     factory = functools.partial(make_controller, params, args.controller, args.policy)
-    result = hover_score(params, factory, range(args.trials), args.processes)
-    print(f"{params.kind} {args.controller} {args.policy or '(shipped)'}: reached {HoverTask().success_radius_m} m in "
+    result = hover_score(params, factory, range(args.trials), args.processes, conditions)
+    where = "" if args.delay_ms is None else (f" through a {args.delay_ms:g} ms link ({conditions.delay_steps} periods) "
+                                              "on sensor noise")
+    print(f"{params.kind} {args.controller} {args.policy or '(shipped)'}{where}: reached {HoverTask().success_radius_m} m in "
           f"{result['reached']}/{result['of']} training starts; left the cube {result['left_cube']}; final distance "
-          f"median {result['median_final_m'] * 100:.1f} cm")
+          f"median {result['median_final_m'] * 100:.1f} cm, p95 {result['p95_final_m'] * 100:.1f} cm")
     return 0

@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     result = train(params, cfg, seed=args.seed, agent=agent, out_dir=out, resume=resume, on_update=show)
     if bar is not None:
         bar.close()
-    policy = export_policy(result.agent.actor, out / "policy.npz")
+    policy = export_policy(result.agent.actor, out / "policy.npz", cfg.flight.ground)
     print(f"trained {params.kind} for {result.global_step:,} steps in {result.seconds:.0f} s "
           f"({result.global_step / max(result.seconds, 1e-9):,.0f} steps/s)")
     print(f"checkpoint {out / 'checkpoint.pt'}\nmetrics    {result.metrics_csv}\npolicy     {policy}")

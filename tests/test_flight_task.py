@@ -1,0 +1,191 @@
+"""The flight task beside the paper's hover: the heading-frame observation with an action
+history, the conditions drawn per episode (delay, noise, ground starts), and policy files
+that carry what they observe into the autopilot."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from autopilot.control.pid import CascadedPID
+from autopilot.control.policy import NumpyActor, PolicyController, PolicyError
+from autopilot.supervisor import PID, POLICY, Envelope, Supervisor
+from learn.envs import HoverBatch
+from learn.export import export_policy
+from learn.networks import QuadActor, TiltActor
+from learn.ppo import load_config
+from learn.task import FlightConditions, HoverTask, reward_terms
+from sitl.faults import FaultConfig, Randomisation
+from vectorpilot.messages import Setpoint, VehicleState
+from vectorpilot.observation import ObservationLayout, build_observation, heading_error_rad
+from vectorpilot.rotations import euler_to_quat, quat_multiply
+from vectorpilot.vehicle import load_vehicle
+
+LAYOUT = ObservationLayout(heading_frame=True, action_history=3)
+
+
+def batch(vehicle="quadcopter", n=4, **conditions):
+    cond = FlightConditions(action_history=3, **conditions)
+    b = HoverBatch(load_vehicle(vehicle), HoverTask(), n, FaultConfig(), Randomisation(), cond)
+    for i in range(n):
+        b.seed(i, 100 + i)
+    b.reset_envs(range(n))
+    return b
+
+
+def test_the_flight_observation_is_the_same_whatever_heading_the_scene_is_turned_to():
+    rng = np.random.default_rng(3)
+    position, velocity, rates = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+    quat = euler_to_quat(rng.normal(size=3) * 0.5)
+    goal, history = np.array([0.5, -1.0, 4.0]), rng.uniform(-1, 1, (3, 8))
+    base = build_observation(position, velocity, quat, rates, np.zeros(4), goal, layout=LAYOUT, goal_yaw_rad=0.3,
+                             action_history=history)
+    turn = 1.7
+    c, s = np.cos(turn), np.sin(turn)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    turned = build_observation(goal + rz @ (position - goal), rz @ velocity,
+                               quat_multiply(euler_to_quat(np.array([0.0, 0.0, turn])), quat), rates, np.zeros(4), goal,
+                               layout=LAYOUT, goal_yaw_rad=0.3 + turn, action_history=history)
+    np.testing.assert_allclose(turned, base, atol=1e-12)
+    assert base.shape == (LAYOUT.dim(True),) == (18 + 12 + 4 + 12,)
+    np.testing.assert_array_equal(base[18:30], history[:, :4].ravel())
+    np.testing.assert_array_equal(base[34:46], history[:, 4:].ravel())
+
+
+def test_the_heading_error_is_what_the_vehicle_faces_minus_the_setpoint_heading():
+    obs = build_observation(np.zeros(3), np.zeros(3), euler_to_quat(np.array([0.0, 0.0, 1.0])), np.zeros(3), np.zeros(0),
+                            np.zeros(3), layout=LAYOUT, goal_yaw_rad=0.25, action_history=np.zeros((3, 4)))
+    assert heading_error_rad(obs) == pytest.approx(0.75)
+
+
+def test_an_action_reaches_the_rotors_only_after_the_episode_delay():
+    b = batch(delay_steps_max=5)
+    b.delay[:] = [0, 1, 3, 5]
+    thrusts, observed = [], []
+    for step in range(7):
+        action = np.full((4, 4), 1.0 if step == 0 else 0.0)
+        observed.append(b.step(action)[0].copy())
+        thrusts.append(b.vehicles.ctrl[:, 0].copy())
+    hover = b.params.hover_thrust_n
+    top = hover + (b.params.thrust_max_n - b.params.thrust_min_n) / 2.0
+    for env, delay in enumerate([0, 1, 3, 5]):
+        column = [t[env] for t in thrusts]
+        assert column[delay] == pytest.approx(top)
+        assert all(v == pytest.approx(hover) for k, v in enumerate(column) if k != delay)
+    np.testing.assert_array_equal(observed[2][:, 18:26], 0.0)    # the two latest actions
+    np.testing.assert_array_equal(observed[2][:, 26:30], 1.0)    # three steps back: the full-thrust one
+
+
+def test_observation_noise_reaches_the_policy_but_reward_and_termination_see_the_truth():
+    b = batch(position_noise_m=0.05, velocity_noise_mps=0.02, attitude_noise_rad=0.01, rate_noise_rads=0.01)
+    obs, reward, terminated, _, info = b.step(np.zeros((4, 4)))
+    assert np.all(np.abs(obs[:, :3] - b.true_obs[:, :3]) > 0)
+    np.testing.assert_allclose(reward, sum(reward_terms(b.task, b.true_obs, np.zeros((4, 4)), b.layout).values()))
+    np.testing.assert_allclose(info["distance_m"], np.linalg.norm(b.true_obs[:, :3], axis=1))
+
+
+def test_takeoff_episodes_start_at_rest_on_the_ground_and_landing_episodes_aim_at_or_under_it():
+    takeoff = batch(takeoff_fraction=1.0)
+    rest = takeoff.rest_height_m
+    assert 0.0 < rest < 0.2
+    np.testing.assert_allclose(takeoff.vehicles.position_m[:, 2], rest)
+    assert np.all(takeoff.goal[:, 2] >= rest + 0.3)
+    np.testing.assert_array_equal(takeoff.vehicles.rotor_thrust_n, 0.0)
+    for _ in range(20):   # idle rotors: it stays on the ground
+        takeoff.step(np.full((4, 4), -1.0))
+    assert np.all(np.abs(takeoff.vehicles.position_m[:, 2] - rest) < 0.01)
+    landing = batch(landing_fraction=1.0)
+    assert np.all(landing.goal[:, 2] <= rest + 0.05) and np.all(landing.goal[:, 2] >= rest - 0.5)
+    assert np.all(landing.vehicles.position_m[:, 2] > rest)
+
+
+def test_the_flight_recipe_trains_the_flight_layout_with_every_condition_on():
+    cfg = load_config("flight")
+    assert cfg.layout.heading_frame and cfg.layout.action_history == cfg.flight.action_history > 0
+    assert cfg.flight.ground and cfg.flight.delay_steps_max > 0 and cfg.alpha_yaw > 0
+    assert not load_config("fast").layout.heading_frame
+
+
+@pytest.mark.parametrize("actor_cls", [QuadActor, TiltActor])
+def test_a_policy_file_carries_its_layout_and_ground_training_into_the_autopilot(tmp_path, actor_cls):
+    params = load_vehicle("quadcopter" if actor_cls is QuadActor else "tiltrotor")
+    actor = actor_cls(layout=LAYOUT)
+    loaded = NumpyActor.load(export_policy(actor, tmp_path / "policy.npz", ground=True))
+    assert loaded.layout == LAYOUT and loaded.ground and loaded.obs_dim == LAYOUT.dim(params.has_tilt)
+    controller = PolicyController(params, loaded)
+    state = VehicleState(0.0, np.array([0.0, 0.0, 1.0]), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3),
+                         tilt_rad=np.zeros(4) if params.has_tilt else np.zeros(0))
+    setpoint = Setpoint(position_m=np.array([0.2, 0.0, 1.0]), yaw_rad=0.5)
+    first = controller.update(state, setpoint, 0.01)
+    controller.update(state, setpoint, 0.01)
+    np.testing.assert_allclose(controller.last_observation[18:22], np.clip(controller.history[1, :4], -1, 1))
+    assert np.all(np.isfinite(first.thrust_n))
+    controller.reset()
+    assert not controller.history.any()
+    paper = NumpyActor.load(export_policy(actor_cls(), tmp_path / "paper.npz"))
+    assert paper.layout.name == "paper" and not paper.ground
+
+
+def test_a_policy_file_naming_an_unknown_observation_is_refused_with_the_reason(tmp_path):
+    path = export_policy(QuadActor(layout=LAYOUT), tmp_path / "policy.npz")
+    arrays = dict(np.load(path))
+    arrays["observation"] = np.array("pixels")
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(PolicyError, match="unknown observation layout 'pixels'"):
+        NumpyActor.load(tmp_path / "bad.npz")
+
+
+def test_a_ground_trained_policy_flies_down_to_the_ground_and_a_paper_policy_hands_it_to_the_pid(tmp_path):
+    params = load_vehicle("quadcopter")
+    low = VehicleState(0.0, np.array([0.0, 0.0, 0.1]), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3))
+    setpoint = Setpoint(position_m=np.array([0.0, 0.0, -0.3]))
+    for ground, expected in ((True, POLICY), (False, PID)):
+        actor = NumpyActor.load(export_policy(QuadActor(layout=LAYOUT), tmp_path / f"{ground}.npz", ground=ground))
+        sup = Supervisor(PolicyController(params, actor), CascadedPID(params), Envelope(handback_s=0.0))
+        decisions = [sup.update(low, setpoint, 0.01, 0.0) for _ in range(3)]
+        assert decisions[-1].controller == expected
+
+
+def test_a_flight_layout_tilt_rotor_policy_runs_the_same_in_onnxruntime(tmp_path):
+    from autopilot.control.policy import load_actor
+    from learn.onnx_export import export_onnx
+
+    path = export_policy(TiltActor(layout=LAYOUT), tmp_path / "policy.npz", ground=True)
+    onnx_path, _error = export_onnx(path, tmp_path / "policy.onnx")
+    numpy_actor, onnx_actor = NumpyActor.load(path), load_actor(onnx_path)
+    assert onnx_actor.layout == LAYOUT and onnx_actor.ground
+    obs = np.random.default_rng(5).normal(size=(50, numpy_actor.obs_dim))
+    np.testing.assert_allclose([onnx_actor(o) for o in obs], [numpy_actor(o) for o in obs], atol=1e-5)
+    PolicyController(load_vehicle("tiltrotor"), onnx_actor)
+
+
+class _Kick:
+    """Full thrust on its first call, hover after; remembers the states it was shown."""
+
+    def __init__(self, params):
+        self.params, self.seen = params, []
+
+    def reset(self):
+        self.seen.clear()
+
+    def update(self, state, setpoint, dt):
+        from vectorpilot.messages import ActuatorCommand
+
+        self.seen.append(state.position_m.copy())
+        thrust = self.params.thrust_max_n if len(self.seen) == 1 else self.params.hover_thrust_n
+        return ActuatorCommand(thrust_n=np.full(4, thrust), tilt_rate_rads=np.zeros(self.params.n_actuators - 4))
+
+
+def test_a_trial_through_the_flight_conditions_delays_the_commands_and_shows_a_noisy_state():
+    from learn.trials import TrialConditions, run_trial
+
+    params = load_vehicle("quadcopter")
+    conditions = TrialConditions.flight(delay_ms=30.0)
+    assert conditions.delay_steps == 4 and conditions.sensing.position_noise_m > 0
+    kick = _Kick(params)
+    result = run_trial(params, dataclasses.replace(HoverTask(), max_steps=10), kick, 3, record=True, conditions=conditions)
+    applied = result.trajectory["thrust_n"][:, 0]
+    assert applied[4] == pytest.approx(params.thrust_max_n)
+    assert np.allclose(np.delete(applied, 4), params.hover_thrust_n)
+    errors = np.linalg.norm(np.array(kick.seen) - result.trajectory["position_m"], axis=1)
+    assert np.all(errors > 1e-4) and np.all(errors < 0.5)
