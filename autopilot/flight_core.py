@@ -29,6 +29,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.battery import Battery, BatterySettings
 from autopilot.control.pid import CascadedPID
 from autopilot.control.policy import PolicyController, PolicyError, load_actor, shipped_policy
+from autopilot.control.trim import TrimSettings
 from autopilot.estimator import SensorEstimator
 from autopilot.failsafe import Failsafe
 from autopilot.health import ActuatorHealth
@@ -80,6 +81,7 @@ class FlightCore:
         self.origin = origin or GeodeticOrigin()
         self.events: list[Event] = []
         self.pid = CascadedPID(params)
+        self.trim = TrimSettings()  # a flight-task policy's setpoint trim (ground parameters whether or not one flies)
         self.policy = self._load_policy(controller, policy_path)
         self.supervisor = Supervisor(self.policy, self.pid, Envelope(), clock=deadline_clock)
         self.navigator = Navigator(NavigatorSettings(), self.origin)
@@ -103,7 +105,7 @@ class FlightCore:
         if controller == "pid":
             return None
         try:
-            return PolicyController(self.params, load_actor(path or shipped_policy(self.params.kind)))
+            return PolicyController(self.params, load_actor(path or shipped_policy(self.params.kind)), self.trim)
         except PolicyError as exc:
             self._emit(EventKind.NOTE, f"policy not loaded, PID flies: {exc}", Severity.ERROR)
             return None

@@ -146,6 +146,7 @@ def flight_parameters(core, state_folder: str | Path | None = None) -> Parameter
     table.add_settings(lambda: core.navigator.settings)
     table.add_settings(lambda: core.supervisor.envelope)
     table.add_settings(lambda: core.supervisor.settings)
+    table.add_settings(lambda: core.trim)
 
     def inject(value: float) -> None:
         try:

@@ -5,6 +5,9 @@ there is no policy, the policy's output is not finite, the state is outside the 
 the policy was trained on, the policy missed its compute deadline, or the operator asks.
 It hands back only after the state has stayed inside a tighter envelope for
 `handback_s` (hysteresis), so a vehicle near the edge does not chatter between the two.
+A policy trained on the ground (its file says so) flies from the first armed tick, lift-off
+included, and down to the ground, where a paper policy leaves the lowest `min_height_m` to
+the PID.
 
 Pure apart from the clock it is given (for the deadline; lockstep runs pass none, since
 there the simulator waits for the autopilot and no deadline can be missed).
@@ -23,6 +26,7 @@ from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.rotations import tilt_cosine, yaw_of
 
 POLICY, PID = "policy", "pid"
+STARTING = "starting"   # the PID's reason before the policy first flies: a ground-trained policy lifts off at once
 
 
 @dataclasses.dataclass
@@ -95,7 +99,7 @@ class Supervisor:
         self.clock = clock
         self.actuator_fault: str | None = None   # the policy never trained with it: the PID flies
         self.active = PID
-        self.reason = "starting" if policy is not None else "no policy loaded"
+        self.reason = STARTING if policy is not None else "no policy loaded"
         self._clear_s = 0.0
         self.switches = 0
         self.deadline_misses = 0
@@ -103,7 +107,7 @@ class Supervisor:
     def update(self, state: VehicleState, setpoint: Setpoint, dt: float, ground_m: float) -> Decision:
         was = self.active
         reason = self._distrust(state, setpoint, ground_m)
-        if reason is None and was == PID:
+        if reason is None and was == PID and not (self.reason == STARTING and self._ground_trained):
             tight = self.envelope.violation(state, setpoint, ground_m, self.envelope.handback_fraction,
                                             self._ground_trained, self._tracks_heading)
             self._clear_s = 0.0 if tight else self._clear_s + dt

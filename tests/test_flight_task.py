@@ -189,3 +189,44 @@ def test_a_trial_through_the_flight_conditions_delays_the_commands_and_shows_a_n
     assert np.allclose(np.delete(applied, 4), params.hover_thrust_n)
     errors = np.linalg.norm(np.array(kick.seen) - result.trajectory["position_m"], axis=1)
     assert np.all(errors > 1e-4) and np.all(errors < 0.5)
+
+
+def test_a_ground_trained_policy_lifts_off_from_the_first_armed_tick(tmp_path):
+    params = load_vehicle("quadcopter")
+    resting = VehicleState(0.0, np.array([0.0, 0.0, 0.04]), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3))
+    climb = Setpoint(position_m=np.array([0.0, 0.0, 0.3]))
+    actor = NumpyActor.load(export_policy(QuadActor(layout=LAYOUT), tmp_path / "ground.npz", ground=True))
+    sup = Supervisor(PolicyController(params, actor), CascadedPID(params), Envelope(handback_s=1.0))
+    assert sup.update(resting, climb, 0.01, 0.0).controller == POLICY
+
+
+def test_the_setpoint_trim_moves_the_setpoint_against_a_steady_offset_and_only_near_it():
+    from autopilot.control.trim import SetpointTrim, TrimSettings
+
+    trim = SetpointTrim(TrimSettings(gain_per_s=0.5, limit_m=0.2, zone_m=0.3))
+    setpoint = Setpoint(position_m=np.array([1.0, 2.0, 3.0]), yaw_rad=np.pi / 2)
+    high = VehicleState(0.0, np.array([1.0, 2.1, 3.1]), np.zeros(3), euler_to_quat(np.array([0.0, 0.0, np.pi / 2])), np.zeros(3))
+    for _ in range(100):  # 1 s sitting 10 cm high and 10 cm north (the heading frame's -x at yaw 90 deg)
+        shown = trim.update(high, setpoint, 0.01)
+    np.testing.assert_allclose(shown.position_m, [1.0, 2.0 - 0.05, 3.0 - 0.05], atol=1e-9)
+    for _ in range(1000):
+        shown = trim.update(high, setpoint, 0.01)
+    np.testing.assert_allclose(shown.position_m, [1.0, 1.8, 2.8], atol=1e-9)   # clipped at the limit
+    far = dataclasses.replace(high, position_m=np.array([1.0, 2.0, 3.5]))
+    assert trim.update(far, setpoint, 0.01).position_m == pytest.approx(shown.position_m)
+    trim.reset()
+    np.testing.assert_array_equal(trim.update(far, setpoint, 0.01).position_m, setpoint.position_m)
+
+
+def test_the_trim_belongs_to_flight_task_policies_and_its_gain_is_a_ground_parameter(tmp_path):
+    from autopilot.flight_core import FlightCore
+    from autopilot.parameters import flight_parameters
+
+    paper = PolicyController(load_vehicle("quadcopter"), NumpyActor.load(export_policy(QuadActor(), tmp_path / "p.npz")))
+    assert paper.trim is None
+    flight_path = export_policy(QuadActor(layout=LAYOUT), tmp_path / "f.npz", ground=True)
+    core = FlightCore(load_vehicle("quadcopter"), policy_path=str(flight_path))
+    table = flight_parameters(core)
+    table.set("POL_TRIM_GAIN", 0.25)
+    assert core.policy.trim.settings.gain_per_s == 0.25
+    assert len(flight_parameters(FlightCore(load_vehicle("quadcopter"), controller="pid"))) == len(table)

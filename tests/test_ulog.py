@@ -12,8 +12,11 @@ import numpy as np
 import pytest
 from pyulog import ULog
 
+from autopilot.flight_core import FlightCore
+from autopilot.parameters import flight_parameters
 from vectorpilot.flight_log import load_log
 from vectorpilot.frames import GeodeticOrigin, enu_to_ned, flu_to_frd, quat_enu_flu_to_ned_frd
+from vectorpilot.vehicle import load_vehicle
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 CHANGED = ("BAT_LOW_THR", 0.21)
@@ -241,7 +244,8 @@ def test_a_sensor_estimate_flight_carries_groundtruth_the_tilt_servos_and_the_st
     ulog, ticks = ULog(str(tmp_path / "tilt.ulg")), load_log(tmp_path / "flight.mcap").topic("/tick")
     # no ground tool asked for the parameters in this flight: the ULog has those the log recorded at the start
     assert "no PARAM_VALUE" not in written.stdout
-    assert len(ulog.initial_parameters) == 57 and ulog.initial_parameters["MIS_TAKEOFF_ALT"] == pytest.approx(2.0)
+    declared = len(flight_parameters(FlightCore(load_vehicle("tiltrotor"), controller="pid")))
+    assert len(ulog.initial_parameters) == declared and ulog.initial_parameters["MIS_TAKEOFF_ALT"] == pytest.approx(2.0)
     estimate = np.array([t["state"]["position_m"] if t["estimate"] == "state" else t["estimate"]["position_m"]
                          for t in ticks])
     truth = np.array([t["state"]["position_m"] for t in ticks])

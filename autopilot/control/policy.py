@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from autopilot.control.trim import SetpointTrim, TrimSettings
 from vectorpilot.action import command_from_action
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.observation import PAPER, ObservationLayout, observe
@@ -252,9 +253,11 @@ class PolicyController:
     """The policy as a controller: the shared observation in, the shared action scaling out.
 
     A flight-layout policy remembers its last actions; `reset` (the policy taking over)
-    fills that memory with the hover action, as training starts every episode."""
+    fills that memory with the hover action, as training starts every episode. It flies
+    with a setpoint trim (`autopilot.control.trim`) against its steady offset; a paper policy
+    flies as the paper's evaluation has it, alone."""
 
-    def __init__(self, params: VehicleParams, actor: NumpyActor | OnnxActor):
+    def __init__(self, params: VehicleParams, actor: NumpyActor | OnnxActor, trim: TrimSettings | None = None):
         layout = getattr(actor, "layout", PAPER)
         if actor.act_dim != params.n_actuators:
             raise PolicyError(f"policy drives {actor.act_dim} actuators, the {params.kind} has {params.n_actuators}")
@@ -269,11 +272,16 @@ class PolicyController:
         self.last_observation = np.zeros(actor.obs_dim)
         self.last_action = np.zeros(actor.act_dim)
         self.history = np.zeros((layout.action_history, actor.act_dim))
+        self.trim = SetpointTrim(trim) if layout.heading_frame else None
 
     def reset(self) -> None:
         self.history[:] = 0.0
+        if self.trim is not None:
+            self.trim.reset()
 
     def update(self, state: VehicleState, setpoint: Setpoint, dt: float) -> ActuatorCommand:
+        if self.trim is not None:
+            setpoint = self.trim.update(state, setpoint, dt)
         self.last_observation = observe(state, setpoint, self.layout, self.history)
         self.last_action = self.actor(self.last_observation)
         if self.layout.action_history:

@@ -1,0 +1,59 @@
+"""An integrator around a learned policy: it moves the setpoint the policy is shown against
+the steady offset the network leaves, so network and trim together act as a PI controller.
+
+A policy is a proportional controller: where its output balances the vehicle a few
+centimetres off the goal (the flight-task quadcopter settles 12 cm high and 8 cm aside), it
+stays there. The trim integrates the error it observes, in the setpoint's heading frame
+(where a policy's offsets live), only near the setpoint (away from it the policy is
+manoeuvring, not holding), clipped, and shows the policy a setpoint shifted by the result;
+in equilibrium the vehicle sits on the true setpoint. It is slow (a time constant of
+seconds) beside the policy's own loop, and pure: `update` takes the state and returns the
+setpoint to show.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from vectorpilot.config import param
+from vectorpilot.messages import Setpoint, VehicleState
+from vectorpilot.observation import heading_rotation
+from vectorpilot.rotations import yaw_of
+
+
+@dataclasses.dataclass
+class TrimSettings:
+    gain_per_s: float = param(0.6, unit="1/s", lo=0.0, hi=5.0, ground="POL_TRIM_GAIN",
+                              doc="flight-task policy: integral gain of the setpoint trim (0 = off)")
+    limit_m: float = param(0.3, unit="m", lo=0.0, hi=1.0, ground="POL_TRIM_MAX", doc="flight-task policy: largest trim")
+    zone_m: float = param(0.3, unit="m", lo=0.01, hi=2.0, ground="POL_TRIM_ZONE",
+                          doc="flight-task policy: the trim integrates only within this distance of the setpoint")
+    yaw_zone_rad: float = math.radians(15.0)   # ... and within this heading error
+
+
+class SetpointTrim:
+    def __init__(self, settings: TrimSettings | None = None):
+        self.settings = settings or TrimSettings()
+        self.offset_m = np.zeros(3)      # heading frame
+        self.yaw_offset_rad = 0.0
+
+    def reset(self) -> None:
+        self.offset_m[:] = 0.0
+        self.yaw_offset_rad = 0.0
+
+    def update(self, state: VehicleState, setpoint: Setpoint, dt: float) -> Setpoint:
+        s = self.settings
+        if s.gain_per_s <= 0.0:
+            return setpoint
+        turn = heading_rotation(setpoint.yaw_rad)
+        error = turn @ (state.position_m - setpoint.position_m)
+        yaw_error = math.remainder(yaw_of(state.quaternion_wxyz) - setpoint.yaw_rad, 2 * math.pi)
+        if float(np.linalg.norm(error)) < s.zone_m and abs(yaw_error) < s.yaw_zone_rad:
+            self.offset_m = np.clip(self.offset_m + s.gain_per_s * dt * error, -s.limit_m, s.limit_m)
+            yaw_limit = s.yaw_zone_rad
+            self.yaw_offset_rad = min(yaw_limit, max(-yaw_limit, self.yaw_offset_rad + s.gain_per_s * dt * yaw_error))
+        return dataclasses.replace(setpoint, position_m=setpoint.position_m - turn.T @ self.offset_m,
+                                   yaw_rad=setpoint.yaw_rad - self.yaw_offset_rad)
