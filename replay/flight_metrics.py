@@ -39,7 +39,8 @@ class FlightMetrics:
     flying_ticks: int                   # controller != idle
     policy_share: float                 # of the flying ticks
     cross_track_p95_m: float            # distance to the current item's leg of the planned path
-    heading_error_p95_deg: float | None  # on ticks whose item commands a heading (`commanded_headings`); None: no such item
+    heading_error_p95_deg: float | None  # at the end of each item that commands a heading (`commanded_headings`): its
+    #                                     last tick, the end of its hold; None: no such item
     touchdown_speed_mps: float | None   # descent speed just before ground contact; None: no landing
     landing_error_m: float | None       # horizontal distance from the landing point; None: no landing
 
@@ -126,7 +127,7 @@ def flight_metrics(ticks: list[dict], items: list[MissionItem], home: GeodeticOr
                              math.nan, None, None, None)
     start = np.asarray(ticks[armed_at]["state"]["position_m"], dtype=float)
     path = planned_path(items, home, start, ground_height_m, rtl_altitude_m)
-    errors, headings = [], []
+    errors, hold_end = [], {}
     commanded = commanded_headings(items)
     for tick in flying:
         progress = tick["mission"]
@@ -136,8 +137,8 @@ def flight_metrics(ticks: list[dict], items: list[MissionItem], home: GeodeticOr
         position = tick["state"]["position_m"]
         errors.append(distance_to_polyline(position, path.legs[progress["current"]]))
         yaw = commanded[progress["current"]]
-        if yaw is not None:
-            headings.append(abs(heading_error_rad(tick["state"]["quaternion_wxyz"], yaw)))
+        if yaw is not None:   # the last tick on an item is the end of its hold
+            hold_end[progress["current"]] = abs(heading_error_rad(tick["state"]["quaternion_wxyz"], yaw))
     landed_at = next((i for i in range(armed_at, len(ticks)) if i > 0 and ticks[i]["landed"]
                       and not ticks[i - 1]["landed"]), None)
     touchdown = landing_error = None
@@ -152,7 +153,7 @@ def flight_metrics(ticks: list[dict], items: list[MissionItem], home: GeodeticOr
         items=len(items), reached=len(reached), ends_landed=ends_landed, landed=landed, completed=completed,
         flying_ticks=len(flying), policy_share=share,
         cross_track_p95_m=float(np.percentile(errors, 95)) if errors else math.nan,
-        heading_error_p95_deg=math.degrees(float(np.percentile(headings, 95))) if headings else None,
+        heading_error_p95_deg=math.degrees(float(np.percentile(list(hold_end.values()), 95))) if hold_end else None,
         touchdown_speed_mps=touchdown, landing_error_m=landing_error)
 
 

@@ -119,5 +119,5 @@ def test_a_bad_option_is_named_in_the_error():
 def test_fly_refuses_an_unknown_mission_naming_the_bundled_ones(tmp_path):
     line = one_line_error(run([*VECTORPILOT, "fly", "nowhere", "--out", str(tmp_path / "out")]))
     assert line == "fly: nowhere: no such file and no bundled mission of that name " \
-                   "(bundled: hover, paper_tour, square, survey)"
+                   "(bundled: headings, hover, paper_tour, square, survey)"
     assert not (tmp_path / "out").exists()

@@ -52,13 +52,13 @@ def test_pid_flies_far_waypoints_through_the_carrot():
 def test_hover_scores_every_seed_and_the_shipped_seed_is_chosen_on_the_selection_starts_only(tmp_path):
     import shutil
 
-    from autopilot.control.policy import shipped_policy
+    from autopilot.control.policy import paper_policy
     from learn.experiment import run_dirs
 
     dirs = run_dirs(tmp_path, 0)
     for key, vehicle in (("quadcopter", "quadcopter"), ("developmental", "tiltrotor")):
         dirs[key].mkdir(parents=True)
-        shutil.copyfile(shipped_policy(vehicle), dirs[key] / "policy.npz")
+        shutil.copyfile(paper_policy(vehicle), dirs[key] / "policy.npz")
     rows = hover_scores({0: dirs}, processes=1, selection=range(100, 103), report=range(3))
     assert [(r["seed"], r["vehicle"], r["selection_of"], r["report_of"]) for r in rows] == \
         [(0, "quadcopter", 3, 3), (0, "tiltrotor", 3, 3)]

@@ -26,7 +26,7 @@ def same_items(a, b):
             assert (math.isnan(u) and math.isnan(v)) or u == pytest.approx(v, abs=1e-7), field
 
 
-@pytest.mark.parametrize("name", ["hover", "square", "paper_tour", "survey"])
+@pytest.mark.parametrize("name", ["headings", "hover", "square", "paper_tour", "survey"])
 def test_bundled_missions_exist_in_both_formats_and_agree(name):
     plan = load_mission(MISSIONS / f"{name}.plan")
     wpl = load_mission(MISSIONS / f"{name}.waypoints")
@@ -55,7 +55,7 @@ def test_an_unknown_mission_is_refused_naming_the_bundled_ones(tmp_path, monkeyp
     with pytest.raises(MissionFileError) as error:
         find_mission(name)
     assert str(error.value) == (f"{name}: no such file and no bundled mission of that name "
-                                "(bundled: hover, paper_tour, square, survey)")
+                                "(bundled: headings, hover, paper_tour, square, survey)")
 
 
 @pytest.mark.parametrize("suffix", [".plan", ".waypoints"])

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from autopilot.control.pid import CascadedPID
-from autopilot.control.policy import NumpyActor, PolicyController, shipped_policy
+from autopilot.control.policy import NumpyActor, PolicyController, paper_policy
 from autopilot.supervisor import PID, POLICY, Envelope, Supervisor
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.vehicle import load_vehicle
@@ -22,7 +22,7 @@ SETPOINT = Setpoint(position_m=np.array([0.0, 0.0, 2.0]))
 
 
 def supervisor(**kwargs):
-    policy = PolicyController(PARAMS, NumpyActor.load(shipped_policy("tiltrotor")))
+    policy = PolicyController(PARAMS, NumpyActor.load(paper_policy("tiltrotor")))
     return Supervisor(policy, CascadedPID(PARAMS), Envelope(handback_s=0.5), **kwargs)
 
 

@@ -160,7 +160,7 @@ def _cell(value, digits: int = 2) -> str:
 def markdown(rows: list[dict], command: str) -> str:
     """The table people read: one row per case."""
     head = ["mission", "vehicle", "controller", "clock", "estimator", "delay ms", "gust", "completed", "items",
-            "policy share", "cross-track p95 m", "heading p95 deg", "touchdown m/s", "landing error m",
+            "policy share", "cross-track p95 m", "heading p95 deg (hold ends)", "touchdown m/s", "landing error m",
             "deadline misses", "late frames", "simulated s", "wall s"]
     lines = [f"Command: `{command}`", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:

@@ -244,9 +244,17 @@ class OnnxActor:
         return self._session.run(self._output, {self._input: x})[0][0].astype(np.float64)
 
 
-def shipped_policy(vehicle: str) -> Path:
-    """The trained policy committed with the autopilot (`autopilot/policies/<vehicle>.npz`)."""
+def paper_policy(vehicle: str) -> Path:
+    """The paper-task policy committed with the autopilot (`autopilot/policies/<vehicle>.npz`):
+    the one the paper's experiments and Table 3 report, and the baseline of the flight benchmark."""
     return POLICY_DIR / f"{vehicle}.npz"
+
+
+def shipped_policy(vehicle: str) -> Path:
+    """The policy the autopilot flies by default: the flight-task one where one is committed
+    (`autopilot/policies/flight/<vehicle>.npz`), else the paper-task one."""
+    flight = POLICY_DIR / "flight" / f"{vehicle}.npz"
+    return flight if flight.exists() else paper_policy(vehicle)
 
 
 class PolicyController:

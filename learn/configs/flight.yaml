@@ -25,7 +25,7 @@ ent_coef: 0.0
 max_grad_norm: 0.5
 sigma: scheduled
 init_sigma: 0.4
-final_sigma: 0.1
+final_sigma: 0.03
 reward_scale: 0.1
 control_substeps: 1
 so3_episodes: 500

@@ -113,16 +113,13 @@ def measure_inference(vehicle: str, calls: int = 20000) -> dict[str, np.ndarray]
     import torch
 
     from autopilot.control.policy import NumpyActor, load_actor, shipped_policy
-    from learn.networks import make_actor
     from learn.onnx_export import export_onnx
+    from learn.tflite_export import torch_actor
 
     runtime = NumpyActor.load(shipped_policy(vehicle))
     with tempfile.TemporaryDirectory() as folder:
         onnx_actor = load_actor(export_onnx(shipped_policy(vehicle), Path(folder) / f"{vehicle}.onnx")[0])
-    actor = make_actor(vehicle == "tiltrotor")
-    with np.load(shipped_policy(vehicle)) as data:
-        state = {k: torch.as_tensor(data[k], dtype=torch.float32) for k in actor.state_dict() if k in data.files}
-    actor.load_state_dict(state, strict=False)
+    actor = torch_actor(runtime)
     torch.set_num_threads(1)
     obs = np.random.default_rng(0).normal(size=(calls, runtime.obs_dim))
     out = {}
