@@ -31,6 +31,8 @@ class TrimSettings:
     limit_m: float = param(0.3, unit="m", lo=0.0, hi=1.0, ground="POL_TRIM_MAX", doc="flight-task policy: largest trim")
     zone_m: float = param(0.3, unit="m", lo=0.01, hi=2.0, ground="POL_TRIM_ZONE",
                           doc="flight-task policy: the trim integrates only within this distance of the setpoint")
+    yaw_gain_per_s: float = param(0.2, unit="1/s", lo=0.0, hi=10.0, ground="POL_TRIM_YAW",
+                                  doc="flight-task policy: integral gain of the heading trim (0 = off)")
     yaw_zone_rad: float = math.radians(15.0)   # ... and within this heading error
 
 
@@ -46,7 +48,7 @@ class SetpointTrim:
 
     def update(self, state: VehicleState, setpoint: Setpoint, dt: float) -> Setpoint:
         s = self.settings
-        if s.gain_per_s <= 0.0:
+        if s.gain_per_s <= 0.0 and s.yaw_gain_per_s <= 0.0:
             return setpoint
         turn = heading_rotation(setpoint.yaw_rad)
         error = turn @ (state.position_m - setpoint.position_m)
@@ -54,6 +56,6 @@ class SetpointTrim:
         if float(np.linalg.norm(error)) < s.zone_m and abs(yaw_error) < s.yaw_zone_rad:
             self.offset_m = np.clip(self.offset_m + s.gain_per_s * dt * error, -s.limit_m, s.limit_m)
             yaw_limit = s.yaw_zone_rad
-            self.yaw_offset_rad = min(yaw_limit, max(-yaw_limit, self.yaw_offset_rad + s.gain_per_s * dt * yaw_error))
+            self.yaw_offset_rad = min(yaw_limit, max(-yaw_limit, self.yaw_offset_rad + s.yaw_gain_per_s * dt * yaw_error))
         return dataclasses.replace(setpoint, position_m=setpoint.position_m - turn.T @ self.offset_m,
                                    yaw_rad=setpoint.yaw_rad - self.yaw_offset_rad)

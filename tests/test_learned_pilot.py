@@ -1,0 +1,46 @@
+"""The shipped flight-task quadcopter policy flying whole missions through both processes, as a
+real vehicle would: on the sensor estimator over noisy sensors, through a late real-time sim
+link, from lift-off to touchdown, facing the headings the mission commands."""
+
+import subprocess
+import sys
+
+import pytest
+
+from autopilot.control.policy import NumpyActor, shipped_policy
+from autopilot.navigator import NavigatorSettings
+from replay.flight_metrics import log_metrics
+from vectorpilot.flight_log import load_log
+
+REAL_TIME_30_MS = ["--sitl-arg=--realtime", "--autopilot-arg=--realtime", "--sitl-arg=--delay-ms=30",
+                   "--sitl-arg=--jitter-ms=2"]
+
+
+def fly(tmp_path, mission, *args):
+    result = subprocess.run([sys.executable, "-m", "vectorpilot", "fly", mission, "--vehicle", "quadcopter", *args,
+                             "--out", str(tmp_path)], capture_output=True, text=True, timeout=240)
+    assert result.returncode == 0, result.stdout + result.stderr
+    record = load_log(tmp_path / "flight.mcap", ["/tick", "/events", "/mission"])
+    return record, log_metrics(record, NavigatorSettings().ground_height_m, 3.0)
+
+
+def test_the_shipped_quadcopter_policy_is_a_ground_trained_heading_tracking_flight_policy():
+    actor = NumpyActor.load(shipped_policy("quadcopter"))
+    assert actor.layout.heading_frame and actor.layout.action_history > 0 and actor.ground
+
+
+def test_the_learned_pilot_flies_the_square_through_a_30_ms_link_on_noisy_sensors_lift_off_to_touchdown(tmp_path):
+    record, metrics = fly(tmp_path, "square", *REAL_TIME_30_MS)
+    assert metrics.completed and metrics.landed
+    assert metrics.policy_share >= 0.8, metrics   # 1.0 unless a scheduling hiccup misses a deadline on a shared machine
+    flying = [t for t in record.topic("/tick") if t["controller"] != "idle"]
+    assert flying[0]["controller"] == "policy"                 # it lifts off
+    assert flying[-1]["controller"] == "policy"                # ... and touches down
+    assert metrics.touchdown_speed_mps <= 0.5 and metrics.landing_error_m <= 0.3
+    assert not [t for t in flying if t["controller"] == "pid" and t["reason"].startswith("height")]
+
+
+def test_the_learned_pilot_faces_the_headings_the_mission_commands(tmp_path):
+    record, metrics = fly(tmp_path, "headings")
+    assert metrics.completed and metrics.policy_share == pytest.approx(1.0)
+    assert metrics.heading_error_p95_deg < 10.0, metrics
