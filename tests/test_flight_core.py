@@ -92,7 +92,9 @@ def test_a_mission_is_flown_item_by_item_and_ends_landed_and_disarmed(vehicle):
     assert [e.fields["seq"] for e in flight.kinds(EventKind.ITEM_REACHED)] == [0, 1, 2]
     assert not flight.core.armed and flight.core.navigator.finished
     assert flight.kinds(EventKind.LANDED)
-    assert {e.fields["controller"] for e in flight.kinds(EventKind.CONTROLLER)} == {"pid", "policy"}
+    flown_by = {e.fields["controller"] for e in flight.kinds(EventKind.CONTROLLER)}
+    # a ground-trained policy (the quadcopter's) flies it all; the paper's leaves lift-off and touchdown to the PID
+    assert flown_by == ({"policy"} if flight.core.policy.ground else {"pid", "policy"})
     assert flight.records[-1]["mission"]["reached"] == 3
 
 

@@ -44,7 +44,7 @@ def test_the_summary_tells_items_reached_switches_and_their_reasons(logs):
     out = replay(logs["gust"]).stdout
     assert "6/6 items reached, finished" in out
     assert "faults       --seed 0 --sensor-noise typical --gust=5,0.4,20,0,0" in out  # fly's default noise, then the flag
-    assert "pid: height" in out and "policy" in out
+    assert "pid: speed" in out and "policy" in out   # the gust pushes the vehicle out of the policy's envelope
     assert "reached item 5" in out
     assert "tracking     |position - setpoint| mean" in out
 

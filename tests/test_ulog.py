@@ -29,7 +29,10 @@ def fly_with_a_ground_station(folder: Path) -> Path:
     from vectorpilot.missionfile import load_mission
     from vectorpilot_cli.harness import launch
 
-    processes = launch(folder, "quadcopter")
+    from autopilot.control.policy import paper_policy
+
+    # the paper task's policy, which leaves lift-off and touchdown to the PID: the log has both controllers
+    processes = launch(folder, "quadcopter", policy=str(paper_policy("quadcopter")))
     try:
         link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
         link.wait_armable()
