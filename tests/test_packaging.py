@@ -18,6 +18,7 @@ SHIPPED_DATA = {
     "vectorpilot/vehicles": (".yaml",),
     "sitl/models": (".xml",),
     "autopilot/policies": (".npz", ".json"),
+    "autopilot/policies/flight": (".npz", ".json"),
     "autopilot/config": (".yaml",),
     "learn/configs": (".yaml",),
 }
@@ -67,4 +68,4 @@ def test_the_installed_wheel_finds_a_bundled_mission_away_from_any_checkout(whee
     assert Path(report["package"]).is_relative_to(site)
     assert Path(report["found"]) == site / "vectorpilot" / "missions" / "square.plan"
     assert report["items"] == 6
-    assert report["bundled"] == ["hover", "paper_tour", "square", "survey"]
+    assert report["bundled"] == ["headings", "hover", "paper_tour", "square", "survey"]
