@@ -82,10 +82,11 @@ def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, se
     reached_at, left = None, False
     noise_rng = np.random.default_rng([seed, 4243])
     bias = sensing_bias(conditions.sensing, noise_rng)
+    sensing = conditions.sensing.enabled
     on_the_way: list[ActuatorCommand] = []
     for step in range(task.max_steps):
         state = batch.vehicles.state(0)
-        command = controller.update(_sensed(conditions, state, bias, noise_rng), setpoint, dt)
+        command = controller.update(_sensed(conditions, state, bias, noise_rng) if sensing else state, setpoint, dt)
         if conditions.delay_steps:
             on_the_way.append(command)
             command = on_the_way.pop(0) if len(on_the_way) > conditions.delay_steps else _hover(params)
@@ -113,8 +114,6 @@ def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, se
 
 
 def _sensed(conditions: TrialConditions, state: VehicleState, bias: np.ndarray, rng: np.random.Generator) -> VehicleState:
-    if not conditions.sensing.enabled:
-        return state
     position, velocity, quat, rates, tilt = sensed_state(conditions.sensing, bias, rng.standard_normal(16), state.position_m,
                                                          state.velocity_mps, state.quaternion_wxyz,
                                                          state.angular_velocity_rads, state.tilt_rad)
