@@ -3,12 +3,15 @@
 # (errors in the setpoint's heading frame, the last actions) and a heading reward.
 # The noise is that of the sensor estimator under `--sensor-noise typical` (measured:
 # position error std 7-8 cm horizontal and 2.5 cm vertical, drifting with the GPS; velocity
-# 8 mm/s; attitude 4 mrad mean; rates 5 mrad/s). The delay covers a 30 ms sim link each way
-# at 100 Hz (about 6-7 periods from state to rotors). Starting headings stay the paper's
+# 8 mm/s; attitude 4 mrad mean; rates 5 mrad/s). The delay, 0-8 periods, covers a 30 ms sim
+# link (the simulator delays its frames: 4 periods from state to rotors) with margin; 0-5
+# trained a quadcopter that settled 30 cm off. The std decays to 0.03 (fast: 0.1): the
+# heading then held within 3 deg instead of 9. Starting headings stay the paper's
 # (+-75 deg of error): from further round the quadcopter's weak yaw authority lost a third
 # of the starts (the supervisor's heading envelope, 90 deg, hands those to the PID). The
 # goal bonus is smaller and a smooth precision bonus added: with the bonus ball alone the
-# policy settled at its rim, 19 cm above the goal.
+# policy settled at its rim, 19 cm above the goal. Trains quadcopters (seeds 0 and 2 of 3:
+# results/flight_task.md); its tilt-rotor stage does not learn yet.
 total_steps: 3000000
 num_envs: 64
 num_steps: 128
