@@ -10,7 +10,7 @@
 # (+-75 deg of error): from further round the quadcopter's weak yaw authority lost a third
 # of the starts (the supervisor's heading envelope, 90 deg, hands those to the PID). The
 # goal bonus is smaller and a smooth precision bonus added: with the bonus ball alone the
-# policy settled at its rim, 19 cm above the goal. Trains quadcopters (seeds 0 and 2 of 3:
+# policy settled at its rim, 19 cm above the goal. Trains quadcopters (seeds 0, 2 and 3 of 4:
 # results/flight_task.md); its tilt-rotor stage does not learn yet.
 total_steps: 3000000
 num_envs: 64
