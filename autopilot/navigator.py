@@ -31,7 +31,7 @@ from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.mission import (CONDITION_YAW, DO_CHANGE_SPEED, NAV_LAND, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF,
                                  NAV_WAYPOINT, POSITIONAL, MissionItem, item_heading_deg, local_position_m)
 from vectorpilot.modes import FlightMode
-from vectorpilot.rotations import matrix_to_euler, quat_to_matrix
+from vectorpilot.rotations import yaw_error_rad, yaw_of
 
 # MPC_YAW_MODE: the heading of an item whose param4 is NaN (PX4's values)
 YAW_TOWARD_WAYPOINT, YAW_TOWARD_HOME, YAW_AWAY_FROM_HOME, YAW_ALONG_TRAJECTORY, YAW_WAYPOINT_FIRST, YAW_FIXED = range(6)
@@ -193,7 +193,7 @@ class Navigator:
         setpoint's heading starts from the vehicle's."""
         self._armed = armed
         if armed:
-            self._yaw = self._yaw_target = _yaw_of(state)
+            self._yaw = self._yaw_target = yaw_of(state.quaternion_wxyz)
             self._yaw_turn, self._yaw_rate = 0, None
         if armed and self.landed:
             self.home_m = np.array([state.position_m[0], state.position_m[1], state.position_m[2] - self.settings.ground_height_m])
@@ -222,7 +222,7 @@ class Navigator:
                     and self.items[self.current].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
                 self._item_done(out)
         if self._yaw is None:
-            self._yaw = _yaw_of(state)
+            self._yaw = yaw_of(state.quaternion_wxyz)
         aligned = self._turn(state, dt)
         if self._goal is None:
             return dataclasses.replace(out, setpoint=None if self.landed else Setpoint(position_m=here.copy(), yaw_rad=self._yaw))
@@ -248,7 +248,7 @@ class Navigator:
         if target is None:
             target = self._auto_heading(state)
             if target is not None and self.settings.yaw_mode == YAW_WAYPOINT_FIRST and self.mode is FlightMode.MISSION:
-                aligned = abs(math.remainder(target - _yaw_of(state), 2 * math.pi)) < self.settings.yaw_first_error_rad
+                aligned = abs(yaw_error_rad(state.quaternion_wxyz, target)) < self.settings.yaw_first_error_rad
         if target is None:
             return aligned
         rate = self.settings.yaw_rate_max_rads if self._yaw_rate is None else min(self._yaw_rate, self.settings.yaw_rate_max_rads)
@@ -441,6 +441,3 @@ def _bearing(vector_xy: np.ndarray, shortest: float) -> float | None:
         return None
     return math.atan2(vector_xy[1], vector_xy[0])
 
-
-def _yaw_of(state: VehicleState) -> float:
-    return float(matrix_to_euler(quat_to_matrix(state.quaternion_wxyz))[2])

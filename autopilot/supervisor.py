@@ -23,7 +23,7 @@ import numpy as np
 
 from vectorpilot.config import param
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
-from vectorpilot.rotations import tilt_cosine, yaw_of
+from vectorpilot.rotations import tilt_cosine, yaw_error_rad
 
 POLICY, PID = "policy", "pid"
 STARTING = "starting"   # the PID's reason before the policy first flies: a ground-trained policy lifts off at once
@@ -64,7 +64,7 @@ class Envelope:
         if rate > self.rate_rads * fraction:
             return f"body rate {rate:.1f} rad/s beyond {self.rate_rads * fraction:.1f} rad/s"
         if tracks_heading:
-            heading = abs(math.degrees(math.remainder(yaw_of(state.quaternion_wxyz) - setpoint.yaw_rad, 2 * math.pi)))
+            heading = abs(math.degrees(yaw_error_rad(state.quaternion_wxyz, setpoint.yaw_rad)))
             if heading > self.heading_deg * fraction:
                 return f"heading error {heading:.0f} deg beyond {self.heading_deg * fraction:.0f} deg"
         height = min(state.position_m[2], setpoint.position_m[2]) - ground_m
@@ -150,12 +150,11 @@ class Supervisor:
 
     @property
     def _ground_trained(self) -> bool:
-        return bool(getattr(self.policy, "ground", False))
+        return self.policy is not None and self.policy.ground
 
     @property
     def _tracks_heading(self) -> bool:
-        layout = getattr(self.policy, "layout", None)
-        return bool(layout is not None and layout.heading_frame)
+        return self.policy is not None and self.policy.layout.heading_frame
 
     def _policy_setpoint(self, setpoint: Setpoint, ground_m: float) -> Setpoint:
         """A ground-trained policy lands on a setpoint no lower than the ground plane, as it

@@ -6,6 +6,8 @@ Every function takes a single value or a batch (leading dimensions) alike.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -67,6 +69,11 @@ def yaw_of(quat: np.ndarray) -> float:
     """Heading of a (w, x, y, z) quaternion: the Z-Y-X yaw, counter-clockwise about world z."""
     w, x, y, z = quat
     return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def yaw_error_rad(quat: np.ndarray, yaw_rad: float) -> float:
+    """How far the heading of a (w, x, y, z) quaternion is from `yaw_rad`, in [-pi, pi]."""
+    return math.remainder(yaw_of(quat) - yaw_rad, 2.0 * math.pi)
 
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:

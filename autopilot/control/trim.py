@@ -21,7 +21,7 @@ import numpy as np
 from vectorpilot.config import param
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.observation import heading_rotation
-from vectorpilot.rotations import yaw_of
+from vectorpilot.rotations import yaw_error_rad
 
 
 @dataclasses.dataclass
@@ -52,7 +52,7 @@ class SetpointTrim:
             return setpoint
         turn = heading_rotation(setpoint.yaw_rad)
         error = turn @ (state.position_m - setpoint.position_m)
-        yaw_error = math.remainder(yaw_of(state.quaternion_wxyz) - setpoint.yaw_rad, 2 * math.pi)
+        yaw_error = yaw_error_rad(state.quaternion_wxyz, setpoint.yaw_rad)
         if float(np.linalg.norm(error)) < s.zone_m and abs(yaw_error) < s.yaw_zone_rad:
             self.offset_m = np.clip(self.offset_m + s.gain_per_s * dt * error, -s.limit_m, s.limit_m)
             yaw_limit = s.yaw_zone_rad
