@@ -201,11 +201,14 @@ def sample_ground_start(conditions: FlightConditions, task: HoverTask, rng: np.r
     return state, goal
 
 
+def _sensing_std(c: FlightConditions) -> np.ndarray:
+    """(4, 1): the standard deviations of the position, velocity, attitude and rate errors."""
+    return np.array([c.position_noise_m, c.velocity_noise_mps, c.attitude_noise_rad, c.rate_noise_rads])[:, None]
+
+
 def sensing_bias(conditions: FlightConditions, rng: np.random.Generator) -> np.ndarray:
     """One episode's (4, 3) sensing bias: position, velocity, attitude rotation vector, rates."""
-    c = conditions
-    return rng.standard_normal((4, 3)) * np.array([c.position_noise_m, c.velocity_noise_mps, c.attitude_noise_rad,
-                                                  c.rate_noise_rads])[:, None]
+    return rng.standard_normal((4, 3)) * _sensing_std(conditions)
 
 
 def sensed_state(conditions: FlightConditions, bias: np.ndarray, white: np.ndarray, position_m, velocity_mps,
@@ -215,14 +218,12 @@ def sensed_state(conditions: FlightConditions, bias: np.ndarray, white: np.ndarr
 
     `bias` (..., 4, 3): position, velocity, attitude rotation vector, rates, drawn per episode
     with the conditions' standard deviations; `white` (..., 16): standard normal draws."""
-    c = conditions
-    std = np.array([c.position_noise_m, c.velocity_noise_mps, c.attitude_noise_rad, c.rate_noise_rads])
-    off = bias + white[..., :12].reshape(bias.shape) * (WHITE_SHARE * std)[:, None]
+    off = bias + white[..., :12].reshape(bias.shape) * (WHITE_SHARE * _sensing_std(conditions))
     half = 0.5 * off[..., 2, :]
     turn = np.concatenate([np.ones(half.shape[:-1] + (1,)), half], axis=-1)
     turn /= np.linalg.norm(turn, axis=-1, keepdims=True)
     tilt = np.asarray(tilt_rad)
     if tilt.shape[-1]:
-        tilt = tilt + white[..., 12:16] * c.tilt_noise_rad
+        tilt = tilt + white[..., 12:16] * conditions.tilt_noise_rad
     return (position_m + off[..., 0, :], velocity_mps + off[..., 1, :], quat_multiply(quaternion_wxyz, turn),
             angular_velocity_rads + off[..., 3, :], tilt)

@@ -266,7 +266,7 @@ class PolicyController:
     flies as the paper's evaluation has it, alone."""
 
     def __init__(self, params: VehicleParams, actor: NumpyActor | OnnxActor, trim: TrimSettings | None = None):
-        layout = getattr(actor, "layout", PAPER)
+        layout = actor.layout
         if actor.act_dim != params.n_actuators:
             raise PolicyError(f"policy drives {actor.act_dim} actuators, the {params.kind} has {params.n_actuators}")
         if actor.obs_dim != layout.dim(params.has_tilt):
@@ -275,7 +275,7 @@ class PolicyController:
         self.params = params
         self.actor = actor
         self.layout = layout
-        self.ground = bool(getattr(actor, "ground", False))
+        self.ground = actor.ground
         self.inject_non_finite = False  # failure injection (the SYS_FAIL_POLICY parameter): output NaN
         self.last_observation = np.zeros(actor.obs_dim)
         self.last_action = np.zeros(actor.act_dim)
