@@ -76,7 +76,8 @@ class LoopbackCluster:
         # Token authentication as a real cluster has it: every node and driver holds the token.
         env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "RAY_AUTH_MODE": "token",
                "RAY_AUTH_TOKEN": secrets.token_hex(16)}
-        env.pop("RAY_ADDRESS", None)
+        for name in ("RAY_ADDRESS", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"):  # the latter: set by an embedded Ray
+            env.pop(name, None)
         self.env = env
         common = ["--num-cpus", str(cpus_per_node), "--node-ip-address", "127.0.0.1", "--disable-usage-stats"]
         self._start(["--head", "--port", str(self.port), "--include-dashboard", "false",

@@ -104,7 +104,7 @@ class FanOut:
         self.connect()
         import ray
 
-        remote = ray.remote(num_cpus=1)(fn)  # a job whose worker died runs again (Ray's default retries)
+        remote = _remote_call()
         limit = self.workers if (self.workers and not self.embedded) else len(jobs)
         pending, results, order, submitted = {}, [None] * len(jobs), iter(range(len(jobs))), 0
         bar = _progress_bar(len(jobs), label) if self.progress else None
@@ -112,7 +112,7 @@ class FanOut:
             while submitted < len(jobs) or pending:
                 while submitted < len(jobs) and len(pending) < limit:
                     index = next(order)
-                    pending[remote.remote(*jobs[index])] = index
+                    pending[remote.remote(fn, jobs[index])] = index
                     submitted += 1
                 done, _ = ray.wait(list(pending), num_returns=1)
                 for ref in done:
@@ -145,6 +145,24 @@ def run_jobs(fn: Callable[..., Any], jobs: Iterable[Sequence[Any]], fanout: FanO
     if fanout is None:
         return [fn(*job) for job in jobs]
     return fanout.map(fn, jobs, label=label)
+
+
+def _call(fn: Callable[..., Any], args: tuple) -> Any:
+    return fn(*args)
+
+
+_REMOTE = None
+
+
+def _remote_call():
+    """One Ray task that calls any picklable function (builtins and partials too), one CPU each;
+    a job whose worker died runs again (Ray's default retries)."""
+    global _REMOTE
+    if _REMOTE is None:
+        import ray
+
+        _REMOTE = ray.remote(num_cpus=1)(_call)
+    return _REMOTE
 
 
 def _result(ref):

@@ -26,6 +26,8 @@ COMMANDS = {
     "hover": ("vectorpilot_cli.subcommands.hover", "fly a thrown start to the goal in-process and print a summary (and a plot)"),
     "train": ("vectorpilot_cli.subcommands.train", "train a policy with PPO (quadcopter, then the tilt-rotor from it)"),
     "experiment": ("vectorpilot_cli.subcommands.experiment", "train Developmental-NN and Conventional-NN over seeds, one process per core"),
+    "sweep": ("vectorpilot_cli.subcommands.sweep", "search a training recipe's settings x seeds on Ray Tune; the table and the best recipe as YAML"),
+    "campaign": ("vectorpilot_cli.subcommands.campaign", "many SITL flights (mission x vehicle x faults x wind x seed) on Ray; a table of outcomes"),
     "evaluate": ("vectorpilot_cli.subcommands.evaluate", "the paper's experiments (reward curves, fault ablation, thrown starts, waypoints)"),
     "export": ("vectorpilot_cli.subcommands.export", "a policy as ONNX (with its self-test), or a Stable-Baselines3 model as a policy"),
     "bench": ("vectorpilot_cli.subcommands.bench", "benchmarks: `bench env` steps/s of the environments beside raw mj_step"),
