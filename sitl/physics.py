@@ -25,8 +25,11 @@ TILT = slice(7, 11)
 VELOCITY = slice(0, 3)
 ANGULAR_VELOCITY = slice(3, 6)
 TILT_RATE = slice(6, 10)
-# Everything a reset must clear: faster than mj_resetData, which wipes the whole arena.
+# The whole integration state: what a reset clears (faster than mj_resetData, which wipes the
+# whole arena) and what a pickle keeps.
 _RESET_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+# The model fields `VehicleBatch._randomise` changes per vehicle.
+_RANDOMISED_FIELDS = ("body_mass", "body_inertia", "actuator_dynprm")
 
 
 class VehicleBatch:
@@ -46,11 +49,8 @@ class VehicleBatch:
         self.n = n
         self.faults = faults
         self.randomisation = randomisation
-        self.model = build_model(params, contacts=contacts, sensors=sensors)
-        self.models = [copy.deepcopy(self.model) if randomisation.changes_model else self.model for _ in range(n)]
-        self.datas = [mujoco.MjData(m) for m in self.models]
-        self._clean_state = np.zeros(mujoco.mj_stateSize(self.model, _RESET_STATE))
-        mujoco.mj_getState(self.model, self.datas[0], self._clean_state, _RESET_STATE)
+        self._build = {"contacts": contacts, "sensors": sensors}
+        self._compile()
         self.rngs = rngs if rngs is not None else [np.random.default_rng(i) for i in range(n)]
         nq, nv, nu = self.model.nq, self.model.nv, self.model.nu
         self.qpos = np.zeros((n, nq))
@@ -58,8 +58,6 @@ class VehicleBatch:
         self.act = np.zeros((n, 4))
         self.ctrl = np.zeros((n, nu))
         self.time_s = np.zeros(n)
-        core = self.model.body("core").id
-        self._views = [(d.ctrl, d.qpos, d.qvel, d.act, d.xfrc_applied[core]) for d in self.datas]
         self._nominal_mass = self.model.body_mass.copy()
         self._nominal_inertia = self.model.body_inertia.copy()
         self._nominal_tau = self.model.actuator_dynprm[:4, 0].copy()
@@ -75,6 +73,45 @@ class VehicleBatch:
         self._pushed = False
         for i in range(n):
             self.reset(i)
+
+    def _compile(self) -> None:
+        """The compiled model, one model per vehicle where randomisation changes it, fresh data,
+        and the views into that data that `step` writes and reads."""
+        self.model = build_model(self.params, **self._build)
+        changes = self.randomisation.changes_model
+        self.models = [copy.deepcopy(self.model) if changes else self.model for _ in range(self.n)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        self._clean_state = np.zeros(mujoco.mj_stateSize(self.model, _RESET_STATE))
+        mujoco.mj_getState(self.model, self.datas[0], self._clean_state, _RESET_STATE)
+        core = self.model.body("core").id
+        self._views = [(d.ctrl, d.qpos, d.qvel, d.act, d.xfrc_applied[core]) for d in self.datas]
+
+    # -- pickling: a copy that steps exactly as the original ---------------------------
+    # MjData is mostly scratch arenas (megabytes per vehicle) and `_views` point into it, so a
+    # pickle keeps each vehicle's integration state and the model fields `_randomise` changes,
+    # and the copy compiles its model again and writes them back.
+    def __getstate__(self) -> dict:
+        state = {k: v for k, v in self.__dict__.items()
+                 if k not in ("model", "models", "datas", "_clean_state", "_views")}
+        size = mujoco.mj_stateSize(self.model, _RESET_STATE)
+        integration = np.zeros((self.n, size))
+        for i, (m, d) in enumerate(zip(self.models, self.datas)):
+            mujoco.mj_getState(m, d, integration[i], _RESET_STATE)
+        state["_integration"] = integration
+        if self.randomisation.changes_model:
+            state["_randomised"] = [{name: getattr(m, name).copy() for name in _RANDOMISED_FIELDS} for m in self.models]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        integration = state.pop("_integration")
+        randomised = state.pop("_randomised", None)
+        self.__dict__.update(state)
+        self._compile()
+        for i, (m, d) in enumerate(zip(self.models, self.datas)):
+            if randomised is not None:
+                for name, value in randomised[i].items():
+                    getattr(m, name)[:] = value
+            mujoco.mj_setState(m, d, integration[i], _RESET_STATE)
 
     # -- named readouts -------------------------------------------------------------
     @property
