@@ -4,6 +4,9 @@ figures of `replay.flight_metrics` per case, written as a CSV and a markdown tab
 
 Each case is one `vectorpilot fly` (the same procedure: upload, arm, start, follow the items
 until the last is reached and the vehicle has landed, stop), its output in the case's folder.
+`fly` here is that one flight and its outcome, which `vectorpilot campaign` fans out; the
+benchmark flies its cases one after another, since it measures real-time behaviour that a
+second flight beside it would disturb.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+from vectorpilot.events import EventKind
 from vectorpilot.vehicle import VEHICLES
 
 DEFAULT_GUST = "6,0.5,8,0,0"   # at 6 s, 0.5 s of 8 N east: 2.5 m/s of push on the 1.6 kg vehicles
@@ -104,47 +108,88 @@ def case_flags(case: Case, jitter_ms: float, gust_spec: str) -> tuple[list[str],
     return sitl, pilot
 
 
-def fly_case(case: Case, folder: Path, jitter_ms: float, gust_spec: str, policy: str | None, timeout_s: float) -> dict:
-    """Fly one case as `vectorpilot fly` does and return its row."""
+@dataclasses.dataclass(frozen=True)
+class Flight:
+    """One mission flown as `vectorpilot fly` flies it: what both processes are told."""
+
+    mission: str                            # a mission file, or a bundled mission's name
+    vehicle: str                            # a bundled vehicle's name, or a vehicle YAML file
+    controller: str = "policy"
+    estimator: str = "sensors"              # `sensors` on typical sensor noise, as `fly` flies
+    policy: str | None = None               # the policy file (default: the shipped one)
+    seed: int = 0                           # the simulator's (`sitl --seed`)
+    sitl_args: tuple[str, ...] = ()
+    autopilot_args: tuple[str, ...] = ()
+
+
+# Beside FLIGHT_FIGURES, every outcome has "completed", "problem" and "wall_s".
+FLIGHT_FIGURES = ["reached", "policy_share", "cross_track_p95_m", "heading_error_p95_deg", "touchdown_speed_mps",
+                  "landing_error_m", "failsafes", "deadline_misses", "late_frames", "simulated_s"]
+FAILSAFE_KINDS = {EventKind.FAILSAFE.value, EventKind.ACTUATOR.value}   # the autopilot acting by itself
+
+
+def fly(flight: Flight, folder: Path, timeout_s: float) -> dict:
+    """Fly `flight` once in `folder` (its log, the processes' summaries and output, `fly.txt`) and
+    return its outcome: `completed`, `problem` (why not, or what stopped it: empty when nothing
+    did), `wall_s` and the FLIGHT_FIGURES, read from the log and the summaries (`failsafes`:
+    failsafe and actuator-failure events); only `completed`, `problem` and `wall_s` when the
+    flight left no log."""
     from autopilot.navigator import NavigatorSettings
     from autopilot.summary import AutopilotSummary
     from replay.flight_metrics import log_metrics
     from sitl.summary import SimSummary
-    from vectorpilot.flight_log import PARAMETERS_KEY, SUMMARY_TOPICS, load_log
+    from vectorpilot.flight_log import PARAMETERS_KEY, SUMMARY_TOPICS, LogError, load_log
     from vectorpilot_cli.harness import AUTOPILOT_SUMMARY
-    from vectorpilot_cli.subcommands import fly
+    from vectorpilot_cli.subcommands import fly as fly_command
 
     folder.mkdir(parents=True, exist_ok=True)
     for stale in ("flight.mcap", AUTOPILOT_SUMMARY, "sitl_summary.json"):
         (folder / stale).unlink(missing_ok=True)
-    sitl_args, pilot_args = case_flags(case, jitter_ms, gust_spec)
-    flags = argparse.Namespace(mission=case.mission, vehicle=case.vehicle, controller=case.controller, policy=policy,
-                               estimator=case.estimator, sensor_noise=None, seed=0, out=str(folder), sitl_arg=sitl_args,
-                               autopilot_arg=pilot_args, timeout=timeout_s, foxglove=None)
+    flags = argparse.Namespace(mission=flight.mission, vehicle=flight.vehicle, controller=flight.controller,
+                               policy=flight.policy, estimator=flight.estimator, sensor_noise=None, seed=flight.seed,
+                               out=str(folder), sitl_arg=list(flight.sitl_args), autopilot_arg=list(flight.autopilot_args),
+                               timeout=timeout_s, foxglove=None)
     started = time.monotonic()
     with open(folder / "fly.txt", "w") as output, contextlib.redirect_stdout(output), contextlib.redirect_stderr(output):
-        status = fly.run(flags)
+        status = fly_command.run(flags)
     wall = time.monotonic() - started
     text = (folder / "fly.txt").read_text()
     problem = next((line.split("FAILED: ", 1)[1] for line in text.splitlines() if "FAILED: " in line), "")
-    row = {**dataclasses.asdict(case), "jitter_ms": jitter_ms if case.delay_ms > 0 else 0.0, "wall_s": wall,
-           "problem": problem}
+    outcome = {"completed": False, "problem": problem, "wall_s": wall}
+    summaries = [folder / AUTOPILOT_SUMMARY, folder / "sitl_summary.json"]
     if not (folder / "flight.mcap").is_file():
-        return {**row, "completed": False, "problem": problem or f"no flight log in {folder} (see fly.txt)"}
+        return {**outcome, "problem": problem or f"no flight log in {folder} (see fly.txt)"}
+    missing = [path.name for path in summaries if not path.is_file()]
+    if missing:
+        return {**outcome, "problem": problem or f"a process died: no {missing[0]} (see the process logs)"}
     record = load_log(folder / "flight.mcap", SUMMARY_TOPICS)
     parameters = json.loads(record.metadata.get(PARAMETERS_KEY, "{}"))
     if "RTL_RETURN_ALT" not in parameters:
         raise RuntimeError(f"{folder / 'flight.mcap'}: the log's parameters have no RTL_RETURN_ALT")
-    metrics = log_metrics(record, NavigatorSettings().ground_height_m, parameters["RTL_RETURN_ALT"])
-    pilot = AutopilotSummary.read(folder / AUTOPILOT_SUMMARY)
-    sim = SimSummary.read(folder / "sitl_summary.json")
+    try:
+        metrics = log_metrics(record, NavigatorSettings().ground_height_m, parameters["RTL_RETURN_ALT"])
+    except LogError as exc:
+        return {**outcome, "problem": problem or str(exc)}
+    pilot = AutopilotSummary.read(summaries[0])
+    sim = SimSummary.read(summaries[1])
     ticks = pilot.ticks_by_controller
     flying = sum(n for who, n in ticks.items() if who != "idle")
-    return {**row, "completed": status == 0 and metrics.completed, "reached": f"{metrics.reached}/{metrics.items}",
+    failsafes = sum(1 for event in record.topic("/events") if event.get("kind") in FAILSAFE_KINDS)
+    return {**outcome, "completed": status == 0 and metrics.completed, "reached": f"{metrics.reached}/{metrics.items}",
             "policy_share": ticks.get("policy", 0) / flying if flying else 0.0,
             "cross_track_p95_m": metrics.cross_track_p95_m, "heading_error_p95_deg": metrics.heading_error_p95_deg,
             "touchdown_speed_mps": metrics.touchdown_speed_mps, "landing_error_m": metrics.landing_error_m,
-            "deadline_misses": pilot.deadline_misses, "late_frames": sim.late_frames, "simulated_s": pilot.time_s}
+            "failsafes": failsafes, "deadline_misses": pilot.deadline_misses, "late_frames": sim.late_frames,
+            "simulated_s": pilot.time_s}
+
+
+def fly_case(case: Case, folder: Path, jitter_ms: float, gust_spec: str, policy: str | None, timeout_s: float) -> dict:
+    """Fly one case of the grid and return its row."""
+    sitl_args, pilot_args = case_flags(case, jitter_ms, gust_spec)
+    flight = Flight(case.mission, case.vehicle, case.controller, case.estimator, policy, 0, tuple(sitl_args),
+                    tuple(pilot_args))
+    return {**dataclasses.asdict(case), "jitter_ms": jitter_ms if case.delay_ms > 0 else 0.0,
+            **fly(flight, folder, timeout_s)}
 
 
 def _cell(value, digits: int = 2) -> str:
