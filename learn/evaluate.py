@@ -14,6 +14,7 @@ from learn.envs import HoverBatch
 from learn.task import HoverTask
 from learn.trials import TrialConditions, run_trials
 from sitl.faults import FaultConfig, Randomisation
+from vectorpilot.fanout import FanOut
 from vectorpilot.messages import Setpoint
 from vectorpilot.vehicle import VehicleParams
 
@@ -21,7 +22,7 @@ ABLATION_SEED0 = 100_000  # trial k of every column and every controller uses se
 
 
 def fault_ablation(params: VehicleParams, controllers: dict, trials: int = 100, counts=(1, 2, 3, 4),
-                   processes: int = 2) -> dict[str, dict[int, int]]:
+                   fanout: FanOut | None = None) -> dict[str, dict[int, int]]:
     """Successes out of `trials` per controller and number of faulty servos (Table 3).
 
     Identical initial states and identical faulty servos for every controller: both depend
@@ -32,7 +33,7 @@ def fault_ablation(params: VehicleParams, controllers: dict, trials: int = 100, 
     for name, make in controllers.items():
         table[name] = {}
         for count in counts:
-            results = run_trials(params, task, make, seeds, processes=processes, n_faulty_servos=count,
+            results = run_trials(params, task, make, seeds, fanout=fanout, n_faulty_servos=count,
                                  stop_when_reached=True)
             table[name][count] = sum(r.reached for r in results)
     return table
@@ -128,12 +129,12 @@ SELECTION_SEEDS = range(10_000, 10_200)   # choose the shipped seed on these sta
 REPORT_SEEDS = range(0, 200)              # ...and report on these, which played no part in choosing
 
 
-def hover_score(params: VehicleParams, make_controller, seeds, processes: int = 2,
+def hover_score(params: VehicleParams, make_controller, seeds, fanout: FanOut | None = None,
                 conditions: TrialConditions = TrialConditions()) -> dict:
     """The hover target on `seeds` of the paper's training start distribution (goal (0, 0, 5)):
     starts reached within 0.2 m inside 1500 steps, starts that left the cube, and the median
     and 95th percentile final distance of the rest. `make_controller` must be picklable."""
-    results = run_trials(params, HoverTask(), make_controller, seeds, processes=processes, conditions=conditions)
+    results = run_trials(params, HoverTask(), make_controller, seeds, fanout=fanout, conditions=conditions)
     finals = [r.final_distance_m for r in results if not r.left_bounds]
     return {"reached": sum(r.reached for r in results), "of": len(results),
             "left_cube": sum(r.left_bounds for r in results),
@@ -141,7 +142,7 @@ def hover_score(params: VehicleParams, make_controller, seeds, processes: int = 
             "p95_final_m": float(np.percentile(finals, 95)) if finals else float("nan")}
 
 
-def hover_scores(runs: dict[int, dict[str, Path]], processes: int = 2, selection=SELECTION_SEEDS,
+def hover_scores(runs: dict[int, dict[str, Path]], fanout: FanOut | None = None, selection=SELECTION_SEEDS,
                  report=REPORT_SEEDS) -> list[dict]:
     """`hover_score` for every seed's quadcopter and Developmental-NN, on a selection set and
     on a separate reporting set."""
@@ -158,8 +159,8 @@ def hover_scores(runs: dict[int, dict[str, Path]], processes: int = 2, selection
                 continue
             params = load_vehicle(vehicle)
             factory = functools.partial(make_controller, params, "policy", str(path))
-            chosen_on = hover_score(params, factory, selection, processes)
-            reported = hover_score(params, factory, report, processes)
+            chosen_on = hover_score(params, factory, selection, fanout)
+            reported = hover_score(params, factory, report, fanout)
             rows.append({"seed": seed, "vehicle": vehicle, "selection_reached": chosen_on["reached"],
                          "selection_of": chosen_on["of"], "report_reached": reported["reached"],
                          "report_of": reported["of"], "report_left_cube": reported["left_cube"],

@@ -1,4 +1,4 @@
-"""The whole developmental pipeline over seeds, fanned out over local processes.
+"""The whole developmental pipeline over seeds, one job per seed and method on `vectorpilot.fanout`.
 
 Per seed: the quadcopter stage, then the tilt-rotor from it (Developmental-NN); and,
 independently, the tilt-rotor from scratch for the same steps (Conventional-NN).
@@ -6,13 +6,13 @@ independently, the tilt-rotor from scratch for the same steps (Conventional-NN).
 
 from __future__ import annotations
 
-import multiprocessing
 import time
 from pathlib import Path
 
 from learn.export import export_policy
 from learn.ppo import PPOConfig, train
 from learn.transfer import conventional_agent, developmental_agent
+from vectorpilot.fanout import FanOut, run_jobs
 from vectorpilot.vehicle import load_vehicle
 
 
@@ -46,17 +46,16 @@ def conventional_run(cfg: PPOConfig, seed: int, root: Path) -> dict:
     return {"seed": seed, "method": "conventional", "tilt_seconds": time.perf_counter() - start, "steps": conv.global_step}
 
 
-def _job(args):
-    kind, cfg, seed, root = args
-    return (developmental_pipeline if kind == "developmental" else conventional_run)(cfg, seed, root)
-
-
-def run_experiment(cfg: PPOConfig, seeds, root: Path, processes: int = 2, conventional: bool = True) -> list[dict]:
-    jobs = [("developmental", cfg, s, root) for s in seeds]
+def run_experiment(cfg: PPOConfig, seeds, root: Path, fanout: FanOut | None = None, conventional: bool = True) -> list[dict]:
+    """Every seed's developmental pipeline (and Conventional-NN), each a job; `root` must be
+    a folder every worker writes to (on a cluster of several machines, a shared one)."""
+    root = root.resolve()
+    jobs = [(developmental_pipeline, cfg, s, root) for s in seeds]
     if conventional:
-        jobs += [("conventional", cfg, s, root) for s in seeds]
-    if processes <= 1:
-        return [_job(j) for j in jobs]
-    with multiprocessing.get_context("spawn").Pool(processes) as pool:
-        return pool.map(_job, jobs, chunksize=1)
+        jobs += [(conventional_run, cfg, s, root) for s in seeds]
+    return run_jobs(_run, jobs, fanout, label="trainings")
+
+
+def _run(stage, cfg: PPOConfig, seed: int, root: Path) -> dict:
+    return stage(cfg, seed, root)
 

@@ -15,6 +15,7 @@ import numpy as np
 from learn.envs import HoverBatch
 from learn.task import FlightConditions, HoverTask, distance_to_goal, out_of_bounds, sensed_state, sensing_bias
 from sitl.faults import FaultConfig, Randomisation
+from vectorpilot.fanout import FanOut, run_jobs
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.vehicle import ROTORS, VehicleParams
 
@@ -126,19 +127,18 @@ def _hover(params: VehicleParams) -> ActuatorCommand:
     return ActuatorCommand(thrust_n=np.full(4, params.hover_thrust_n), tilt_rate_rads=np.zeros(params.n_actuators - 4))
 
 
-def _run_one(job) -> TrialResult:
-    params, task, make_controller, seed, kwargs = job
-    return run_trial(params, task, make_controller(), seed, **kwargs)
+def _run_chunk(params: VehicleParams, task: HoverTask, make_controller, seeds: list[int], kwargs: dict) -> list[TrialResult]:
+    return [run_trial(params, task, make_controller(), seed, **kwargs) for seed in seeds]
 
 
-def run_trials(params: VehicleParams, task: HoverTask, make_controller, seeds, *, processes: int = 1,
+def run_trials(params: VehicleParams, task: HoverTask, make_controller, seeds, *, fanout: FanOut | None = None,
                **kwargs) -> list[TrialResult]:
-    """Independent trials, fanned out over local processes (each trial is seeded, so the
-    result does not depend on how many). `make_controller` must be picklable."""
-    jobs = [(params, task, make_controller, int(seed), kwargs) for seed in seeds]
-    if processes <= 1:
-        return [_run_one(job) for job in jobs]
-    import multiprocessing
-
-    with multiprocessing.get_context("spawn").Pool(processes) as pool:
-        return pool.map(_run_one, jobs, chunksize=max(1, len(jobs) // (4 * processes)))
+    """Independent trials on `fanout` (in this process without one). Each trial is seeded, so
+    the result does not depend on where it ran; a few trials per job keep Ray's per-task cost
+    small. `make_controller` must be picklable."""
+    seeds = [int(seed) for seed in seeds]
+    size = 1 if fanout is None else max(1, len(seeds) // (4 * fanout.capacity()))
+    chunks = [seeds[i:i + size] for i in range(0, len(seeds), size)]
+    results = run_jobs(_run_chunk, [(params, task, make_controller, chunk, kwargs) for chunk in chunks], fanout,
+                       label="trials")
+    return [result for chunk in results for result in chunk]

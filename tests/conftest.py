@@ -10,6 +10,15 @@ def params(request):
 
 
 @pytest.fixture(scope="session")
+def fanout():
+    """The embedded Ray (two workers) that tests fanning out trials share: one start-up."""
+    from vectorpilot.fanout import FanOut
+
+    with FanOut(workers=2) as jobs:
+        yield jobs
+
+
+@pytest.fixture(scope="session")
 def ray_cluster(tmp_path_factory):
     """A two-node Ray cluster on loopback only (tests/loopback_cluster.py), shared by the tests
     that run commands with `--address`; ended with everything it started."""
@@ -19,8 +28,6 @@ def ray_cluster(tmp_path_factory):
         pytest.skip("needs unshare and nsenter (util-linux) for a loopback-only network namespace")
     namespace = LoopbackNamespace()
     try:
-        cluster = LoopbackCluster(namespace, tmp_path_factory.mktemp("ray"))
-        yield cluster
-        cluster.stop()
-    finally:
+        yield LoopbackCluster(namespace, tmp_path_factory.mktemp("ray"))
+    finally:  # ends every process of the cluster at once (the namespace's PID 1 goes)
         namespace.close()

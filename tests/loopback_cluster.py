@@ -105,8 +105,6 @@ class LoopbackCluster:
         """`vectorpilot ARGS --address` this cluster, run inside the namespace."""
         return self.ns.run([VECTORPILOT, *args, "--address", self.address], env=self.env, timeout=timeout, **kwargs)
 
-    def stop(self) -> None:
-        self.ns.run([RAY, "stop", "--force"], env=self.env, timeout=120)
 
 
 def _child_of(pid: int) -> int:

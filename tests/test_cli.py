@@ -46,7 +46,7 @@ def test_hover_flies_the_shipped_policy():
 
 def test_a_hover_score_through_the_flight_conditions_says_the_delay_and_the_p95_error():
     result = run([*VECTORPILOT, "hover", "--vehicle", "quadcopter", "--controller", "pid", "--trials", "2",
-                  "--processes", "1", "--delay-ms", "10"])
+                  "--workers", "1", "--delay-ms", "10"])
     assert result.returncode == 0, result.stderr
     assert "through a 10 ms link (2 periods) on sensor noise" in result.stdout
     assert "reached 0.2 m in 2/2 training starts" in result.stdout and "p95" in result.stdout

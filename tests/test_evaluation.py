@@ -31,7 +31,7 @@ def test_every_controller_meets_identical_starts_and_faulty_servos():
 
 def test_fault_ablation_counts_successes_per_column(tmp_path):
     params = load_vehicle("tiltrotor")
-    table = fault_ablation(params, {"PID": functools.partial(CascadedPID, params)}, trials=4, counts=(1, 4), processes=1)
+    table = fault_ablation(params, {"PID": functools.partial(CascadedPID, params)}, trials=4, counts=(1, 4))
     assert set(table["PID"]) == {1, 4}
     assert all(0 <= n <= 4 for n in table["PID"].values())
     path = write_ablation(table, 4, tmp_path, {"paper": {1: 92, 4: 24}})
@@ -59,7 +59,7 @@ def test_hover_scores_every_seed_and_the_shipped_seed_is_chosen_on_the_selection
     for key, vehicle in (("quadcopter", "quadcopter"), ("developmental", "tiltrotor")):
         dirs[key].mkdir(parents=True)
         shutil.copyfile(paper_policy(vehicle), dirs[key] / "policy.npz")
-    rows = hover_scores({0: dirs}, processes=1, selection=range(100, 103), report=range(3))
+    rows = hover_scores({0: dirs}, selection=range(100, 103), report=range(3))
     assert [(r["seed"], r["vehicle"], r["selection_of"], r["report_of"]) for r in rows] == \
         [(0, "quadcopter", 3, 3), (0, "tiltrotor", 3, 3)]
     assert all(0 <= r["report_reached"] <= 3 for r in rows)

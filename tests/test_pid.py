@@ -2,7 +2,6 @@
 
 import functools
 import math
-import os
 
 import numpy as np
 import pytest
@@ -16,14 +15,11 @@ from sitl.faults import FaultConfig, Randomisation
 from vectorpilot.config import ConfigError, load_yaml
 from vectorpilot.messages import Setpoint, VehicleState
 
-PROCESSES = min(2, os.cpu_count() or 1)
-
-
-def test_pid_recovers_thrown_starts_in_at_least_98_of_100_trials(params):
+def test_pid_recovers_thrown_starts_in_at_least_98_of_100_trials(params, fanout):
     """The paper's ablation start: within 1 m of (0, 0, 3), attitude and (tilt-rotor) tilts
     within +-60 deg, |v| <= 1 m/s, |omega| <= 1 rad/s; reach 0.2 m inside 1500 steps."""
     results = run_trials(params, HoverTask.ablation(), functools.partial(CascadedPID, params), range(100),
-                         processes=PROCESSES)
+                         fanout=fanout)
     reached = [r for r in results if r.reached and r.final_distance_m <= 0.2]
     failures = [(r.seed, round(r.final_distance_m, 2)) for r in results if r not in reached]
     assert len(reached) >= 98, f"{len(reached)}/100 reached and held the goal; failures (seed, final m): {failures}"

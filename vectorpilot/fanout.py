@@ -96,6 +96,15 @@ class FanOut:
             raise FanOutError(f"cannot connect to the Ray cluster at {self.address}: {_first_line(exc)}") from None
         self._started_here = True
 
+    def capacity(self) -> int:
+        """How many jobs run at once: `workers`, or the CPUs Ray has (starting it if need be)."""
+        if self.workers:
+            return self.workers
+        self.connect()
+        import ray
+
+        return max(1, int(ray.cluster_resources().get("CPU", 1)))
+
     def map(self, fn: Callable[..., Any], jobs: Iterable[Sequence[Any]], *, label: str = "jobs") -> list:
         """`fn(*job)` for every job, on Ray; the results in job order."""
         jobs = [tuple(job) for job in jobs]

@@ -15,6 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from vectorpilot import fanout
+
 PAPER_ABLATION = {"Conventional-NN (paper)": {1: 80, 2: 66, 3: 31, 4: 19},
                   "Developmental-NN (paper)": {1: 92, 2: 82, 3: 49, 4: 24}}
 WAYPOINTS = [(0.0, 0.0, 3.0), (3.0, 0.0, 3.0), (3.0, 3.0, 4.0), (0.0, 3.0, 4.0), (0.0, 0.0, 3.0)]
@@ -27,11 +29,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seed whose policies fly (b)-(d): a number, or best (default): the seed whose weaker "
                              "vehicle hovers best on the selection starts (the reported hover starts play no part)")
     parser.add_argument("--trials", type=int, default=100, help="trials per ablation column (default 100)")
-    parser.add_argument("--processes", type=int, default=2)
+    fanout.add_arguments(parser)
     parser.add_argument("--out", type=Path, default=Path("results"))
 
 
 def run(args: argparse.Namespace) -> int:
+    with fanout.from_arguments(args) as jobs:
+        return _evaluate(args, jobs)
+
+
+def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
     import functools
 
     import numpy as np
@@ -68,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"(a) {method}: 90% of final reward after {speed[method]['mean']:,.0f} +- {speed[method]['std']:,.0f} steps "
                   f"({len(steps)} seeds)")
         summary["steps_to_90_percent"] = speed
-    hover = hover_scores(dirs, processes=args.processes)
+    hover = hover_scores(dirs, fanout=jobs)
     if hover:
         write_hover(hover, out)
         summary["hover"] = hover
@@ -93,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         path = chosen[key] / "policy.npz"
         if path.exists():
             controllers[name] = functools.partial(PolicyController, tilt, load_actor(path))
-    table = fault_ablation(tilt, controllers, trials=args.trials, processes=args.processes)
+    table = fault_ablation(tilt, controllers, trials=args.trials, fanout=jobs)
     write_ablation(table, args.trials, out, PAPER_ABLATION)
     summary["ablation"] = table
     for name, row in table.items():

@@ -1,5 +1,5 @@
 """`vectorpilot experiment`: train Developmental-NN and Conventional-NN for several seeds,
-one process per core (each seed is independent)."""
+one job per seed and method on Ray (`vectorpilot.fanout`: this machine, or a cluster by --address)."""
 
 from __future__ import annotations
 
@@ -9,12 +9,14 @@ import json
 import statistics
 from pathlib import Path
 
+from vectorpilot import fanout
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--config", default="fast", help="paper, fast, or a PPO YAML file")
     parser.add_argument("--steps", type=int, help="steps per stage (default: the configuration's)")
-    parser.add_argument("--processes", type=int, default=2, help="parallel training processes (default 2)")
+    fanout.add_arguments(parser)
     parser.add_argument("--no-conventional", action="store_true", help="train only the developmental pipeline")
     parser.add_argument("--out", type=Path, default=Path("runs"), help="folder for the runs (default runs/)")
 
@@ -26,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.steps is not None:
         cfg = dataclasses.replace(cfg, total_steps=args.steps)
-    results = run_experiment(cfg, args.seeds, args.out, processes=args.processes, conventional=not args.no_conventional)
+    with fanout.from_arguments(args) as jobs:
+        results = run_experiment(cfg, args.seeds, args.out, jobs, conventional=not args.no_conventional)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "experiment.json").write_text(json.dumps({"config": args.config, "settings": dataclasses.asdict(cfg),
                                                           "runs": results}, indent=2))

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vectorpilot import fanout
 from vectorpilot.vehicle import VEHICLES, load_vehicle
 
 
@@ -25,9 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", metavar="FILE", help="policy .npz or .onnx (default: the shipped one for the vehicle)")
     parser.add_argument("--plot", metavar="PNG", help="write the flight's figure here")
     parser.add_argument("--trials", type=int, metavar="N", help="score N seeded training starts (seeds 0..N-1) instead")
-    parser.add_argument("--processes", type=int, default=2, help="with --trials: local processes (default 2)")
     parser.add_argument("--delay-ms", type=float, metavar="MS", help="with --trials: fly through a sim link delaying the "
                         "state by MS in real time, on the sensor estimator's noise (the flight conditions)")
+    fanout.add_arguments(parser.add_argument_group("with --trials: where the trials run (vectorpilot.fanout)"))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -83,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def score(params, args: argparse.Namespace) -> int:
-    """Reached / left the cube / final error over N training starts, one process per core."""
+    """Reached / left the cube / final error over N training starts, fanned out on Ray."""
     import functools
 
     from autopilot.control import make_controller
@@ -94,7 +95,8 @@ def score(params, args: argparse.Namespace) -> int:
 
     conditions = TrialConditions() if args.delay_ms is None else TrialConditions.flight(args.delay_ms)
     factory = functools.partial(make_controller, params, args.controller, args.policy)
-    result = hover_score(params, factory, range(args.trials), args.processes, conditions)
+    with fanout.from_arguments(args) as jobs:
+        result = hover_score(params, factory, range(args.trials), jobs, conditions)
     where = "" if args.delay_ms is None else (f" through a {args.delay_ms:g} ms link ({conditions.delay_steps} periods) "
                                               "on sensor noise")
     print(f"{params.kind} {args.controller} {args.policy or '(shipped)'}{where}: reached {HoverTask().success_radius_m} m in "
