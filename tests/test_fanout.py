@@ -50,3 +50,40 @@ def test_jobs_run_on_both_nodes_of_a_loopback_cluster(ray_cluster):
     done = ray_cluster.ns.run([sys.executable, "-c", script], env=ray_cluster.env, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == "2"
+
+
+TINY_RECIPE = "\n".join(["total_steps: 1024", "num_envs: 8", "num_steps: 32", "minibatch_size: 64", "update_epochs: 2",
+                         "checkpoint_every: 2", ""])
+
+
+def _policies(root) -> dict:
+    """Every array of every policy file under `root`, by run folder (the zip's timestamps differ)."""
+    import numpy as np
+
+    out = {}
+    for path in sorted(root.glob("*/policy.npz")):
+        with np.load(path) as data:
+            out[path.parent.name] = {name: data[name].tobytes() for name in data.files}
+    return out
+
+
+def _experiment(args: list[str], out, cwd) -> list[dict]:
+    import json
+
+    done = subprocess.run([sys.executable, "-m", "vectorpilot_cli", "experiment", *args, "--out", str(out)],
+                          capture_output=True, text=True, timeout=600, cwd=cwd)
+    assert done.returncode == 0, done.stderr
+    return [{k: r[k] for k in ("seed", "method", "steps")} for r in json.loads((out / "experiment.json").read_text())["runs"]]
+
+
+def test_an_experiment_trains_the_same_policies_on_one_worker_two_workers_and_a_cluster(tmp_path, ray_cluster):
+    recipe = tmp_path / "tiny.yaml"
+    recipe.write_text(TINY_RECIPE)
+    common = ["--seeds", "0", "1", "--config", str(recipe)]
+    one = _experiment([*common, "--workers", "1"], tmp_path / "one", tmp_path)
+    two = _experiment([*common, "--workers", "2"], tmp_path / "two", tmp_path)
+    done = ray_cluster.vectorpilot(["experiment", *common, "--out", str(tmp_path / "cluster")], cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert one == two
+    assert len(_policies(tmp_path / "one")) == 6   # 2 seeds x quadcopter, developmental, conventional
+    assert _policies(tmp_path / "one") == _policies(tmp_path / "two") == _policies(tmp_path / "cluster")
