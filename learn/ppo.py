@@ -9,9 +9,11 @@ their final observation.
 
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
 import math
+import pickle
 import time
 from pathlib import Path
 from typing import Callable, Literal
@@ -23,7 +25,7 @@ from torch import nn
 from learn.envs import HoverVecEnv
 from learn.networks import Critic, make_actor
 from learn.task import FlightConditions, HoverTask
-from vectorpilot.config import load_yaml, param
+from vectorpilot.config import ConfigError, from_mapping, load_yaml, param
 from vectorpilot.vehicle import VehicleParams
 
 CONFIG_DIR = Path(__file__).parent / "configs"
@@ -122,42 +124,87 @@ class Agent(nn.Module):
 class TrainResult:
     agent: Agent
     global_step: int
-    seconds: float
+    seconds: float                 # the whole run's training time, earlier segments of a resumed run included
     metrics_csv: Path | None
-    history: list[dict]
+    history: list[dict]            # this call's rows
+    checkpoint: dict               # the final training state (what `checkpoint.pt` holds)
 
 
-def save_checkpoint(path: Path, agent: Agent, optimizer: torch.optim.Optimizer, cfg: PPOConfig,
-                    vehicle: str, global_step: int, seed: int, extra: dict | None = None) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    torch.save({"agent": agent.state_dict(), "optimizer": optimizer.state_dict(), "config": dataclasses.asdict(cfg),
-                "vehicle": vehicle, "global_step": global_step, "seed": seed,
-                "frozen": [n for n, p in agent.named_parameters() if not p.requires_grad], **(extra or {})}, tmp)
-    tmp.replace(path)
-
-
-def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent | None = None,
-          out_dir: Path | None = None, resume: dict | None = None,
-          on_update: Callable[[dict], None] | None = None) -> TrainResult:
-    """Train `agent` (a fresh one if None) for `cfg.total_steps` on the hover task."""
-    torch.manual_seed(seed)
-    torch.set_num_threads(1)
-    rng = np.random.default_rng(seed)
-    task = HoverTask(control_substeps=cfg.control_substeps, so3_episodes=math.ceil(cfg.so3_episodes / cfg.num_envs),
+def training_task(cfg: PPOConfig) -> HoverTask:
+    """The hover task as `cfg` trains on it (raises ConfigError for settings that do not fit together)."""
+    return HoverTask(control_substeps=cfg.control_substeps, so3_episodes=math.ceil(cfg.so3_episodes / cfg.num_envs),
                      goal_bonus=cfg.goal_bonus, goal_bonus_radius_m=cfg.goal_bonus_radius_m, bound_half_width_m=cfg.train_bound_m,
                      start_attitude_max_rad=cfg.train_attitude_max_rad, start_half_width_m=cfg.train_start_half_width_m,
                      max_steps=cfg.train_max_steps, alpha_yaw=cfg.alpha_yaw, precision_bonus=cfg.precision_bonus,
                      precision_scale_m=cfg.precision_scale_m)
-    envs = HoverVecEnv(cfg.num_envs, params, task=task, conditions=cfg.flight)
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    """Write a training state whole or not at all."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def resumable(state: dict) -> bool:
+    """Whether a checkpoint holds the whole training state (older ones hold only the weights)."""
+    return "envs" in state
+
+
+def config_of(state: dict) -> PPOConfig:
+    """The configuration a checkpoint's run trains with."""
+    return from_mapping(PPOConfig, state["config"], "checkpoint config")
+
+
+def check_resumable(state: dict, params: VehicleParams, cfg: PPOConfig) -> None:
+    """A run continues only with the vehicle and settings it trained with (its length may change)."""
+    if not resumable(state):
+        raise ConfigError("the checkpoint holds only the weights (written before exact resume): it cannot be resumed")
+    if state["vehicle"] != params.kind:
+        raise ConfigError(f"a {state['vehicle']} checkpoint, expected {params.kind}")
+    saved, given = config_of(state), cfg
+    for field in dataclasses.fields(PPOConfig):
+        if field.name not in ("total_steps", "checkpoint_every") and getattr(saved, field.name) != getattr(given, field.name):
+            raise ConfigError(f"the checkpoint's run trains with {field.name} = {getattr(saved, field.name)!r}, "
+                              f"not {getattr(given, field.name)!r}")
+
+
+METRICS_FIELDS = ["update", "global_step", "seconds", "steps_per_s", "episode_reward", "episode_length", "learning_rate",
+                  "policy_loss", "value_loss", "approx_kl", "clip_fraction", "sigma_mean"]
+RECENT_EPISODES = 200   # the episode reward and length of a row are means over this many latest episodes
+
+
+def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent | None = None,
+          out_dir: Path | None = None, resume: dict | None = None,
+          on_update: Callable[[dict], None] | None = None,
+          on_checkpoint: Callable[[dict], None] | None = None) -> TrainResult:
+    """Train `agent` (a fresh one if None) for `cfg.total_steps` on the hover task.
+
+    Every `cfg.checkpoint_every` updates the whole training state goes to `on_checkpoint` (and
+    to `out_dir/checkpoint.pt`): `resume` with it, in any process, continues the run exactly,
+    to the policy the run would have reached had it never stopped. The learning-rate and sigma
+    schedules count from the run's first update, not from the resume point."""
+    torch.set_num_threads(1)
+    if resume is not None:
+        check_resumable(resume, params, cfg)
+    else:
+        torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    envs = HoverVecEnv(cfg.num_envs, params, task=training_task(cfg), conditions=cfg.flight) if resume is None \
+        else pickle.loads(resume["envs"])
     agent = agent if agent is not None else Agent(params.has_tilt, cfg)
-    trainable = [p for p in agent.parameters() if p.requires_grad]
-    optimizer = torch.optim.Adam(trainable, lr=cfg.learning_rate, betas=tuple(cfg.adam_betas), eps=1e-5)
-    global_step = 0
     if resume is not None:
         agent.load_state_dict(resume["agent"])
-        optimizer.load_state_dict(resume["optimizer"])
-        global_step = int(resume["global_step"])
+        parameters = dict(agent.named_parameters())
+        for frozen in resume["frozen"]:
+            parameters[frozen].requires_grad_(False)
+    trainable = [p for p in agent.parameters() if p.requires_grad]
+    optimizer = torch.optim.Adam(trainable, lr=cfg.learning_rate, betas=tuple(cfg.adam_betas), eps=1e-5)
     n, t_len, dim, act_dim = cfg.num_envs, cfg.num_steps, envs.single_observation_space.shape[0], params.n_actuators
     batch = n * t_len
     num_updates = max(1, cfg.total_steps // batch)
@@ -167,38 +214,55 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
     rew_buf = torch.zeros((t_len, n))
     done_buf = torch.zeros((t_len, n))
     val_buf = torch.zeros((t_len, n))
-    obs_np, _ = envs.reset(seed=seed)
-    next_obs = torch.as_tensor(obs_np, dtype=torch.float32)
-    next_done = torch.zeros(n)
-    episode_return = np.zeros(n)
-    episode_length = np.zeros(n, dtype=np.int64)
-    finished_returns: list[float] = []
-    finished_lengths: list[int] = []
+    stats = RunningStats(dim)
+    if resume is None:
+        first_update, global_step, seconds_before = 0, 0, 0.0
+        obs_np, _ = envs.reset(seed=seed)
+        next_obs = torch.as_tensor(obs_np, dtype=torch.float32)
+        next_done = torch.zeros(n)
+        episode_return = np.zeros(n)
+        episode_length = np.zeros(n, dtype=np.int64)
+        finished_returns: list[float] = []
+        finished_lengths: list[int] = []
+    else:
+        optimizer.load_state_dict(resume["optimizer"])
+        first_update, global_step, seconds_before = int(resume["update"]), int(resume["global_step"]), float(resume["seconds"])
+        rng.bit_generator.state = resume["rng"]
+        torch.set_rng_state(resume["torch_rng"])
+        next_obs, next_done = resume["next_obs"].clone(), resume["next_done"].clone()
+        episode_return, episode_length = resume["episode_return"].copy(), resume["episode_length"].copy()
+        finished_returns, finished_lengths = list(resume["finished_returns"]), list(resume["finished_lengths"])
+        stats.count, stats.mean, stats.m2 = resume["stats"]["count"], resume["stats"]["mean"].copy(), resume["stats"]["m2"].copy()
     history: list[dict] = []
     writer = None
     metrics_csv = None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         metrics_csv = out_dir / "metrics.csv"
-        new_file = not metrics_csv.exists() or resume is None
-        handle = metrics_csv.open("w" if new_file else "a", newline="")
-        writer = csv.DictWriter(handle, fieldnames=["update", "global_step", "seconds", "steps_per_s", "episode_reward",
-                                                    "episode_length", "learning_rate", "policy_loss", "value_loss",
-                                                    "approx_kl", "clip_fraction", "sigma_mean"])
-        if new_file:
-            writer.writeheader()
-    start_update = global_step // batch
+        handle = _metrics_file(metrics_csv, first_update if resume is not None else None)
+        writer = csv.DictWriter(handle, fieldnames=METRICS_FIELDS)
     # Transferred, frozen layers keep the input normalisation they were trained with.
     frozen_dims = agent.actor.layout.base_dim if not agent.actor.a1.weight.requires_grad else 0
-    stats = RunningStats(dim)
     start = time.perf_counter()
-    for update in range(start_update, start_update + num_updates):
-        frac = 1.0 - (update - start_update) / num_updates
+
+    def state(update: int) -> dict:
+        return {"agent": copy.deepcopy(agent.state_dict()), "optimizer": copy.deepcopy(optimizer.state_dict()), "config": dataclasses.asdict(cfg),
+                "vehicle": params.kind, "global_step": global_step, "seed": seed,
+                "frozen": [name for name, p in agent.named_parameters() if not p.requires_grad],
+                "update": update, "seconds": seconds_before + time.perf_counter() - start,
+                "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "envs": pickle.dumps(envs),
+                "next_obs": next_obs.clone(), "next_done": next_done.clone(),
+                "episode_return": episode_return.copy(), "episode_length": episode_length.copy(),
+                "finished_returns": finished_returns[-RECENT_EPISODES:], "finished_lengths": finished_lengths[-RECENT_EPISODES:],
+                "stats": {"count": stats.count, "mean": stats.mean.copy(), "m2": stats.m2.copy()}}
+
+    for update in range(first_update, num_updates):
+        frac = 1.0 - update / num_updates
         lr = cfg.learning_rate * frac if cfg.anneal_lr else cfg.learning_rate
         for group in optimizer.param_groups:
             group["lr"] = lr
         if cfg.sigma == "scheduled":
-            progress = (update - start_update) / max(num_updates - 1, 1)
+            progress = update / max(num_updates - 1, 1)
             agent.log_std.fill_(math.log(cfg.init_sigma) + progress * math.log(cfg.final_sigma / cfg.init_sigma))
         for step in range(t_len):
             obs_buf[step] = next_obs
@@ -223,6 +287,7 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
             for i in np.flatnonzero(done):
                 finished_returns.append(float(episode_return[i]))
                 finished_lengths.append(int(episode_length[i]))
+            del finished_returns[:-RECENT_EPISODES], finished_lengths[:-RECENT_EPISODES]
             episode_return[done] = 0.0
             episode_length[done] = 0
             next_obs = torch.as_tensor(obs_np, dtype=torch.float32)
@@ -277,11 +342,10 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
             # New statistics apply from the next rollout, so each update's log-probabilities stay consistent.
             stats.apply(agent.actor, frozen_dims)
             stats.apply(agent.critic, 0)
-        seconds = time.perf_counter() - start
-        recent_r = finished_returns[-200:]
-        recent_l = finished_lengths[-200:]
+        seconds = seconds_before + time.perf_counter() - start
+        recent_r, recent_l = finished_returns, finished_lengths
         row = {"update": update + 1, "global_step": global_step, "seconds": round(seconds, 2),
-               "steps_per_s": round((global_step - start_update * batch) / max(seconds, 1e-9), 1),
+               "steps_per_s": round(global_step / max(seconds, 1e-9), 1),
                "episode_reward": round(float(np.mean(recent_r)), 3) if recent_r else float("nan"),
                "episode_length": round(float(np.mean(recent_l)), 1) if recent_l else float("nan"),
                "learning_rate": lr, **{k: round(v / max(count, 1), 6) for k, v in losses.items()},
@@ -290,12 +354,31 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
         if writer is not None:
             writer.writerow(row)
             handle.flush()
-            if (update + 1) % cfg.checkpoint_every == 0:
-                save_checkpoint(out_dir / "checkpoint.pt", agent, optimizer, cfg, params.kind, global_step, seed)
         if on_update is not None:
             on_update(row)
+        if (update + 1) % cfg.checkpoint_every == 0 and update + 1 < num_updates:
+            checkpoint = state(update + 1)
+            if out_dir is not None:
+                save_checkpoint(out_dir / "checkpoint.pt", checkpoint)
+            if on_checkpoint is not None:
+                on_checkpoint(checkpoint)
+    final = state(max(num_updates, first_update))
     if writer is not None:
-        save_checkpoint(out_dir / "checkpoint.pt", agent, optimizer, cfg, params.kind, global_step, seed)
+        save_checkpoint(out_dir / "checkpoint.pt", final)
         handle.close()
-    return TrainResult(agent=agent, global_step=global_step, seconds=time.perf_counter() - start,
-                       metrics_csv=metrics_csv, history=history)
+    return TrainResult(agent=agent, global_step=global_step, seconds=final["seconds"], metrics_csv=metrics_csv,
+                       history=history, checkpoint=final)
+
+
+def _metrics_file(path: Path, resumed_at: int | None):
+    """The metrics CSV open for appending rows: a new one, or (resuming after update
+    `resumed_at`) the run's own without the rows written after that checkpoint."""
+    rows = []
+    if resumed_at is not None and path.exists():
+        with path.open(newline="") as f:
+            rows = [r for r in csv.DictReader(f) if int(r["update"]) <= resumed_at]
+    handle = path.open("w", newline="")
+    writer = csv.DictWriter(handle, fieldnames=METRICS_FIELDS)
+    writer.writeheader()
+    writer.writerows(rows)
+    return handle
