@@ -53,9 +53,10 @@ def run_experiment(cfg: PPOConfig, seeds, root: Path, fanout: FanOut | None = No
     jobs = [(developmental_pipeline, cfg, s, root) for s in seeds]
     if conventional:
         jobs += [(conventional_run, cfg, s, root) for s in seeds]
-    return run_jobs(_run, jobs, fanout, label="trainings")
+    return run_jobs(run_stage, jobs, fanout, label="trainings")
 
 
-def _run(stage, cfg: PPOConfig, seed: int, root: Path) -> dict:
+def run_stage(stage, cfg: PPOConfig, seed: int, root: Path) -> dict:
+    """One job of the experiment: a pipeline function for one seed."""
     return stage(cfg, seed, root)
 

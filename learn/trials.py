@@ -127,7 +127,8 @@ def _hover(params: VehicleParams) -> ActuatorCommand:
     return ActuatorCommand(thrust_n=np.full(4, params.hover_thrust_n), tilt_rate_rads=np.zeros(params.n_actuators - 4))
 
 
-def _run_chunk(params: VehicleParams, task: HoverTask, make_controller, seeds: list[int], kwargs: dict) -> list[TrialResult]:
+def run_trial_chunk(params: VehicleParams, task: HoverTask, make_controller, seeds: list[int], kwargs: dict) -> list[TrialResult]:
+    """One job of `run_trials`: its trials one after another, each with a fresh controller."""
     return [run_trial(params, task, make_controller(), seed, **kwargs) for seed in seeds]
 
 
@@ -139,6 +140,6 @@ def run_trials(params: VehicleParams, task: HoverTask, make_controller, seeds, *
     seeds = [int(seed) for seed in seeds]
     size = 1 if fanout is None else max(1, len(seeds) // (4 * fanout.capacity()))
     chunks = [seeds[i:i + size] for i in range(0, len(seeds), size)]
-    results = run_jobs(_run_chunk, [(params, task, make_controller, chunk, kwargs) for chunk in chunks], fanout,
+    results = run_jobs(run_trial_chunk, [(params, task, make_controller, chunk, kwargs) for chunk in chunks], fanout,
                        label="trials")
     return [result for chunk in results for result in chunk]
