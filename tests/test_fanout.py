@@ -87,3 +87,14 @@ def test_an_experiment_trains_the_same_policies_on_one_worker_two_workers_and_a_
     assert one == two
     assert len(_policies(tmp_path / "one")) == 6   # 2 seeds x quadcopter, developmental, conventional
     assert _policies(tmp_path / "one") == _policies(tmp_path / "two") == _policies(tmp_path / "cluster")
+
+
+def test_the_documented_cluster_file_is_a_valid_ray_up_configuration():
+    from pathlib import Path
+
+    import yaml
+    from ray.autoscaler._private.util import prepare_config, validate_config
+
+    config = yaml.safe_load((Path(__file__).parents[1] / "docs" / "ray-cluster.yaml").read_text())
+    validate_config(prepare_config(config))
+    assert config["provider"]["type"] == "local"
