@@ -89,7 +89,9 @@ class FanOut:
         quiet = dict(include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
         try:
             if self.embedded:
-                ray.init(num_cpus=self.workers or machine_cpus(), _node_ip_address="127.0.0.1", **quiet)
+                # "local": a Ray of this command's own, even where `ray start` left one running.
+                ray.init(address="local", num_cpus=self.workers or machine_cpus(), _node_ip_address="127.0.0.1",
+                         **quiet)
             else:
                 ray.init(address=self.address, logging_level=logging.ERROR, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as exc:
