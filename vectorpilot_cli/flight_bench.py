@@ -124,7 +124,7 @@ class Flight:
 
 # Beside FLIGHT_FIGURES, every outcome has "completed", "problem" and "wall_s".
 FLIGHT_FIGURES = ["reached", "policy_share", "cross_track_p95_m", "heading_error_p95_deg", "touchdown_speed_mps",
-                  "landing_error_m", "failsafes", "deadline_misses", "late_frames", "simulated_s"]
+                  "landing_error_m", "failsafes", "failsafe_events", "deadline_misses", "late_frames", "simulated_s"]
 FAILSAFE_KINDS = {EventKind.FAILSAFE.value, EventKind.ACTUATOR.value}   # the autopilot acting by itself
 
 
@@ -132,8 +132,8 @@ def fly(flight: Flight, folder: Path, timeout_s: float) -> dict:
     """Fly `flight` once in `folder` (its log, the processes' summaries and output, `fly.txt`) and
     return its outcome: `completed`, `problem` (why not, or what stopped it: empty when nothing
     did), `wall_s` and the FLIGHT_FIGURES, read from the log and the summaries (`failsafes`:
-    failsafe and actuator-failure events); only `completed`, `problem` and `wall_s` when the
-    flight left no log."""
+    how many failsafe and actuator-failure events, `failsafe_events` their sentences); only
+    `completed`, `problem` and `wall_s` when the flight left no log."""
     from autopilot.navigator import NavigatorSettings
     from autopilot.summary import AutopilotSummary
     from replay.flight_metrics import log_metrics
@@ -174,12 +174,12 @@ def fly(flight: Flight, folder: Path, timeout_s: float) -> dict:
     sim = SimSummary.read(summaries[1])
     ticks = pilot.ticks_by_controller
     flying = sum(n for who, n in ticks.items() if who != "idle")
-    failsafes = sum(1 for event in record.topic("/events") if event.get("kind") in FAILSAFE_KINDS)
+    failsafes = [event["message"] for event in record.topic("/events") if event.get("kind") in FAILSAFE_KINDS]
     return {**outcome, "completed": status == 0 and metrics.completed, "reached": f"{metrics.reached}/{metrics.items}",
             "policy_share": ticks.get("policy", 0) / flying if flying else 0.0,
             "cross_track_p95_m": metrics.cross_track_p95_m, "heading_error_p95_deg": metrics.heading_error_p95_deg,
             "touchdown_speed_mps": metrics.touchdown_speed_mps, "landing_error_m": metrics.landing_error_m,
-            "failsafes": failsafes, "deadline_misses": pilot.deadline_misses, "late_frames": sim.late_frames,
+            "failsafes": len(failsafes), "failsafe_events": "; ".join(failsafes), "deadline_misses": pilot.deadline_misses, "late_frames": sim.late_frames,
             "simulated_s": pilot.time_s}
 
 
