@@ -108,11 +108,11 @@ def test_a_bad_spec_is_a_one_line_error_naming_the_key(tmp_path, text, message):
 def test_the_command_exits_2_with_one_line_for_a_bad_spec_and_for_an_unreachable_address(tmp_path):
     (tmp_path / "bad.yaml").write_text("missions: [hover]\nwind: [gale]\n")
     done = campaign("bad.yaml", "--out", str(tmp_path / "out"), cwd=tmp_path)
-    assert done.returncode == 2
+    assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.strip().splitlines() == [
         "vectorpilot campaign: bad.yaml: wind: expected none or [FX, FY, FZ] in N (each within +-100), got 'gale'"]
     done = campaign("quick", "--out", str(tmp_path / "out"), "--address", "127.0.0.1:9", cwd=tmp_path)
-    assert done.returncode == 2
+    assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.strip().splitlines() == [
         "vectorpilot campaign: no Ray cluster answers at 127.0.0.1:9 (Connection refused)"]
     assert not (tmp_path / "out" / "campaign.csv").exists()

@@ -84,7 +84,7 @@ def find_campaign(name: str) -> Path:
     given = Path(name)
     if given.is_file():
         return given
-    bundled = BUNDLED_CAMPAIGNS / f"{given.name}.yaml"
+    bundled = BUNDLED_CAMPAIGNS / f"{given.name.removesuffix('.yaml')}.yaml"
     if given.parent == Path(".") and bundled.is_file():
         return bundled
     raise ConfigError(f"{name}: no such file and no bundled campaign of that name "
@@ -98,7 +98,7 @@ def find_faults(name: str) -> Path | None:
     given = Path(name)
     if given.is_file():
         return given
-    bundled = BUNDLED_FAULTS / f"{given.stem}.yaml"
+    bundled = BUNDLED_FAULTS / f"{given.name.removesuffix('.yaml')}.yaml"
     if given.parent == Path(".") and bundled.is_file():
         return bundled
     raise ConfigError(f"{name}: no such file and no bundled fault file of that name "

@@ -32,9 +32,10 @@ def run(args: argparse.Namespace) -> int:
     workers = (f"{size} worker{'' if size == 1 else 's'} (embedded Ray)" if fanout.embedded
                else f"{f'{args.workers} workers of ' if args.workers else ''}the Ray cluster at {fanout.address}")
     count = len(cases(spec))
-    print(f"campaign: {spec.path}: {count} flight{'' if count == 1 else 's'} on {workers}; tables and failing cases "
-          f"in {out}", flush=True)
     with fanout:
+        fanout.connect()   # an address that does not answer is one line before anything is printed
+        print(f"campaign: {spec.path}: {count} flight{'' if count == 1 else 's'} on {workers}; tables and failing "
+              f"cases in {out}", flush=True)
         result = run_campaign(spec, out, fanout, keep_logs=args.keep_logs)
     command = " ".join(["vectorpilot campaign", args.spec, f"--out={args.out}",
                         *(["--keep-logs"] if args.keep_logs else []),
