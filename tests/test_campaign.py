@@ -74,14 +74,17 @@ def test_a_failing_case_keeps_its_folder_and_a_passing_one_does_not(embedded):
     assert "motor_thrust_scale: [0.0, 1.0, 1.0, 1.0]" in (kept / "faults.yaml").read_text()
 
 
-def test_the_campaign_on_a_two_node_cluster_has_the_same_outcomes(embedded, ray_cluster, tmp_path):
+def test_the_campaign_on_a_two_node_cluster_has_the_same_outcomes_and_keeps_every_log_if_asked(embedded, ray_cluster,
+                                                                                                 tmp_path):
     spec, local, _ = embedded
-    done = ray_cluster.vectorpilot(["campaign", str(spec), "--out", str(tmp_path / "out")], timeout=300)
+    out = tmp_path / "out"
+    done = ray_cluster.vectorpilot(["campaign", str(spec), "--out", str(out), "--keep-logs"], timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "on the Ray cluster at" in done.stdout
-    outcomes = [[row[k] for k in OUTCOME] for row in rows_of(tmp_path / "out")]
-    assert outcomes == [[row[k] for k in OUTCOME] for row in rows_of(local)]
-    assert (tmp_path / "out" / outcomes[1][0] / "flight.mcap").is_file()
+    rows = rows_of(out)
+    assert [[row[k] for k in OUTCOME] for row in rows] == [[row[k] for k in OUTCOME] for row in rows_of(local)]
+    for row in rows:
+        assert row["log"] == str(out / row["case"]) and (out / row["case"] / "flight.mcap").is_file()
 
 
 @pytest.mark.parametrize("text, message", [
