@@ -52,8 +52,8 @@ SWEEP_DIR = Path(__file__).parent / "sweeps"
 SPEC_KEYS = ("base", "vehicle", "search", "samples", "sample_seed", "space", "seeds", "steps", "selection_trials",
              "checkpoint_every", "max_failures")
 DISTRIBUTIONS = ("uniform", "loguniform", "choice")
-FIGURES = ("reached", "of", "left_cube", "median_final_m", "p95_final_m", "episode_reward", "steps", "seconds",
-           "resumed_from_step")
+FIGURES = ("reached", "of", "left_cube", "median_final_m", "p95_final_m", "episode_reward", "episode_s", "steps",
+           "seconds", "resumed_from_step")
 
 
 class SweepError(ConfigError):
@@ -274,10 +274,12 @@ def trial_figures(job: TrialJob, values: dict, seed: int, resume: dict | None,
     policy = export_policy(result.agent.actor, policy_path, cfg.flight.ground)
     factory = functools.partial(make_controller, params, "policy", str(policy))
     score = hover_score(params, factory, SELECTION_SEEDS[:job.selection_trials])
-    returns = result.checkpoint["finished_returns"]
+    returns, lengths = result.checkpoint["finished_returns"], result.checkpoint["finished_lengths"]
+    period_s = cfg.control_substeps * params.timestep_s
     figures = {"reached": score["reached"], "of": score["of"], "left_cube": score["left_cube"],
                "median_final_m": score["median_final_m"], "p95_final_m": score["p95_final_m"],
                "episode_reward": round(float(np.mean(returns)), 3) if returns else float("nan"),
+               "episode_s": round(float(np.mean(lengths)) * period_s, 2) if lengths else float("nan"),
                "steps": result.global_step, "seconds": round(result.seconds, 1),
                "resumed_from_step": int(resume["global_step"]) if resume is not None else 0}
     return figures, result.checkpoint
@@ -320,8 +322,8 @@ class SweepResult:
 def run_sweep(spec: SweepSpec, out: Path, fanout, *, command: str = "", log: Callable[[str], None] = print) -> SweepResult:
     """Every trial of `spec` on Ray Tune over `fanout`; the tables, policies and best.yaml into `out`."""
     out = out.resolve()
-    out.mkdir(parents=True, exist_ok=True)
     fanout.connect()
+    out.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")  # no TensorBoard, JSON or CSV logger files
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # with verbose=0: no experiment banner either
     import logging
@@ -379,7 +381,7 @@ def _trial_name(labels: dict, trial) -> str:
 
 def summarise(spec: SweepSpec, rows: list[dict]) -> list[dict]:
     """Per setting, over its seeds: mean starts reached (and the range), mean median and p95
-    final error, mean episode reward."""
+    final error, mean episode reward and episode duration."""
     summary = []
     for index, setting in enumerate(spec.settings):
         mine = [r for r in rows if r["setting"] == index]
@@ -390,7 +392,8 @@ def summarise(spec: SweepSpec, rows: list[dict]) -> list[dict]:
                         "reached_mean": statistics.fmean(reached), "reached_min": min(reached), "reached_max": max(reached),
                         "median_final_m": _mean(r["median_final_m"] for r in mine),
                         "p95_final_m": _mean(r["p95_final_m"] for r in mine),
-                        "episode_reward": _mean(r["episode_reward"] for r in mine)})
+                        "episode_reward": _mean(r["episode_reward"] for r in mine),
+                        "episode_s": _mean(r["episode_s"] for r in mine)})
     return summary
 
 
@@ -434,18 +437,19 @@ def write_tables(spec: SweepSpec, rows: list[dict], summary: list[dict], best: d
 
 def trials_table(spec: SweepSpec, rows: list[dict]) -> str:
     return markdown_table(["trial", *spec.keys, "seed", "reached", "left cube", "median final m", "p95 final m",
-                           "episode reward", "steps", "seconds"],
+                           "episode reward", "episode s", "steps", "seconds"],
                           [[r["trial"], *[r[k] for k in spec.keys], r["seed"], f"{r['reached']}/{r['of']}", r["left_cube"],
                             _fmt(r["median_final_m"]), _fmt(r["p95_final_m"]), _fmt(r["episode_reward"], 1),
-                            f"{r['steps']:,}", _fmt(r["seconds"], 0)] for r in rows])
+                            _fmt(r["episode_s"], 2), f"{r['steps']:,}", _fmt(r["seconds"], 0)] for r in rows])
 
 
 def summary_table(spec: SweepSpec, summary: list[dict]) -> str:
     return markdown_table(["setting", *spec.keys, "seeds", "reached (mean, min-max)", "median final m", "p95 final m",
-                           "episode reward"],
+                           "episode reward", "episode s"],
                           [[s["setting"], *[s[k] for k in spec.keys], s["seeds"],
                             f"{s['reached_mean']:.1f} ({s['reached_min']}-{s['reached_max']}) of {s['of']}",
-                            _fmt(s["median_final_m"]), _fmt(s["p95_final_m"]), _fmt(s["episode_reward"], 1)]
+                            _fmt(s["median_final_m"]), _fmt(s["p95_final_m"]), _fmt(s["episode_reward"], 1),
+                            _fmt(s["episode_s"], 2)]
                            for s in summary])
 
 
@@ -499,7 +503,8 @@ def _progress_class():
             r = trial.last_result or {}
             if r.get("final"):
                 self.log(f"sweep: {self.done}/{len(self.labels)} {self._name(trial)}: reached {r['reached']}/{r['of']}, "
-                         f"median {_fmt(r['median_final_m'])} m, episode reward {_fmt(r['episode_reward'], 1)}, "
+                         f"median {_fmt(r['median_final_m'])} m, episode reward {_fmt(r['episode_reward'], 1)} "
+                         f"({_fmt(r['episode_s'], 2)} s), "
                          f"{_fmt(r['seconds'], 0)} s" + (f" (resumed at step {r['resumed_from_step']:,})"
                                                          if r["resumed_from_step"] else ""))
 
