@@ -146,7 +146,9 @@ def load_spec(name_or_path: str | Path, steps: int | None = None) -> SweepSpec:
             raise SweepError(f"{where}: samples and sample_seed are for search: random")
         settings = _grid(space, where)
     else:
-        samples = _integer(raw.get("samples"), f"{where}: samples", 1, 10_000)
+        if "samples" not in raw:
+            raise SweepError(f"{where}: samples: search: random needs the number of settings to draw")
+        samples = _integer(raw["samples"], f"{where}: samples", 1, 10_000)
         settings = _draws(space, samples, _integer(raw.get("sample_seed", 0), f"{where}: sample_seed", 0, 2**32 - 1),
                           base, where)
     for setting in settings:
@@ -333,7 +335,7 @@ def run_sweep(spec: SweepSpec, out: Path, fanout, *, command: str = "", log: Cal
     for name in ("ray.tune", "ray.train", "ray.air"):
         logging.getLogger(name).setLevel(logging.ERROR)
     trials = spec.trials()
-    labels = {t["index"]: _label(spec, t) for t in trials}
+    labels = {t["index"]: f"setting{t['setting']}-seed{t['seed']}" for t in trials}
     storage = out / "tune"
     shutil.rmtree(storage / "sweep", ignore_errors=True)  # a sweep writes over the one before it in OUT
     job = TrialJob(base=spec.base, vehicle=spec.vehicle, selection_trials=spec.selection_trials,
@@ -369,10 +371,6 @@ def run_sweep(spec: SweepSpec, out: Path, fanout, *, command: str = "", log: Cal
     write_tables(spec, ordered, summary, best, failed, out, command)
     write_best(spec, best, out / "best.yaml")
     return SweepResult(rows=ordered, summary=summary, best=best, failed=failed)
-
-
-def _label(spec: SweepSpec, trial: dict) -> str:
-    return f"setting{trial['setting']}-seed{trial['seed']}"
 
 
 def _trial_name(labels: dict, trial) -> str:

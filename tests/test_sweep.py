@@ -165,3 +165,16 @@ def test_a_bundled_spec_is_found_by_name_and_steps_override_its_length():
     assert spec.settings == ({"control_substeps": 1, "sigma": "constant"}, {"control_substeps": 1, "sigma": "learned"},
                              {"control_substeps": 5, "sigma": "constant"}, {"control_substeps": 5, "sigma": "learned"})
     assert load_spec("paper_table2").base.total_steps == 2_000_000
+
+
+def test_a_random_search_draws_the_same_valid_settings_every_time(tmp_path):
+    space = {"learning_rate": {"loguniform": [1e-4, 3e-3]}, "minibatch_size": {"loguniform": [64, 256]},
+             "gamma": {"uniform": [0.95, 0.999]}, "sigma": ["learned", "scheduled"]}
+    spec = load_spec(write_spec(tmp_path, search="random", samples=6, space=space))
+    assert spec.settings == load_spec(write_spec(tmp_path, search="random", samples=6, space=space)).settings
+    assert spec.settings != load_spec(write_spec(tmp_path, search="random", samples=6, space=space, sample_seed=1)).settings
+    for setting in spec.settings:
+        cfg = spec.config(setting)
+        assert 1e-4 <= cfg.learning_rate <= 3e-3 and 0.95 <= cfg.gamma <= 0.999 and cfg.sigma in ("learned", "scheduled")
+        assert isinstance(cfg.minibatch_size, int) and 64 <= cfg.minibatch_size <= 256
+    assert len(spec.trials()) == 6 * len(spec.seeds)
