@@ -135,10 +135,11 @@ def run_trial_chunk(params: VehicleParams, task: HoverTask, make_controller, see
 def run_trials(params: VehicleParams, task: HoverTask, make_controller, seeds, *, fanout: FanOut | None = None,
                **kwargs) -> list[TrialResult]:
     """Independent trials on `fanout` (in this process without one). Each trial is seeded, so
-    the result does not depend on where it ran; a few trials per job keep Ray's per-task cost
-    small. `make_controller` must be picklable."""
+    the result does not depend on where it ran. About 16 jobs per worker: a Ray task costs
+    about 1.5 ms, and small jobs leave little idle time at the end. `make_controller` must be
+    picklable."""
     seeds = [int(seed) for seed in seeds]
-    size = 1 if fanout is None else max(1, len(seeds) // (4 * fanout.capacity()))
+    size = 1 if fanout is None else max(1, len(seeds) // (16 * fanout.capacity()))
     chunks = [seeds[i:i + size] for i in range(0, len(seeds), size)]
     results = run_jobs(run_trial_chunk, [(params, task, make_controller, chunk, kwargs) for chunk in chunks], fanout,
                        label="trials")

@@ -3,6 +3,7 @@ and shut-down included) and through the local `multiprocessing` pool the project
 alternating, medians of several runs; and the throughput from one worker to two.
 
     python tools/fanout_bench.py overhead --repeats 3          # 200-start hover score, 5-seed experiment
+                                                               # (pool / embedded Ray / a Ray started once)
     python tools/fanout_bench.py scaling --repeats 3           # evaluation trials on 1 and 2 workers
     python tools/fanout_bench.py tasks                         # Ray's start-up and cost per task
 
@@ -14,10 +15,14 @@ do the same work; the wall time of each side includes starting and stopping its 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import functools
 import multiprocessing
+import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -29,25 +34,30 @@ from learn.task import HoverTask
 from learn.trials import run_trial_chunk
 from vectorpilot.fanout import FanOut
 from vectorpilot.vehicle import load_vehicle
+from vectorpilot_cli.harness import free_port
 
 
-def _starmap_pool(fn, jobs: list[tuple], workers: int) -> list:
+def _starmap_pool(fn, jobs: list[tuple], workers: int, chunksize: int = 1) -> list:
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        return pool.starmap(fn, jobs, chunksize=1)
+        return pool.starmap(fn, jobs, chunksize=chunksize)
 
 
-def _ray(fn, jobs: list[tuple], workers: int) -> list:
-    with FanOut(workers=workers) as fanout:
+def _ray(fn, jobs: list[tuple], workers: int, address: str | None = None) -> list:
+    with FanOut(address=address, workers=workers) as fanout:
         return fanout.map(fn, jobs)
 
 
-def hover_jobs(trials: int, workers: int) -> list[tuple]:
-    """A 200-start hover score of the shipped quadcopter policy, chunked as `run_trials` chunks it."""
+def hover_jobs(trials: int, size: int) -> list[tuple]:
+    """A hover score of the shipped quadcopter policy on `trials` starts, `size` trials a job."""
     params = load_vehicle("quadcopter")
     factory = functools.partial(make_controller, params, "policy", None)
     seeds = list(range(trials))
-    size = max(1, len(seeds) // (4 * workers))
     return [(params, HoverTask(), factory, seeds[i:i + size], {}) for i in range(0, len(seeds), size)]
+
+
+def ray_chunk(trials: int, workers: int) -> int:
+    """Trials per job as `learn.trials.run_trials` chunks them on Ray."""
+    return max(1, trials // (16 * workers))
 
 
 def experiment_jobs(seeds: int, steps: int, root: Path) -> list[tuple]:
@@ -64,25 +74,53 @@ def _timed(run) -> float:
 
 
 def overhead(args) -> None:
-    cases = {"hover score, 200 starts": (run_trial_chunk, hover_jobs(args.trials, 2))}
-    with tempfile.TemporaryDirectory() as folder:
-        cases[f"experiment, 5 seeds x {args.steps:,} steps a stage"] = (run_stage, experiment_jobs(5, args.steps, Path(folder)))
-        for name, (fn, jobs) in cases.items():
-            pool, ray = [], []
-            for _ in range(args.repeats):   # alternating, so drift on a shared machine hits both
-                pool.append(_timed(lambda: _starmap_pool(fn, jobs, 2)))
-                ray.append(_timed(lambda: _ray(fn, jobs, 2)))
-            p, r = statistics.median(pool), statistics.median(ray)
-            print(f"{name}: multiprocessing pool {p:.1f} s, Ray {r:.1f} s (median of {args.repeats}; runs "
-                  f"{', '.join(f'{x:.1f}' for x in pool)} / {', '.join(f'{x:.1f}' for x in ray)}): "
-                  f"Ray overhead {100 * (r - p) / p:+.1f}% of wall time", flush=True)
+    """Three sides, alternating: the old pool, the embedded Ray each command starts and stops,
+    and a Ray started once on this machine (`ray start`, loopback only) that commands reach
+    with --address: its workers stay warm between commands."""
+    # The pool as the project ran it: one trial a job, handed out `len // (4 * processes)` at a time.
+    pool_hover = (run_trial_chunk, hover_jobs(args.trials, 1), max(1, args.trials // 8))
+    cases = {f"hover score, {args.trials} starts": (pool_hover, (run_trial_chunk, hover_jobs(args.trials, ray_chunk(args.trials, 2))))}
+    with tempfile.TemporaryDirectory() as folder, running_ray(2, Path(folder)) as address:
+        jobs = experiment_jobs(5, args.steps, Path(folder))
+        cases[f"experiment, 5 seeds x {args.steps:,} steps a stage"] = ((run_stage, jobs, 1), (run_stage, jobs))
+        for name, (baseline, ours) in cases.items():
+            times = {"pool": [], "embedded": [], "running": []}
+            for _ in range(args.repeats):   # alternating, so drift on a shared machine hits every side
+                times["pool"].append(_timed(lambda: _starmap_pool(baseline[0], baseline[1], 2, baseline[2])))
+                times["embedded"].append(_timed(lambda: _ray(*ours, 2)))
+                times["running"].append(_timed(lambda: _ray(*ours, 2, address)))
+            median = {side: statistics.median(t) for side, t in times.items()}
+            runs = " / ".join(", ".join(f"{x:.1f}" for x in t) for t in times.values())
+            print(f"{name} (median of {args.repeats}; runs {runs}): multiprocessing pool {median['pool']:.1f} s; "
+                  f"embedded Ray {median['embedded']:.1f} s ({_percent(median['embedded'], median['pool'])}); "
+                  f"running Ray {median['running']:.1f} s ({_percent(median['running'], median['pool'])})", flush=True)
+
+
+def _percent(value: float, baseline: float) -> str:
+    return f"{100 * (value - baseline) / baseline:+.1f}% of the pool's wall time"
+
+
+@contextlib.contextmanager
+def running_ray(cpus: int, temp_dir: Path):
+    """`ray start --head` on this machine, loopback only (node address 127.0.0.1), its address."""
+    port = free_port()
+    env = {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+    ray = str(Path(sys.executable).with_name("ray"))
+    subprocess.run([ray, "start", "--head", "--port", str(port), "--node-ip-address", "127.0.0.1", "--num-cpus",
+                    str(cpus), "--include-dashboard", "false", "--temp-dir", str(temp_dir / "ray")], env=env,
+                   check=True, capture_output=True)
+    try:
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([ray, "stop", "--force"], env=env, capture_output=True)
 
 
 def scaling(args) -> None:
     times = {1: [], 2: []}
     for _ in range(args.repeats):
         for workers in (1, 2):
-            times[workers].append(_timed(lambda: _ray(run_trial_chunk, hover_jobs(args.trials, workers), workers)))
+            jobs = hover_jobs(args.trials, ray_chunk(args.trials, workers))
+            times[workers].append(_timed(lambda: _ray(run_trial_chunk, jobs, workers)))
     one, two = statistics.median(times[1]), statistics.median(times[2])
     print(f"evaluation trials ({args.trials} hover starts) on Ray: 1 worker {one:.1f} s, 2 workers {two:.1f} s "
           f"(median of {args.repeats}): {one / two:.2f}x throughput", flush=True)
