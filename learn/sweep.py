@@ -86,9 +86,10 @@ class SweepSpec:
         return setting_config(self.base, setting)
 
     def trials(self) -> list[dict]:
-        """Every setting x seed, numbered in that order."""
-        return [{"index": k, "setting": i, "seed": seed, "values": setting}
-                for k, (i, setting, seed) in enumerate((i, s, seed) for i, s in enumerate(self.settings) for seed in self.seeds)]
+        """Every setting x seed, numbered in the order they start: every setting's first seed,
+        then every setting's second, so that the first trials to finish cover the settings."""
+        pairs = [(i, setting, seed) for seed in self.seeds for i, setting in enumerate(self.settings)]
+        return [{"index": k, "setting": i, "seed": seed, "values": setting} for k, (i, setting, seed) in enumerate(pairs)]
 
 
 def setting_config(base: PPOConfig, setting: dict, where: str = "setting") -> PPOConfig:
@@ -315,10 +316,10 @@ def sweep_trial(config: dict, job: TrialJob) -> None:
 
 @dataclasses.dataclass
 class SweepResult:
-    rows: list[dict]               # one per trial, in trial order
+    rows: list[dict]               # one per finished trial, by setting and seed
     summary: list[dict]            # one per setting
     best: dict                     # the best setting's summary row
-    failed: list[str]              # trials that ended in an error
+    failed: list[str]              # trials that did not finish: an error, or the sweep stopped
 
 
 def run_sweep(spec: SweepSpec, out: Path, fanout, *, command: str = "", log: Callable[[str], None] = print) -> SweepResult:
@@ -363,10 +364,10 @@ def run_sweep(spec: SweepSpec, out: Path, fanout, *, command: str = "", log: Cal
                                 "seed": trial["seed"], **{k: result.metrics[k] for k in FIGURES}}
         with result.checkpoint.as_directory() as folder:
             shutil.copyfile(Path(folder) / "policy.npz", policies / f"{labels[trial['index']]}.npz")
-    ordered = [rows[k] for k in sorted(rows)]
+    ordered = sorted(rows.values(), key=lambda r: (r["setting"], r["seed"]))
     summary = summarise(spec, ordered)
     if not summary:
-        raise SweepError(f"{spec.path}: every trial failed ({', '.join(failed)})")
+        raise SweepError(f"{spec.path}: no trial finished ({', '.join(failed)})")
     best = choose_best(summary)
     write_tables(spec, ordered, summary, best, failed, out, command)
     write_best(spec, best, out / "best.yaml")
@@ -429,7 +430,7 @@ def write_tables(spec: SweepSpec, rows: list[dict], summary: list[dict], best: d
               f"{best['reached_mean']:.1f} of {best['of']} starts reached on average over {best['seeds']} seeds, "
               f"median final error {_fmt(best['median_final_m'])} m; written as `best.yaml`."]
     if failed:
-        lines += ["", f"Failed trials: {', '.join(failed)}."]
+        lines += ["", f"Unfinished trials (failed, or the sweep was stopped): {', '.join(failed)}."]
     (out / "sweep.md").write_text("\n".join(lines) + "\n")
 
 

@@ -61,7 +61,8 @@ def descendants(pid: int) -> list[int]:
 
 def kill_a_trial_worker(sweep: subprocess.Popen, trials: Path, timeout_s: float = 180) -> str:
     """SIGKILL the Ray worker running a trial (its process title ray::ImplicitFunc, its working
-    folder named after the trial) once that trial's first checkpoint is in the sweep's storage."""
+    folder named after the trial) once two of that trial's checkpoints are in the sweep's storage
+    (the worker writes them there; by the second, Tune has taken the first as the trial's)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and sweep.poll() is None:
         for pid in descendants(sweep.pid):
@@ -70,7 +71,7 @@ def kill_a_trial_worker(sweep: subprocess.Popen, trials: Path, timeout_s: float 
                 trial = Path(os.readlink(f"/proc/{pid}/cwd")).name
             except OSError:
                 continue
-            if title.startswith(b"ray::ImplicitFunc") and list((trials / trial).glob("checkpoint_*")):
+            if title.startswith(b"ray::ImplicitFunc") and len(list((trials / trial).glob("checkpoint_*"))) >= 2:
                 os.kill(pid, signal.SIGKILL)
                 return trial
         time.sleep(0.05)

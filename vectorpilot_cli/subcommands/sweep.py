@@ -41,6 +41,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"best: setting {best['setting']} ({describe(spec.settings[best['setting']])}): "
           f"{best['reached_mean']:.1f} of {best['of']} starts reached on average; {out / 'best.yaml'}")
     if result.failed:
-        print(f"sweep: failed trials: {', '.join(result.failed)}", file=sys.stderr)
+        print(f"sweep: unfinished trials: {', '.join(result.failed)}", file=sys.stderr)
         return 1
     return 0
