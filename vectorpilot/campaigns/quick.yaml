@@ -1,5 +1,5 @@
 # A quick campaign, a subset of the bundled one: the two short missions on both vehicles, calm,
-# with the paper's tilt servo fault and with a weak motor (12 flights, two or three minutes on
+# with the paper's tilt servo fault and with a weak motor (12 flights, about a minute and a half on
 # 2 cores).
 missions: [hover, square]
 vehicles: [quadcopter, tiltrotor]
