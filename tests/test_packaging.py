@@ -21,6 +21,9 @@ SHIPPED_DATA = {
     "autopilot/policies/flight": (".npz", ".json"),
     "autopilot/config": (".yaml",),
     "learn/configs": (".yaml",),
+    "learn/sweeps": (".yaml",),
+    "vectorpilot/faults": (".yaml",),
+    "vectorpilot/campaigns": (".yaml",),
 }
 
 
