@@ -356,6 +356,8 @@ def run_sweep(spec: SweepSpec, out: Path, fanout, *, command: str = "", log: Cal
     policies = out / "policies"
     policies.mkdir(exist_ok=True)
     for result in grid:
+        if not result.config:   # never started (the sweep was stopped)
+            continue
         trial = result.config["trial"]
         if result.error is not None or not (result.metrics or {}).get("final"):
             failed.append(labels[trial["index"]])
