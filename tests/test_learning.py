@@ -150,7 +150,8 @@ def test_train_command_writes_checkpoint_metrics_and_policy_then_resumes(tmp_pat
     assert "steps/s" in first.stdout
     assert (out / "checkpoint.pt").exists() and (out / "policy.npz").exists()
     NumpyActor.load(out / "policy.npz")
-    again = subprocess.run(base + ["--resume", str(out / "checkpoint.pt")], capture_output=True, text=True, timeout=300)
+    again = subprocess.run(base + ["--resume", str(out / "checkpoint.pt"), "--steps", "32768"], capture_output=True,
+                           text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert [int(r["global_step"]) for r in rows] == [8192, 16384, 24576, 32768]

@@ -20,6 +20,9 @@ import dataclasses
 import functools
 import multiprocessing
 import os
+import secrets
+import signal
+import socket
 import statistics
 import subprocess
 import sys
@@ -27,14 +30,18 @@ import tempfile
 import time
 from pathlib import Path
 
-from autopilot.control import make_controller
-from learn.experiment import conventional_run, developmental_pipeline, run_stage
-from learn.ppo import load_config
-from learn.task import HoverTask
-from learn.trials import run_trial_chunk
-from vectorpilot.fanout import FanOut
-from vectorpilot.vehicle import load_vehicle
-from vectorpilot_cli.harness import free_port
+# Every Ray of this benchmark is loopback only, the driver's end too, with token authentication
+# as a cluster has it (Ray reads these at import).
+os.environ.update(RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0", RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(16))
+
+from autopilot.control import make_controller  # noqa: E402
+from learn.experiment import conventional_run, developmental_pipeline, run_stage  # noqa: E402
+from learn.ppo import load_config  # noqa: E402
+from learn.task import HoverTask  # noqa: E402
+from learn.trials import run_trial_chunk  # noqa: E402
+from vectorpilot.fanout import FanOut  # noqa: E402
+from vectorpilot.vehicle import load_vehicle  # noqa: E402
+from vectorpilot_cli.harness import free_port  # noqa: E402
 
 
 def _starmap_pool(fn, jobs: list[tuple], workers: int, chunksize: int = 1) -> list:
@@ -102,17 +109,30 @@ def _percent(value: float, baseline: float) -> str:
 
 @contextlib.contextmanager
 def running_ray(cpus: int, temp_dir: Path):
-    """`ray start --head` on this machine, loopback only (node address 127.0.0.1), its address."""
+    """`ray start --head --block` on this machine, loopback only (node address 127.0.0.1), in a
+    session of its own, so that stopping it ends its processes and no other Ray on the machine
+    (a plain `ray stop` would stop them all); yields its address."""
     port = free_port()
-    env = {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     ray = str(Path(sys.executable).with_name("ray"))
-    subprocess.run([ray, "start", "--head", "--port", str(port), "--node-ip-address", "127.0.0.1", "--num-cpus",
-                    str(cpus), "--include-dashboard", "false", "--temp-dir", str(temp_dir / "ray")], env=env,
-                   check=True, capture_output=True)
+    head = subprocess.Popen([ray, "start", "--head", "--block", "--port", str(port), "--node-ip-address", "127.0.0.1",
+                             "--num-cpus", str(cpus), "--include-dashboard", "false", "--temp-dir", str(temp_dir / "ray")],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=1):
+                    break
+            except OSError:
+                if head.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError("ray start --head did not come up") from None
+                time.sleep(0.2)
         yield f"127.0.0.1:{port}"
     finally:
-        subprocess.run([ray, "stop", "--force"], env=env, capture_output=True)
+        os.killpg(head.pid, signal.SIGKILL)
+        head.wait()
+
 
 
 def scaling(args) -> None:
