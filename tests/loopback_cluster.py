@@ -20,15 +20,16 @@ import sys
 import time
 from pathlib import Path
 
-# Brings the namespace's loopback up (SIOCGIFFLAGS / SIOCSIFFLAGS), says so, and waits to be ended.
+# Brings the namespace's loopback up (SIOCGIFFLAGS / SIOCSIFFLAGS), says so, and lives until its
+# standard input closes: when the test process ends, however it ends, the holder (the PID
+# namespace's first process) exits and the kernel ends everything else in the namespace.
 _HOLDER = """
-import fcntl, socket, struct, sys, time
+import fcntl, socket, struct, sys
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 flags = struct.unpack("16sH", fcntl.ioctl(s, 0x8913, struct.pack("16sH22x", b"lo", 0))[:18])[1]
 fcntl.ioctl(s, 0x8914, struct.pack("16sH22x", b"lo", flags | 1))
 print("ready", flush=True)
-while True:
-    time.sleep(3600)
+sys.stdin.read()
 """
 
 RAY = str(Path(sys.executable).with_name("ray"))
@@ -44,7 +45,8 @@ class LoopbackNamespace:
 
     def __init__(self):
         self._unshare = subprocess.Popen(["unshare", "-n", "--pid", "--fork", "--kill-child", "--mount-proc",
-                                          sys.executable, "-c", _HOLDER], stdout=subprocess.PIPE, text=True)
+                                          sys.executable, "-c", _HOLDER], stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, text=True)
         line = self._unshare.stdout.readline().strip()
         if line != "ready":
             self.close()
