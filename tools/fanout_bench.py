@@ -88,8 +88,9 @@ def overhead(args) -> None:
     pool_hover = (run_trial_chunk, hover_jobs(args.trials, 1), max(1, args.trials // 8))
     cases = {f"hover score, {args.trials} starts": (pool_hover, (run_trial_chunk, hover_jobs(args.trials, ray_chunk(args.trials, 2))))}
     with tempfile.TemporaryDirectory() as folder, running_ray(2, Path(folder)) as address:
-        jobs = experiment_jobs(5, args.steps, Path(folder))
-        cases[f"experiment, 5 seeds x {args.steps:,} steps a stage"] = ((run_stage, jobs, 1), (run_stage, jobs))
+        if not args.hover_only:
+            jobs = experiment_jobs(5, args.steps, Path(folder))
+            cases[f"experiment, 5 seeds x {args.steps:,} steps a stage"] = ((run_stage, jobs, 1), (run_stage, jobs))
         for name, (baseline, ours) in cases.items():
             times = {"pool": [], "embedded": [], "running": []}
             for _ in range(args.repeats):   # alternating, so drift on a shared machine hits every side
@@ -167,6 +168,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--trials", type=int, default=200, help="hover starts per score (default 200)")
     parser.add_argument("--steps", type=int, default=100_000, help="overhead: steps per training stage (default 100k)")
+    parser.add_argument("--hover-only", action="store_true", help="overhead: the hover score alone")
     args = parser.parse_args()
     {"overhead": overhead, "scaling": scaling, "tasks": tasks}[args.what](args)
 
