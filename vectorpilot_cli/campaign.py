@@ -79,30 +79,26 @@ def bundled_campaigns() -> list[str]:
     return sorted(path.stem for path in BUNDLED_CAMPAIGNS.glob("*.yaml"))
 
 
-def find_campaign(name: str) -> Path:
-    """A spec file as given, else the bundled campaign of that name."""
+def _find_yaml(name: str, folder: Path, what: str, also: str = "") -> Path:
+    """A file as given, else the bundled YAML of that name in `folder` (with or without .yaml)."""
     given = Path(name)
     if given.is_file():
         return given
-    bundled = BUNDLED_CAMPAIGNS / f"{given.name.removesuffix('.yaml')}.yaml"
+    bundled = folder / f"{given.name.removesuffix('.yaml')}.yaml"
     if given.parent == Path(".") and bundled.is_file():
         return bundled
-    raise ConfigError(f"{name}: no such file and no bundled campaign of that name "
-                      f"(bundled: {', '.join(bundled_campaigns())})")
+    names = ", ".join(sorted(path.stem for path in folder.glob("*.yaml")))
+    raise ConfigError(f"{name}: no such file and no bundled {what} of that name (bundled: {names}{also})")
+
+
+def find_campaign(name: str) -> Path:
+    """A spec file as given, else the bundled campaign of that name."""
+    return _find_yaml(name, BUNDLED_CAMPAIGNS, "campaign")
 
 
 def find_faults(name: str) -> Path | None:
     """The fault file `name` stands for (None for `none`): a path as given, else a bundled one."""
-    if name == NO_FAULTS:
-        return None
-    given = Path(name)
-    if given.is_file():
-        return given
-    bundled = BUNDLED_FAULTS / f"{given.name.removesuffix('.yaml')}.yaml"
-    if given.parent == Path(".") and bundled.is_file():
-        return bundled
-    raise ConfigError(f"{name}: no such file and no bundled fault file of that name "
-                      f"(bundled: {', '.join(bundled_faults())}, or none)")
+    return None if name == NO_FAULTS else _find_yaml(name, BUNDLED_FAULTS, "fault file", ", or none")
 
 
 @dataclasses.dataclass(frozen=True)
