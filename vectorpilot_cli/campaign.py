@@ -48,7 +48,7 @@ import yaml
 import vectorpilot
 from vectorpilot.config import ConfigError
 from vectorpilot.vehicle import VEHICLES
-from vectorpilot_cli.flight_bench import Flight, fly
+from vectorpilot_cli.flight_bench import Flight, cell, fly
 
 PACKAGE = Path(vectorpilot.__file__).resolve().parent
 BUNDLED_FAULTS = PACKAGE / "faults"
@@ -316,13 +316,8 @@ def run_campaign(spec: CampaignSpec, out: Path, fanout, keep_logs: bool = False)
 
 
 def _cell(value, digits: int = 2) -> str:
-    if value is None or value == "" or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.{digits}f}"
-    return str(value)
+    """`flight_bench.cell`, with an empty field (a case that never ran) as n/a too."""
+    return "n/a" if value == "" else cell(value, digits)
 
 
 def write_tables(result: CampaignResult, out: Path, command: str, workers: str) -> str:

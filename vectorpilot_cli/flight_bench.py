@@ -192,7 +192,8 @@ def fly_case(case: Case, folder: Path, jitter_ms: float, gust_spec: str, policy:
             **fly(flight, folder, timeout_s)}
 
 
-def _cell(value, digits: int = 2) -> str:
+def cell(value, digits: int = 2) -> str:
+    """A table cell: n/a for a missing figure, yes/no, floats to `digits`."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "n/a"
     if isinstance(value, bool):
@@ -211,12 +212,12 @@ def markdown(rows: list[dict], command: str) -> str:
     for r in rows:
         delay = f"{r['delay_ms']:g} ± {r['jitter_ms']:g}" if r["delay_ms"] else "0"
         cells = [r["mission"], r["vehicle"], r["controller"], r["clock"], r["estimator"], delay,
-                 "yes" if r["gust"] else "no", _cell(r["completed"]), _cell(r.get("reached")),
+                 "yes" if r["gust"] else "no", cell(r["completed"]), cell(r.get("reached")),
                  f"{r['policy_share']:.0%}" if r.get("policy_share") is not None else "n/a",
-                 _cell(r.get("cross_track_p95_m"), 3), _cell(r.get("heading_error_p95_deg"), 1),
-                 _cell(r.get("touchdown_speed_mps")), _cell(r.get("landing_error_m"), 3),
-                 _cell(r.get("deadline_misses")), _cell(r.get("late_frames")), _cell(r.get("simulated_s"), 1),
-                 _cell(r.get("wall_s"), 1)]
+                 cell(r.get("cross_track_p95_m"), 3), cell(r.get("heading_error_p95_deg"), 1),
+                 cell(r.get("touchdown_speed_mps")), cell(r.get("landing_error_m"), 3),
+                 cell(r.get("deadline_misses")), cell(r.get("late_frames")), cell(r.get("simulated_s"), 1),
+                 cell(r.get("wall_s"), 1)]
         lines.append("| " + " | ".join(cells) + " |")
     problems = [f"- {r['mission']} {r['vehicle']} {r['controller']} {r['clock']} {r['estimator']} "
                 f"{r['delay_ms']:g} ms: {r['problem']}" for r in rows if r.get("problem")]
@@ -240,10 +241,10 @@ def run(args: argparse.Namespace) -> int:
     for index, case in enumerate(cases, 1):
         row = fly_case(case, out / case.name, args.jitter_ms, args.gust_spec, args.policy, args.timeout)
         rows.append(row)
-        print(f"[{index}/{len(cases)}] {case.name}: completed {_cell(row['completed'])}, policy "
-              f"{_cell(row.get('policy_share'))}, cross-track p95 {_cell(row.get('cross_track_p95_m'), 3)} m, "
-              f"touchdown {_cell(row.get('touchdown_speed_mps'))} m/s, landing error "
-              f"{_cell(row.get('landing_error_m'), 3)} m ({row['wall_s']:.0f} s){' ' + row['problem'] if row['problem'] else ''}",
+        print(f"[{index}/{len(cases)}] {case.name}: completed {cell(row['completed'])}, policy "
+              f"{cell(row.get('policy_share'))}, cross-track p95 {cell(row.get('cross_track_p95_m'), 3)} m, "
+              f"touchdown {cell(row.get('touchdown_speed_mps'))} m/s, landing error "
+              f"{cell(row.get('landing_error_m'), 3)} m ({row['wall_s']:.0f} s){' ' + row['problem'] if row['problem'] else ''}",
               flush=True)
     with open(out / "flights.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, COLUMNS, extrasaction="ignore")
