@@ -25,8 +25,6 @@ import collections
 import dataclasses
 import math
 
-import numpy as np
-
 from vectorpilot.messages import ActuatorCommand, VehicleState
 from vectorpilot.vehicle import ROTORS, VehicleParams
 
@@ -52,30 +50,34 @@ class ServoModel:
 
     def __init__(self, params: VehicleParams):
         self.tau_s = (params.servo_armature_kgm2 + params.rotor_inertia_kgm2[0]) / params.servo_kv_nms
-        self.velocity = np.zeros(4)
+        self.velocity = [0.0] * 4
 
-    def applied_rate(self, tilt_change_rad: np.ndarray, dt: float) -> np.ndarray:
+    def applied_rate(self, tilt_change_rad: list[float], dt: float) -> list[float]:
         """The constant rate that moved the servos by `tilt_change_rad` in `dt`, from the
         model's velocity at its start; advances the model's velocity to the tick's end."""
         decay = math.exp(-dt / self.tau_s)
         carry = self.tau_s * (1.0 - decay)   # the angle a unit rate error adds before it decays
-        rate = (tilt_change_rad - self.velocity * carry) / (dt - carry)
-        self.velocity = rate + (self.velocity - rate) * decay
+        rate = [(change - v * carry) / (dt - carry) for change, v in zip(tilt_change_rad, self.velocity)]
+        self.velocity = [r + (v - r) * decay for r, v in zip(rate, self.velocity)]
         return rate
 
 
 class ActuatorHealth:
+    """Four actuators at a time in plain floats: this runs every tick, and numpy's per-call cost
+    on four-element arrays is most of its time (the arithmetic is the same IEEE doubles)."""
+
     def __init__(self, params: VehicleParams):
         self.params = params
-        self.expected = np.zeros(4)
-        self._low_for = np.zeros(4)
-        self._share = np.ones(4)
-        self.motor_degraded = np.zeros(4, dtype=bool)
-        self.servo_faulty = np.zeros(4, dtype=bool)
+        self.expected = [0.0] * 4
+        self._low_for = [0.0] * 4
+        self._share = [1.0] * 4
+        self.motor_degraded = [False] * 4
+        self.servo_faulty = [False] * 4
         self._servo = ServoModel(params) if params.has_tilt else None
         self._sent = None            # (tilt at the command, the rate the servos were sent)
         self._previous_rate = None
         self._servo_ticks = [collections.deque(maxlen=SERVO_WINDOW) for _ in ROTORS]
+        self._ignored = [0] * 4      # ignored ticks in each servo's window
 
     def update(self, command: ActuatorCommand, state: VehicleState, dt: float, *, armed: bool,
                airborne: bool) -> list[Finding]:
@@ -86,46 +88,54 @@ class ActuatorHealth:
             findings += self._servos(command, state, dt, airborne)
         p = self.params
         lag = 1.0 - math.exp(-dt / p.motor_time_constant_s)  # the simulator's exact first-order lag
-        self.expected = self.expected + lag * (np.clip(command.thrust_n, p.thrust_min_n, p.thrust_max_n) - self.expected)
+        low, high = p.thrust_min_n, p.thrust_max_n
+        self.expected = [e + lag * (min(max(t, low), high) - e) for e, t in zip(self.expected, command.thrust_n.tolist())]
         return findings
 
     def _motors(self, state: VehicleState, dt: float, armed: bool) -> list[Finding]:
         if not armed:
             return []
         p = self.params
-        measured = state.rotor_thrust_n
-        usable = self.expected > 0.2 * p.hover_thrust_n
-        share = np.where(usable, measured / np.maximum(self.expected, 1e-9), 1.0)
-        self._share = 0.9 * self._share + 0.1 * share
-        low = usable & (share < DEGRADED_SHARE)
-        self._low_for = np.where(low, self._low_for + dt, 0.0)
-        findings = []
-        for i in np.flatnonzero((self._low_for >= DEGRADED_FOR_S) & ~self.motor_degraded):
+        findings, usable_above = [], 0.2 * p.hover_thrust_n
+        for i, measured in enumerate(state.rotor_thrust_n.tolist()):
+            expected = self.expected[i]
+            usable = expected > usable_above
+            share = measured / max(expected, 1e-9) if usable else 1.0
+            self._share[i] = 0.9 * self._share[i] + 0.1 * share
+            self._low_for[i] = self._low_for[i] + dt if usable and share < DEGRADED_SHARE else 0.0
+            if self._low_for[i] < DEGRADED_FOR_S or self.motor_degraded[i]:
+                continue
             self.motor_degraded[i] = True
             reach = self._share[i] * p.thrust_max_n
             findings.append(Finding(f"motor {ROTORS[i]}", f"motor {ROTORS[i]} gives {self._share[i]:.0%} of its "
                                     f"commanded thrust (at most {reach:.1f} N, hover needs {p.hover_thrust_n:.1f} N)",
-                                    can_fly_on=reach >= CONTROL_MARGIN * p.hover_thrust_n, motor=int(i),
+                                    can_fly_on=reach >= CONTROL_MARGIN * p.hover_thrust_n, motor=i,
                                     share=float(self._share[i])))
         return findings
 
     def _servos(self, command: ActuatorCommand, state: VehicleState, dt: float, airborne: bool) -> list[Finding]:
-        p, tilt = self.params, np.asarray(state.tilt_rad, dtype=float)
+        p, tilt = self.params, [float(v) for v in state.tilt_rad]
         findings = []
         if self._sent is not None:
             sent_tilt, sent_rate = self._sent
-            ran = self._servo.applied_rate(tilt - sent_tilt, dt)
+            ran = self._servo.applied_rate([t - s for t, s in zip(tilt, sent_tilt)], dt)
             if airborne and self._previous_rate is not None:
-                change = np.abs(sent_rate - self._previous_rate)
-                excited = change > SERVO_EXCITATION_RADS
-                ignored = np.abs(ran - sent_rate) > 0.5 * change
-                for i in np.flatnonzero(excited):
-                    others = excited & (np.arange(4) != i)
-                    if others.any() and ignored[others].all():
+                change = [abs(r - q) for r, q in zip(sent_rate, self._previous_rate)]
+                excited = [c > SERVO_EXCITATION_RADS for c in change]
+                ignored = [abs(a - r) > 0.5 * c for a, r, c in zip(ran, sent_rate, change)]
+                for i in range(4):
+                    if not excited[i]:
+                        continue
+                    others = [j for j in range(4) if j != i and excited[j]]
+                    if others and all(ignored[j] for j in others):
                         continue  # every servo kept its old rate: the frame was late, not the servo
-                    self._servo_ticks[i].append(bool(ignored[i]))
-                shares = [sum(ticks) / SERVO_WINDOW if len(ticks) == SERVO_WINDOW else None
-                          for ticks in self._servo_ticks]
+                    ticks = self._servo_ticks[i]
+                    if len(ticks) == SERVO_WINDOW:
+                        self._ignored[i] -= ticks[0]
+                    ticks.append(ignored[i])
+                    self._ignored[i] += ignored[i]
+                shares = [self._ignored[i] / SERVO_WINDOW if len(ticks) == SERVO_WINDOW else None
+                          for i, ticks in enumerate(self._servo_ticks)]
                 judged = [x for x in shares if x is not None]
                 baseline = 2.0 * min(judged) + 0.1 if judged else 1.0  # what the model's errors explain
                 for i, share in enumerate(shares):
@@ -135,8 +145,9 @@ class ActuatorHealth:
                                                 f"{share:.0%} of its rate commands", can_fly_on=True))
             self._previous_rate = sent_rate
         # The rate the simulator will run: limited by the servo and by its end stops.
-        rate = np.clip(command.tilt_rate_rads, -p.tilt_rate_max_rads, p.tilt_rate_max_rads)
-        lower, upper = p.servo_end_stops(tilt, dt)
-        rate = np.minimum(np.maximum(rate, lower), upper)
+        limit, rate = p.tilt_rate_max_rads, []
+        for r, t in zip(command.tilt_rate_rads.tolist(), tilt):
+            lower, upper = p.servo_end_stops(t, dt)
+            rate.append(min(max(min(max(r, -limit), limit), lower), upper))
         self._sent = (tilt, rate)
         return findings

@@ -51,16 +51,17 @@ class Envelope:
 
     def violation(self, state: VehicleState, setpoint: Setpoint, ground_m: float, fraction: float = 1.0,
                   ground_trained: bool = False, tracks_heading: bool = False) -> str | None:
-        error = float(np.max(np.abs(setpoint.position_m - state.position_m)))
+        # plain floats: this runs every tick, on 3-vectors
+        error = max(abs(s - p) for s, p in zip(setpoint.position_m.tolist(), state.position_m.tolist()))
         if error > self.position_error_m * fraction:
             return f"position error {error:.2f} m beyond {self.position_error_m * fraction:.2f} m"
-        speed = float(np.linalg.norm(state.velocity_mps))
+        speed = _norm(state.velocity_mps)
         if speed > self.speed_mps * fraction:
             return f"speed {speed:.2f} m/s beyond {self.speed_mps * fraction:.2f} m/s"
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, tilt_cosine(state.quaternion_wxyz)))))
         if tilt > self.tilt_deg * fraction:
             return f"tilt {tilt:.0f} deg beyond {self.tilt_deg * fraction:.0f} deg"
-        rate = float(np.linalg.norm(state.angular_velocity_rads))
+        rate = _norm(state.angular_velocity_rads)
         if rate > self.rate_rads * fraction:
             return f"body rate {rate:.1f} rad/s beyond {self.rate_rads * fraction:.1f} rad/s"
         if tracks_heading:
@@ -71,6 +72,11 @@ class Envelope:
         if not ground_trained and height < self.min_height_m / fraction:
             return f"height {height:.2f} m below {self.min_height_m / fraction:.2f} m (no ground in training)"
         return None
+
+
+def _norm(vector: np.ndarray) -> float:
+    x, y, z = vector.tolist()
+    return math.sqrt(x * x + y * y + z * z)
 
 
 @dataclasses.dataclass
@@ -120,7 +126,7 @@ class Supervisor:
             started = self.clock() if self.clock else 0.0
             command = self.policy.update(state, self._policy_setpoint(setpoint, ground_m), dt)
             elapsed = self.clock() - started if self.clock else 0.0
-            if not (np.all(np.isfinite(command.thrust_n)) and np.all(np.isfinite(command.tilt_rate_rads))):
+            if not (math.isfinite(command.thrust_n.sum()) and math.isfinite(command.tilt_rate_rads.sum())):
                 reason, command = "policy output not finite", None
             elif elapsed > self.settings.deadline_s:
                 self.deadline_misses += 1

@@ -18,6 +18,8 @@ def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
     it is computed alone or inside a batch: training and the autopilot see the same numbers.
     """
     q = np.asarray(quat, dtype=np.float64)
+    if q.shape == (4,):
+        return _one_matrix(*q.tolist())
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     x2, y2, z2 = x + x, y + y, z + z
     xx, yy, zz = x * x2, y * y2, z * z2
@@ -34,6 +36,18 @@ def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
     out[..., 2, 1] = yz + wx
     out[..., 2, 2] = 1.0 - (xx + yy)
     return out
+
+
+def _one_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
+    """quat_to_matrix of one quaternion in Python floats: the same operations on the same
+    doubles (so the same bits), without numpy's per-operation cost on 0-d arrays."""
+    x2, y2, z2 = x + x, y + y, z + z
+    xx, yy, zz = x * x2, y * y2, z * z2
+    xy, xz, yz = x * y2, x * z2, y * z2
+    wx, wy, wz = w * x2, w * y2, w * z2
+    return np.array(((1.0 - (yy + zz), xy - wz, xz + wy),
+                     (xy + wz, 1.0 - (xx + zz), yz - wx),
+                     (xz - wy, yz + wx, 1.0 - (xx + yy))))
 
 
 def matrix_to_euler(rot: np.ndarray) -> np.ndarray:
