@@ -42,6 +42,7 @@ from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.mission import MissionItem
 from vectorpilot.modes import FlightMode
 from vectorpilot.rotations import tilt_cosine
+from vectorpilot.small_vectors import norm
 from vectorpilot.simlink import GpsFix, SensorFrame
 from vectorpilot.tick_record import (CommandRecord, EstimateRecord, MissionProgress, SensorRecord, SetpointRecord,
                                      StateRecord, TickRecord)
@@ -126,7 +127,7 @@ class FlightCore:
         s = self.state
         if not self.navigator.landed:
             return "not landed"
-        if float(np.linalg.norm(s.velocity_mps)) > 0.5:
+        if norm(s.velocity_mps) > 0.5:
             return "vehicle is moving"
         if tilt_cosine(s.quaternion_wxyz) < 0.866:
             return "vehicle is tilted more than 30 deg"

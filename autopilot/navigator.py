@@ -32,6 +32,7 @@ from vectorpilot.mission import (CONDITION_YAW, DO_CHANGE_SPEED, NAV_LAND, NAV_L
                                  NAV_WAYPOINT, POSITIONAL, MissionItem, item_heading_deg, local_position_m)
 from vectorpilot.modes import FlightMode
 from vectorpilot.rotations import yaw_error_rad, yaw_of
+from vectorpilot.small_vectors import distance, norm
 
 # MPC_YAW_MODE: the heading of an item whose param4 is NaN (PX4's values)
 YAW_TOWARD_WAYPOINT, YAW_TOWARD_HOME, YAW_AWAY_FROM_HOME, YAW_ALONG_TRAJECTORY, YAW_WAYPOINT_FIRST, YAW_FIXED = range(6)
@@ -75,6 +76,11 @@ class Guidance:
     finished: bool = False
     landed_now: bool = False                   # touched down this tick (the loop disarms)
     mode_changed_to: FlightMode | None = None  # the navigator changed mode itself (takeoff done, mission done)
+
+    def given(self, setpoint: Setpoint | None) -> "Guidance":
+        """This tick's guidance with its setpoint (the navigator hands each tick's object over once)."""
+        self.setpoint = setpoint
+        return self
 
 
 class Navigator:
@@ -208,7 +214,7 @@ class Navigator:
         here = state.position_m
         if not self._armed:
             self._update_landed(state, dt, descending=True)
-            return dataclasses.replace(out, setpoint=None)
+            return out.given(None)
         if self.mode is FlightMode.MISSION and not self.finished:
             self._run_mission(state, out)
         elif self.mode is FlightMode.TAKEOFF and self._goal is not None and abs(here[2] - self._goal[2]) < self.settings.altitude_acceptance_m:
@@ -225,11 +231,11 @@ class Navigator:
             self._yaw = yaw_of(state.quaternion_wxyz)
         aligned = self._turn(state, dt)
         if self._goal is None:
-            return dataclasses.replace(out, setpoint=None if self.landed else Setpoint(position_m=here.copy(), yaw_rad=self._yaw))
+            return out.given(None if self.landed else Setpoint(position_m=here.copy(), yaw_rad=self._yaw))
         if self.landed and self._goal[2] <= here[2] + 0.05:
-            return dataclasses.replace(out, setpoint=None)
+            return out.given(None)
         speed = self.settings.land_speed_mps if self._landing else self._speed if aligned else 0.0
-        return dataclasses.replace(out, setpoint=Setpoint(position_m=self._advance_carrot(here, speed, dt), yaw_rad=self._yaw))
+        return out.given(Setpoint(position_m=self._advance_carrot(here, speed, dt), yaw_rad=self._yaw))
 
     # -- the heading ------------------------------------------------------------
     def _aim(self, target: float | None, turn: int = 0, rate: float | None = None) -> None:
@@ -310,7 +316,7 @@ class Navigator:
     def _update_landed(self, state: VehicleState, dt: float, descending: bool) -> bool:
         """Landed detection; True on the tick of touchdown."""
         s = self.settings
-        low = state.position_m[2] - self.home_m[2] < s.landed_height_m and float(np.linalg.norm(state.velocity_mps)) < 0.3
+        low = state.position_m[2] - self.home_m[2] < s.landed_height_m and norm(state.velocity_mps) < 0.3
         if not (low and descending):
             self._landed_for = 0.0
             if self.landed and self._armed and state.position_m[2] - self.home_m[2] > s.landed_height_m:
@@ -383,7 +389,7 @@ class Navigator:
                 if not self._landing:
                     if math.isnan(self._goal[2]):
                         self._goal[2] = here[2]
-                    if np.linalg.norm(here[:2] - self._goal[:2]) < s.acceptance_radius_m:
+                    if distance(here[:2], self._goal[:2]) < s.acceptance_radius_m:
                         self._begin_landing(np.array([self._goal[0], self._goal[1], here[2]]))
                 return
             if not self._item_reached:
@@ -391,7 +397,7 @@ class Navigator:
                 if item.command == NAV_TAKEOFF:
                     reached = abs(here[2] - self._goal[2]) < s.altitude_acceptance_m
                 else:
-                    reached = float(np.linalg.norm(here - self._goal)) < radius
+                    reached = distance(here, self._goal) < radius
                 if not reached:
                     return
                 self._item_reached = True

@@ -67,6 +67,8 @@ class AutopilotOptions:
     frame_timeout_s: float = 5.0             # wall seconds without a frame that end the flight
     first_frame_timeout_s: float = 30.0
     battery: BatterySettings = dataclasses.field(default_factory=BatterySettings)
+    spin_s: float = SPIN_S                   # after a command, poll this long for the next frame before sleeping
+    # (0: sleep at once, the better choice where flights outnumber the cores, as in a campaign)
 
 
 class AutopilotProcess:
@@ -151,7 +153,7 @@ class AutopilotProcess:
                 sim.hello()  # where we are, for a simulator that starts (or restarts) after us
                 self._last_hello_wall = now
             # just answered: poll briefly for the next frame (lockstep's comes in a few hundred µs) before sleeping in select()
-            frame = sim.poll_frame(SPIN_S if just_answered else 0.0) if core.frame is not None else None
+            frame = sim.poll_frame(self.options.spin_s if just_answered else 0.0) if core.frame is not None else None
             just_answered = False
             readable = [] if frame is not None else self._wait_for_input(now)
             if frame is None and sim.sock in readable:

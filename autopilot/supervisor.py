@@ -24,6 +24,7 @@ import numpy as np
 from vectorpilot.config import param
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.rotations import tilt_cosine, yaw_error_rad
+from vectorpilot.small_vectors import max_abs_difference, norm
 
 POLICY, PID = "policy", "pid"
 STARTING = "starting"   # the PID's reason before the policy first flies: a ground-trained policy lifts off at once
@@ -51,17 +52,16 @@ class Envelope:
 
     def violation(self, state: VehicleState, setpoint: Setpoint, ground_m: float, fraction: float = 1.0,
                   ground_trained: bool = False, tracks_heading: bool = False) -> str | None:
-        # plain floats: this runs every tick, on 3-vectors
-        error = max(abs(s - p) for s, p in zip(setpoint.position_m.tolist(), state.position_m.tolist()))
+        error = max_abs_difference(setpoint.position_m, state.position_m)
         if error > self.position_error_m * fraction:
             return f"position error {error:.2f} m beyond {self.position_error_m * fraction:.2f} m"
-        speed = _norm(state.velocity_mps)
+        speed = norm(state.velocity_mps)
         if speed > self.speed_mps * fraction:
             return f"speed {speed:.2f} m/s beyond {self.speed_mps * fraction:.2f} m/s"
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, tilt_cosine(state.quaternion_wxyz)))))
         if tilt > self.tilt_deg * fraction:
             return f"tilt {tilt:.0f} deg beyond {self.tilt_deg * fraction:.0f} deg"
-        rate = _norm(state.angular_velocity_rads)
+        rate = norm(state.angular_velocity_rads)
         if rate > self.rate_rads * fraction:
             return f"body rate {rate:.1f} rad/s beyond {self.rate_rads * fraction:.1f} rad/s"
         if tracks_heading:
@@ -72,11 +72,6 @@ class Envelope:
         if not ground_trained and height < self.min_height_m / fraction:
             return f"height {height:.2f} m below {self.min_height_m / fraction:.2f} m (no ground in training)"
         return None
-
-
-def _norm(vector: np.ndarray) -> float:
-    x, y, z = vector.tolist()
-    return math.sqrt(x * x + y * y + z * z)
 
 
 @dataclasses.dataclass

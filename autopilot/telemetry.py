@@ -24,6 +24,7 @@ from vectorpilot.frames import GeodeticOrigin, enu_to_ned, euler_ned_frd, quat_e
 from vectorpilot.messages import VehicleState
 from autopilot.connect_messages import MSG_ID_CURRENT_MODE, MSG_ID_PROTOCOL_VERSION, AvailableModes, CurrentMode, ProtocolVersion
 from vectorpilot.modes import FlightMode, base_mode, mode_label, standard_mode
+from vectorpilot.small_vectors import norm
 
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -132,7 +133,7 @@ def gps_raw_int(mav, s: VehicleStatus):
 
 
 def vfr_hud(mav, s: VehicleStatus):
-    speed = float(np.linalg.norm(s.state.velocity_mps[:2]))
+    speed = norm(s.state.velocity_mps[:2])
     return mav.vfr_hud_encode(speed, speed, _heading_cdeg(s) // 100, int(round(s.throttle * 100)),
                               s.origin.altitude_m + s.state.position_m[2], s.state.velocity_mps[2])
 

@@ -22,7 +22,7 @@ def check_action(action, n_actuators: int) -> np.ndarray:
     a = np.asarray(action, dtype=np.float64)
     if a.ndim == 0 or a.shape[-1] != n_actuators:
         raise ActionError(f"action must have {n_actuators} entries per vehicle, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ActionError(f"action has non-finite entries: {a}")
     return a
 
@@ -40,6 +40,10 @@ def scale_action(action: np.ndarray, params: VehicleParams) -> tuple[np.ndarray,
 
 
 def command_from_action(action: np.ndarray, params: VehicleParams) -> ActuatorCommand:
-    """One vehicle's ActuatorCommand from a validated policy action."""
-    thrust, tilt_rate = scale_action(check_action(action, params.n_actuators), params)
-    return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt_rate)
+    """One vehicle's ActuatorCommand from a validated policy action: `scale_action`'s operations
+    in Python floats (the same bits), since numpy's per-call cost dominates on one vehicle."""
+    a = [min(max(v, -1.0), 1.0) for v in check_action(action, params.n_actuators).tolist()]
+    half_range = (params.thrust_max_n - params.thrust_min_n) / 2.0
+    low, high, hover = params.thrust_min_n, params.thrust_max_n, params.hover_thrust_n
+    thrust = np.array([min(max(hover + v * half_range, low), high) for v in a[:4]])
+    return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=np.array([v * params.tilt_rate_max_rads for v in a[4:8]]))
