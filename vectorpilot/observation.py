@@ -109,6 +109,10 @@ def build_observation(position_m, velocity_mps, quaternion_wxyz, angular_velocit
     (..., action_history, n_actuators), most recent first.
     """
     position_m = np.asarray(position_m)
+    if position_m.ndim == 1 and out is None and not layout.heading_frame and not layout.action_history:
+        # one vehicle in the paper's layout: the same values, copied in one call (this runs every tick)
+        return np.concatenate((position_m - goal_m, velocity_mps, quat_to_matrix(quaternion_wxyz).ravel(),
+                               angular_velocity_rads, tilt_rad))
     has_tilt = np.shape(tilt_rad)[-1] == ROTORS
     shape = position_m.shape[:-1] + (layout.dim(has_tilt),)
     if out is None:
