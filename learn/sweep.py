@@ -45,7 +45,7 @@ import numpy as np
 import yaml
 
 from learn.ppo import CONFIG_DIR, PPOConfig, load_checkpoint, load_config, save_checkpoint, train, training_task
-from vectorpilot.config import ConfigError, from_mapping
+from vectorpilot.config import ConfigError, from_mapping, read_yaml
 from vectorpilot.vehicle import VEHICLES
 
 SWEEP_DIR = Path(__file__).parent / "sweeps"
@@ -112,13 +112,7 @@ def find_spec(name_or_path: str | Path) -> Path:
 def load_spec(name_or_path: str | Path, steps: int | None = None) -> SweepSpec:
     """Read and validate a spec; `steps` overrides its `steps`. Every failure is one line naming the key."""
     path = find_spec(name_or_path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise SweepError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise SweepError(f"{path}: not valid YAML{f' at line {mark.line + 1}' if mark else ''}") from None
+    raw = read_yaml(path, SweepError)
     if not isinstance(raw, dict):
         raise SweepError(f"{path}: expected a mapping of keys ({', '.join(SPEC_KEYS)})")
     unknown = [k for k in raw if k not in SPEC_KEYS]

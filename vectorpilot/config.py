@@ -116,18 +116,23 @@ def from_mapping(cls: type[T], mapping: Any, where: str = "") -> T:
         raise ConfigError(f"{label}: {exc}") from None
 
 
-def load_yaml(cls: type[T], path: str | Path) -> T:
-    """Read a YAML file into `cls`; every failure is a one-line ConfigError naming the file."""
+def read_yaml(path: str | Path, error: type[ConfigError] = ConfigError):
+    """The document in a YAML file; a file that cannot be read or parsed is one line of `error`
+    naming the file (and the line where the YAML breaks)."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        raise error(f"{path}: cannot read ({exc.strerror or exc})") from None
     try:
-        mapping = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}: not valid YAML{at}: {getattr(exc, 'problem', exc)}") from None
-    return from_mapping(cls, mapping, str(path))
+        raise error(f"{path}: not valid YAML{at}: {getattr(exc, 'problem', exc)}") from None
+
+
+def load_yaml(cls: type[T], path: str | Path) -> T:
+    """Read a YAML file into `cls`; every failure is a one-line ConfigError naming the file."""
+    return from_mapping(cls, read_yaml(path), str(path))
 

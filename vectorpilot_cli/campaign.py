@@ -43,10 +43,9 @@ import time
 import traceback
 from pathlib import Path
 
-import yaml
 
 import vectorpilot
-from vectorpilot.config import ConfigError
+from vectorpilot.config import ConfigError, read_yaml
 from vectorpilot.vehicle import VEHICLES
 from vectorpilot_cli.flight_bench import Flight, cell, fly
 
@@ -117,14 +116,7 @@ class CampaignSpec:
 def load_spec(name: str) -> CampaignSpec:
     """Read and check a spec: every problem is one ConfigError naming the file, the key and the value."""
     path = find_campaign(name)
-    try:
-        mapping = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise ConfigError(f"{path}: not valid YAML{f' at line {mark.line + 1}' if mark else ''}: "
-                          f"{getattr(exc, 'problem', exc)}") from None
+    mapping = read_yaml(path)
     if not isinstance(mapping, dict):
         raise ConfigError(f"{path}: expected a mapping of {', '.join(SPEC_KEYS)}")
     unknown = sorted(set(map(str, mapping)) - set(SPEC_KEYS))
