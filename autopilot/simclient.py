@@ -10,7 +10,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from vectorpilot.messages import ActuatorCommand
 from vectorpilot.timing import poll_stamped, recv_stamped, stamp_arrivals
 from vectorpilot.simlink import (SIM_HOST, SIM_PORT, GpsFix, SensorFrame, SensorFrameAssembler, SimLinkError, decode_gps,
-                                 encode_command, new_mavlink, parse_datagram)
+                                 encode_command, new_mavlink)
+from vectorpilot.simlink_codec import decode_datagram, pack_object
 from vectorpilot.vehicle import VehicleParams
 
 AUTOPILOT_SYSTEM_ID = 1
@@ -45,7 +46,7 @@ class SimClient:
         """Tell the simulator where we are (it answers the first peer that talks to it)."""
         heartbeat = self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0,
                                               mavlink.MAV_STATE_STANDBY)
-        self.sock.sendto(heartbeat.pack(self.mav), self.sim)
+        self.sock.sendto(pack_object(self.mav, heartbeat), self.sim)
 
     def connect(self, timeout_s: float, retry_s: float = 0.5) -> SensorFrame | None:
         """Say hello every `retry_s` until the first frame arrives (the simulator may start later)."""
@@ -91,12 +92,12 @@ class SimClient:
 
     def _parse(self, data: bytes) -> SensorFrame | None:
         frame = None
-        for msg in parse_datagram(self.rx, data):
-            if msg.get_type() == "HIL_GPS":
-                self.gps = decode_gps(msg)
+        for name, body in decode_datagram(self.rx, data):
+            if name == "HIL_GPS":
+                self.gps = decode_gps(body)
                 continue
             try:
-                complete = self.frames.add(msg)
+                complete = self.frames.add(name, body)
             except SimLinkError:
                 self.rejected += 1
                 continue

@@ -15,7 +15,8 @@ import numpy as np
 from vectorpilot.config import ConfigError
 from vectorpilot.flight_log import FlightRecord
 from vectorpilot.messages import ActuatorCommand
-from vectorpilot.simlink import SensorFrameAssembler, decode_command, encode_command, encode_sensor_frame, new_mavlink, parse_datagram
+from vectorpilot.simlink import SensorFrameAssembler, decode_command, encode_command, encode_sensor_frame, new_mavlink
+from vectorpilot.simlink_codec import decode_datagram
 from vectorpilot.vehicle import load_vehicle
 
 if TYPE_CHECKING:
@@ -68,8 +69,8 @@ def resimulate(record: FlightRecord) -> Divergence:
         while world.time_usec < tick["time_usec"]:  # frames the autopilot never answered (it had not started)
             world.step()
         frame = None
-        for msg in parse_datagram(decoder, b"".join(encode_sensor_frame(link, world.frame()))):
-            frame = frames.add(msg) or frame
+        for name, fields in decode_datagram(decoder, b"".join(encode_sensor_frame(link, world.frame()))):
+            frame = frames.add(name, fields) or frame
         # the log holds the state as float32, the sim link's precision
         error = float(np.max(np.abs(frame.state.position_m.astype(np.float32) - np.asarray(tick["state"]["position_m"],
                                                                                              dtype=np.float32))))
@@ -80,6 +81,6 @@ def resimulate(record: FlightRecord) -> Divergence:
         thrust = np.array([0.0 if v is None else v for v in command["thrust_n"]])
         tilt = np.array([0.0 if v is None else v for v in command["tilt_rate_rads"]])
         packet = encode_command(encoder, tick["time_usec"], ActuatorCommand(thrust, tilt), params, tick["armed"])
-        world.apply(decode_command(parse_datagram(decoder, packet)[0], params)[1])
+        world.apply(decode_command(decode_datagram(decoder, packet)[0][1], params)[1])
         world.step()
     return Divergence(len(ticks), first is None, first, max(errors), errors[-1], record.metadata.get("sitl", ""), note)

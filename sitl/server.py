@@ -32,8 +32,8 @@ import numpy as np
 
 from sitl.faults import LinkFaults
 from sitl.world import SimWorld
-from vectorpilot.simlink import (SIM_HOST, SIM_PORT, SimLinkError, decode_command, encode_gps, encode_sensor_frame,
-                                 new_mavlink, parse_datagram)
+from vectorpilot.simlink import SIM_HOST, SIM_PORT, SimLinkError, decode_command, encode_gps, encode_sensor_frame, new_mavlink
+from vectorpilot.simlink_codec import decode_datagram
 from vectorpilot.timing import DurationHistogram, poll_stamped, stamp_arrivals
 
 SIM_SYSTEM_ID = 1
@@ -164,19 +164,19 @@ class SimServer:
             if self.link.loss_probability and self._link_rng.random() < self.link.loss_probability:
                 self.counters.link_dropped += 1
                 continue
-            for msg in parse_datagram(self.rx, data):
-                if msg.get_type() == "BAD_DATA":
+            for name, body in decode_datagram(self.rx, data):
+                if name == "BAD_DATA":
                     self.counters.malformed += 1
                     continue
-                if msg.get_type() == "HEARTBEAT" and sender != self.peer:
+                if name == "HEARTBEAT" and sender != self.peer:
                     self.peer = sender  # a (re)started autopilot says hello: frames go to it from now on
                     self.counters.peer_changes += 1
                     self._send_frame()
                     continue
-                if msg.get_type() != "HIL_ACTUATOR_CONTROLS" or sender != self.peer:
+                if name != "HIL_ACTUATOR_CONTROLS" or sender != self.peer:
                     continue
                 try:
-                    answered, command, _armed = decode_command(msg, self.world.params)
+                    answered, command, _armed = decode_command(body, self.world.params)
                 except SimLinkError:
                     self.counters.malformed += 1
                     continue

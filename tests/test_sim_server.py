@@ -9,7 +9,7 @@ from autopilot.control.pid import CascadedPID
 from autopilot.simclient import SimClient
 from sitl.server import SimServer
 from sitl.world import SimWorld
-from vectorpilot.messages import Setpoint
+from vectorpilot.messages import ActuatorCommand, Setpoint
 from vectorpilot.simlink import encode_command
 from vectorpilot.vehicle import load_vehicle
 
@@ -120,4 +120,19 @@ def test_a_stall_of_the_simulator_is_not_charged_to_the_autopilot():
     assert server.counters.lateness.max_s >= 0.03         # the frames after the stall went out late ...
     assert server.counters.late_frames == 0               # ... and each still got its answer in time
     assert server.counters.commands_applied == server.counters.frames_sent == 80
+    server.close()
+
+
+def test_a_command_with_a_bad_crc_is_counted_malformed_and_never_flown():
+    params, server, thread, client = serve(0.05)
+    frame = client.connect(10.0)
+    resting_m = frame.state.position_m[2]
+    full_thrust = encode_command(client.mav, frame.time_usec, ActuatorCommand(np.full(4, params.thrust_max_n)), params, True)
+    client.sock.sendto(full_thrust[:-1] + bytes([full_thrust[-1] ^ 0xFF]), client.sim)
+    while frame is not None:
+        client.send(frame.time_usec, ActuatorCommand(np.zeros(4)))
+        frame = client.receive_frame(1.0)
+    thread.join(5)
+    assert server.counters.malformed == 1 and server.counters.commands_applied == 5
+    assert server.world.frame().state.position_m[2] <= resting_m + 1e-3  # only the zero-thrust answers were flown
     server.close()

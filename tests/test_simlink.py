@@ -7,6 +7,7 @@ from vectorpilot.messages import ActuatorCommand, VehicleState
 from vectorpilot.rotations import uniform_quaternion
 from vectorpilot.simlink import (SensorFrame, SensorFrameAssembler, SimLinkError, decode_command, encode_command,
                                  encode_sensor_frame, new_mavlink)
+from vectorpilot.simlink_codec import HIL_ACTUATOR_CONTROLS, decode_datagram
 from vectorpilot.vehicle import load_vehicle
 
 
@@ -23,13 +24,13 @@ def a_frame(has_tilt, time_usec=1_230_000):
 
 def parse_all(packets):
     rx = new_mavlink(255, 0)
-    return [msg for packet in packets for msg in rx.parse_buffer(packet) or []]
+    return [message for packet in packets for message in decode_datagram(rx, packet)]
 
 
 def test_sensor_frame_round_trips_through_mavlink(params):
     frame = a_frame(params.has_tilt)
     assembler = SensorFrameAssembler(params.has_tilt)
-    decoded = [assembler.add(m) for m in parse_all(encode_sensor_frame(new_mavlink(1, 1), frame))]
+    decoded = [assembler.add(*m) for m in parse_all(encode_sensor_frame(new_mavlink(1, 1), frame))]
     got = decoded[-1]
     assert decoded[:-1] == [None, None] and got.time_usec == frame.time_usec
     for field in ("position_m", "velocity_mps", "angular_velocity_rads", "tilt_rad", "rotor_thrust_n"):
@@ -43,19 +44,19 @@ def test_an_incomplete_frame_is_dropped_for_a_newer_one():
     assembler = SensorFrameAssembler(True)
     old = parse_all(encode_sensor_frame(new_mavlink(1, 1), a_frame(True, 1_000_000)))
     new = parse_all(encode_sensor_frame(new_mavlink(1, 1), a_frame(True, 1_010_000)))
-    assert [assembler.add(m) for m in old[:2]] == [None, None]  # its third packet was lost
-    frames = [assembler.add(m) for m in new]
+    assert [assembler.add(*m) for m in old[:2]] == [None, None]  # its third packet was lost
+    frames = [assembler.add(*m) for m in new]
     assert frames[-1].time_usec == 1_010_000
-    assert assembler.add(old[2]) is None  # the stale straggler does not complete anything
+    assert assembler.add(*old[2]) is None  # the stale straggler does not complete anything
 
 
 @pytest.mark.parametrize("armed", [True, False])
 def test_commands_round_trip_normalised(params, armed):
     command = ActuatorCommand(thrust_n=np.array([0.0, 3.7, 7.5, 15.0]),
                               tilt_rate_rads=np.array([-6.0, -1.0, 1.0, 6.0]) if params.has_tilt else np.zeros(0))
-    (msg,) = parse_all([encode_command(new_mavlink(1, 1), 4_560_000, command, params, armed)])
-    assert max(msg.controls[:4]) <= 1.0
-    time_usec, got, got_armed = decode_command(msg, params)
+    ((name, fields),) = parse_all([encode_command(new_mavlink(1, 1), 4_560_000, command, params, armed)])
+    assert name == "HIL_ACTUATOR_CONTROLS" and max(fields[HIL_ACTUATOR_CONTROLS.index["controls"]][:4]) <= 1.0
+    time_usec, got, got_armed = decode_command(fields, params)
     assert (time_usec, got_armed) == (4_560_000, armed)
     if armed:
         np.testing.assert_allclose(got.thrust_n, command.thrust_n, atol=1e-5)
@@ -69,10 +70,10 @@ def test_non_finite_values_are_rejected():
     mav = new_mavlink(1, 1)
     msg = mav.hil_actuator_controls_encode(1, [float("nan")] * 16, 128, 1)
     with pytest.raises(SimLinkError, match="non-finite"):
-        decode_command(msg, params)
+        decode_command(HIL_ACTUATOR_CONTROLS.wire_values(msg), params)
     frame = a_frame(True)
     frame.state.position_m = np.array([np.nan, 0.0, 0.0])
     assembler = SensorFrameAssembler(True)
     with pytest.raises(SimLinkError, match="ODOMETRY position"):
         for m in parse_all(encode_sensor_frame(mav, frame)):
-            assembler.add(m)
+            assembler.add(*m)

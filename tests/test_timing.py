@@ -5,6 +5,7 @@ import time
 
 import pytest
 
+from vectorpilot import timing
 from vectorpilot.timing import DurationHistogram, TickDeadlines, TimeBudget, recv_stamped, stamp_arrivals
 
 
@@ -66,3 +67,11 @@ def test_a_spent_budget_waits_for_a_whole_slice_before_the_work_runs_again():
     assert budget.wait_s(0.0121) == 0.0
     budget.spend(0.0001, 0.0121)                            # credit left: no slice to wait for
     assert budget.wait_s(0.0121) == 0.0
+
+
+def test_the_clock_offset_is_read_once_per_refresh_period(monkeypatch):
+    reads = []
+    monkeypatch.setattr(timing, "_realtime_minus_monotonic", lambda: reads.append(1) or 100.0 + len(reads))
+    offset = timing._ClockOffset()
+    assert offset.at(10.0) == offset.at(10.0 + offset.REFRESH_S / 2) == 101.0
+    assert offset.at(10.0 + offset.REFRESH_S) == 102.0 and len(reads) == 2

@@ -15,7 +15,9 @@ autopilot -> sitl:
                                [-1, 1]; time_usec echoes the sensor frame it answers (lockstep);
                                mode carries the armed flag, flags bit 0 the lockstep request
 
-Internal values are ENU/FLU (`vectorpilot.frames` converts at this boundary only).
+Internal values are ENU/FLU (`vectorpilot.frames` converts at this boundary only). The packets
+are packed and parsed by `vectorpilot.simlink_codec` (pymavlink's wire format, byte for byte,
+without a message object per packet); decoded messages are tuples of fields in wire order.
 """
 
 from __future__ import annotations
@@ -26,9 +28,11 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from vectorpilot import simlink_codec as codec
 from vectorpilot.frames import enu_to_ned, flu_to_frd, frd_to_flu, ned_to_enu, quat_enu_flu_to_ned_frd, quat_ned_frd_to_enu_flu
 from vectorpilot.environment import pressure_altitude_m
 from vectorpilot.messages import NO_TILT, ActuatorCommand, VehicleState
+from vectorpilot.simlink_codec import parse_datagram  # noqa: F401  (the sim link's datagram parser, for its importers)
 from vectorpilot.vehicle import VehicleParams
 
 SIM_HOST = "127.0.0.1"
@@ -36,7 +40,8 @@ SIM_PORT = 4560
 HIL_SENSOR_FIELDS = 0b1011_1111_1111  # acc, gyro, mag, abs pressure, pressure altitude updated
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
-_NAN21 = [float("nan")] * 21
+_NAN21 = (float("nan"),) * 21
+_ZEROS32 = (0.0,) * 32
 
 
 class SimLinkError(ValueError):
@@ -62,46 +67,68 @@ def new_mavlink(system_id: int, component_id: int) -> mavlink.MAVLink:
     return mav
 
 
-def parse_datagram(mav: mavlink.MAVLink, data: bytes) -> list:
-    """The messages of one UDP datagram. A datagram holds whole packets, so the parser starts
-    afresh: the tail of a truncated or hostile datagram must not swallow the next one."""
-    mav.buf = bytearray()
-    mav.buf_index = 0
-    mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-    mav.have_prefix_error = False
-    return mav.parse_buffer(data) or []
+def _signed_permutation(convert) -> tuple[list[int], list[float]]:
+    """A `frames` vector conversion read off the basis vectors as (source component, sign) per
+    component, so that all the vectors of a frame convert in one numpy operation with exactly
+    `convert`'s results (multiplying by -1.0 is negating). It must be a signed permutation."""
+    images = convert(np.eye(3))  # row i: where basis vector i goes
+    source = np.abs(images).argmax(axis=0)
+    sign = images[source, np.arange(3)]
+    probe = np.array([0.5, -2.0, 3.25])
+    if not np.array_equal(convert(probe), probe[source] * sign):
+        raise RuntimeError(f"{convert.__name__} is no signed permutation of a vector's components")
+    return source.tolist(), sign.tolist()
+
+
+def _conversion(*segments) -> tuple[np.ndarray, np.ndarray]:
+    """Where each value of a row of consecutive segments comes from, and its sign: a segment is a
+    vector conversion from `frames` (3 values) or a count of values kept as they are."""
+    source, sign = [], []
+    for segment in segments:
+        at = len(source)
+        if isinstance(segment, int):
+            source += range(at, at + segment)
+            sign += [1.0] * segment
+        else:
+            components, signs = _signed_permutation(segment)
+            source += [at + c for c in components]
+            sign += signs
+    return np.array(source), np.array(sign)
+
+
+# specific force, angular rate, magnetic field (FLU -> FRD), position, velocity (ENU -> NED), body rates (FLU -> FRD)
+_TO_WIRE = _conversion(flu_to_frd, flu_to_frd, flu_to_frd, enu_to_ned, enu_to_ned, flu_to_frd)
+_ODOMETRY_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD)
 
 
 def encode_sensor_frame(mav: mavlink.MAVLink, frame: SensorFrame) -> list[bytes]:
+    """A frame's HIL_SENSOR, ODOMETRY and ACTUATOR_OUTPUT_STATUS packets (fields in wire order)."""
     s, t = frame.state, int(frame.time_usec)
-    acc, gyro = flu_to_frd(frame.specific_force_mps2), flu_to_frd(frame.angular_rate_rads)
-    mag = flu_to_frd(frame.magnetic_field_gauss)
-    sensor = mav.hil_sensor_encode(t, *acc, *gyro, *mag, frame.pressure_hpa, 0.0, pressure_altitude_m(frame.pressure_hpa)
-                                   if frame.pressure_hpa > 0 else 0.0, 15.0, HIL_SENSOR_FIELDS, 0)
-    odometry = mav.odometry_encode(t, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
-                                   *enu_to_ned(s.position_m), list(quat_enu_flu_to_ned_frd(s.quaternion_wxyz)),
-                                   *enu_to_ned(s.velocity_mps), *flu_to_frd(s.angular_velocity_rads),
-                                   _NAN21, _NAN21, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100)
-    actuators = [0.0] * 32
-    actuators[0:4] = [float(v) for v in s.rotor_thrust_n]
-    active = 0b1111
-    if s.tilt_rad.size:
-        actuators[4:8] = [float(v) for v in s.tilt_rad]
-        active = 0xFF
-    outputs = mav.actuator_output_status_encode(t, active, actuators)
-    return [m.pack(mav) for m in (sensor, odometry, outputs)]
+    pressure = frame.pressure_hpa
+    source, sign = _TO_WIRE
+    wire = (np.concatenate((frame.specific_force_mps2, frame.angular_rate_rads, frame.magnetic_field_gauss, s.position_m,
+                            s.velocity_mps, s.angular_velocity_rads))[source] * sign).tolist()
+    sensor = codec.pack(mav, codec.HIL_SENSOR, t, *wire[0:9], pressure, 0.0,
+                        pressure_altitude_m(pressure) if pressure > 0 else 0.0, 15.0, HIL_SENSOR_FIELDS, 0)
+    motion = wire[9:12] + quat_enu_flu_to_ned_frd(s.quaternion_wxyz).tolist() + wire[12:18]
+    odometry = codec.pack(mav, codec.ODOMETRY, t, *motion, *_NAN21, *_NAN21, *_ODOMETRY_FRAMES, 0,
+                          mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100)
+    actuators = s.rotor_thrust_n.tolist() + s.tilt_rad.tolist()  # thrusts 0-3, tilts 4-7
+    outputs = codec.pack(mav, codec.ACTUATOR_OUTPUT_STATUS, t, 0xFF if s.tilt_rad.size else 0b1111, *actuators,
+                         *_ZEROS32[len(actuators):])
+    return [sensor, odometry, outputs]
 
 
 def encode_gps(mav: mavlink.MAVLink, time_usec: int, geodetic: tuple[float, float, float], velocity_enu_mps: np.ndarray,
                noise_m: float) -> bytes:
     lat, lon, alt = geodetic
-    vn, ve, vd = (float(v) for v in enu_to_ned(velocity_enu_mps))
+    vn, ve, vd = enu_to_ned(velocity_enu_mps).tolist()
     accuracy_cm = max(int(noise_m * 100), 10)
     speed = math.hypot(vn, ve)
     cog = int(round(math.degrees(math.atan2(ve, vn)) % 360 * 100)) % 36000 if speed > 0.2 else 65535
-    return mav.hil_gps_encode(int(time_usec), 3, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-                              accuracy_cm, accuracy_cm, int(speed * 100), int(vn * 100), int(ve * 100), int(vd * 100), cog,
-                              12).pack(mav)
+    return codec.pack(mav, codec.HIL_GPS, int(time_usec), int(round(lat * 1e7)), int(round(lon * 1e7)),
+                      int(round(alt * 1000)), accuracy_cm, accuracy_cm, int(speed * 100), int(vn * 100), int(ve * 100),
+                      int(vd * 100), cog, 3, 12, 0, 0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,9 +138,17 @@ class GpsFix:
     velocity_mps: np.ndarray               # world ENU
 
 
-def decode_gps(msg) -> GpsFix:
-    velocity = ned_to_enu(np.array([msg.vn, msg.ve, msg.vd], dtype=float) * 0.01)
-    return GpsFix(int(msg.time_usec), (msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3), velocity)
+_GPS_LAT, _GPS_LON, _GPS_ALT = (codec.HIL_GPS.at(name) for name in ("lat", "lon", "alt"))
+_GPS_VELOCITY = codec.HIL_GPS.span("vn", "vd")
+
+
+def decode_gps(fields: tuple) -> GpsFix:
+    """HIL_GPS's fields (wire order, as `simlink_codec.decode_datagram` gives them) -> a fix."""
+    velocity = ned_to_enu(np.array(fields[_GPS_VELOCITY], dtype=float) * 0.01)
+    return GpsFix(int(fields[0]), (fields[_GPS_LAT] * 1e-7, fields[_GPS_LON] * 1e-7, fields[_GPS_ALT] * 1e-3), velocity)
+
+
+_FRAME_MESSAGES = (codec.HIL_SENSOR.name, codec.ODOMETRY.name, codec.ACTUATOR_OUTPUT_STATUS.name)
 
 
 class SensorFrameAssembler:
@@ -121,87 +156,101 @@ class SensorFrameAssembler:
 
     def __init__(self, has_tilt: bool):
         self.has_tilt = has_tilt
-        self._parts: dict[int, dict[str, object]] = {}
+        self._parts: dict[int, dict[str, tuple]] = {}
 
-    def add(self, msg) -> SensorFrame | None:
-        kind = msg.get_type()
-        if kind not in ("HIL_SENSOR", "ODOMETRY", "ACTUATOR_OUTPUT_STATUS"):
+    def add(self, name: str, fields: tuple) -> SensorFrame | None:
+        """One decoded message (its name and its fields in wire order, time_usec first); the frame
+        it completes, or None. Messages of other kinds are not part of a frame."""
+        if name not in _FRAME_MESSAGES:
             return None
-        parts = self._parts.setdefault(int(msg.time_usec), {})
-        parts[kind] = msg
+        time_usec = int(fields[0])
+        parts = self._parts.setdefault(time_usec, {})
+        parts[name] = fields
         if len(parts) < 3:
             if len(self._parts) > 8:  # frames that never completed (a lost packet): forget the oldest
                 del self._parts[min(self._parts)]
             return None
-        del self._parts[int(msg.time_usec)]
-        for older in [t for t in self._parts if t < int(msg.time_usec)]:
+        del self._parts[time_usec]
+        for older in [t for t in self._parts if t < time_usec]:
             del self._parts[older]
         return _frame(parts, self.has_tilt)
 
 
-def _finite(values, what: str) -> np.ndarray:
-    array = np.asarray(values, dtype=np.float64)
-    if not np.all(np.isfinite(array)):
-        raise SimLinkError(f"{what} has non-finite values")
-    return array
-
-
-_FRAME_FIELDS = ("ODOMETRY position", "ODOMETRY velocity", "ODOMETRY rates", "ODOMETRY.q",
-                 "ACTUATOR_OUTPUT_STATUS.actuator", "HIL_SENSOR acc", "HIL_SENSOR gyro", "HIL_SENSOR mag",
-                 "HIL_SENSOR abs_pressure")
-_FRAME_SLICES = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 13), slice(13, 21), slice(21, 24), slice(24, 27),
-                 slice(27, 30), slice(30, 31))
+# one array per frame: ODOMETRY x .. yawspeed, the first 8 actuator outputs, HIL_SENSOR xacc .. abs_pressure
+_ODOMETRY_MOTION = codec.ODOMETRY.span("x", "yawspeed")
+_ACTUATORS_USED = slice(codec.ACTUATOR_OUTPUT_STATUS.index["actuator"].start,
+                        codec.ACTUATOR_OUTPUT_STATUS.index["actuator"].start + 8)
+_SENSOR_USED = codec.HIL_SENSOR.span("xacc", "abs_pressure")
+_POSITION, _QUATERNION, _VELOCITY, _RATES = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 13)
+_ACTUATORS, _ACC, _GYRO, _MAG, _PRESSURE = slice(13, 21), slice(21, 24), slice(24, 27), slice(27, 30), 30
+_FRAME_FIELDS = (("ODOMETRY position", _POSITION), ("ODOMETRY.q", _QUATERNION), ("ODOMETRY velocity", _VELOCITY),
+                 ("ODOMETRY rates", _RATES), ("ACTUATOR_OUTPUT_STATUS.actuator", _ACTUATORS), ("HIL_SENSOR acc", _ACC),
+                 ("HIL_SENSOR gyro", _GYRO), ("HIL_SENSOR mag", _MAG), ("HIL_SENSOR abs_pressure", slice(30, 31)))
+# the frame's values back: vectors to ENU/FLU; the quaternion (kept here) converts on its own, actuators and pressure stay
+_FROM_WIRE = _conversion(ned_to_enu, 4, ned_to_enu, frd_to_flu, 8, frd_to_flu, frd_to_flu, frd_to_flu, 1)
 
 
 def _frame(parts: dict, has_tilt: bool) -> SensorFrame:
-    sensor, odo, outputs = parts["HIL_SENSOR"], parts["ODOMETRY"], parts["ACTUATOR_OUTPUT_STATUS"]
+    odometry = parts["ODOMETRY"]
     # one array and one finiteness check for the whole frame (this runs at every tick)
-    values = np.array((odo.x, odo.y, odo.z, odo.vx, odo.vy, odo.vz, odo.rollspeed, odo.pitchspeed, odo.yawspeed,
-                       *odo.q, *outputs.actuator[:8], sensor.xacc, sensor.yacc, sensor.zacc,
-                       sensor.xgyro, sensor.ygyro, sensor.zgyro, sensor.xmag, sensor.ymag, sensor.zmag,
-                       sensor.abs_pressure), dtype=np.float64)
+    values = np.array(odometry[_ODOMETRY_MOTION] + parts["ACTUATOR_OUTPUT_STATUS"][_ACTUATORS_USED]
+                      + parts["HIL_SENSOR"][_SENSOR_USED], dtype=np.float64)
     if not np.isfinite(values).all():
-        bad = next(name for name, part in zip(_FRAME_FIELDS, _FRAME_SLICES) if not np.isfinite(values[part]).all())
+        bad = next(name for name, part in _FRAME_FIELDS if not np.isfinite(values[part]).all())
         raise SimLinkError(f"{bad} has non-finite values")
-    quat = values[9:13]
+    quat = values[_QUATERNION]
     norm = math.sqrt(float(quat @ quat))
     if not 0.9 < norm < 1.1:
         raise SimLinkError(f"ODOMETRY.q is not a unit quaternion (norm {norm:.3f})")
-    actuators = values[13:21]
+    source, sign = _FROM_WIRE
+    internal = values[source] * sign
+    actuators = internal[_ACTUATORS]
+    time_usec = int(odometry[0])
     state = VehicleState(
-        time_s=int(odo.time_usec) * 1e-6,
-        position_m=ned_to_enu(values[0:3]),
-        velocity_mps=ned_to_enu(values[3:6]),
+        time_s=time_usec * 1e-6,
+        position_m=internal[_POSITION].copy(),
+        velocity_mps=internal[_VELOCITY].copy(),
         quaternion_wxyz=quat_ned_frd_to_enu_flu(quat / norm),
-        angular_velocity_rads=frd_to_flu(values[6:9]),
+        angular_velocity_rads=internal[_RATES].copy(),
         tilt_rad=actuators[4:8].copy() if has_tilt else NO_TILT,
         rotor_thrust_n=actuators[0:4].copy(),
     )
-    return SensorFrame(time_usec=int(odo.time_usec), state=state, specific_force_mps2=frd_to_flu(values[21:24]),
-                       angular_rate_rads=frd_to_flu(values[24:27]), magnetic_field_gauss=frd_to_flu(values[27:30]),
-                       pressure_hpa=float(values[30]))
+    return SensorFrame(time_usec=time_usec, state=state, specific_force_mps2=internal[_ACC].copy(),
+                       angular_rate_rads=internal[_GYRO].copy(), magnetic_field_gauss=internal[_MAG].copy(),
+                       pressure_hpa=float(values[_PRESSURE]))
+
+
+_NO_CONTROLS = (0.0,) * 16
+_CONTROLS = codec.HIL_ACTUATOR_CONTROLS.index["controls"]
+_CONTROLS_USED = slice(_CONTROLS.start, _CONTROLS.start + 8)
+_MODE = codec.HIL_ACTUATOR_CONTROLS.at("mode")
 
 
 def encode_command(mav: mavlink.MAVLink, time_usec: int, command: ActuatorCommand, params: VehicleParams,
                    armed: bool, lockstep: bool = True) -> bytes:
     """Physical commands -> normalised HIL_ACTUATOR_CONTROLS answering frame `time_usec`."""
-    controls = [0.0] * 16
-    if armed:
-        controls[0:4] = [float(v) for v in np.clip(command.thrust_n / params.thrust_max_n, 0.0, 1.0)]
+    controls = _NO_CONTROLS
+    if armed:  # clipped as np.clip clips, in floats: a command is a handful of numbers
+        thrust_max, rate_max = params.thrust_max_n, params.tilt_rate_max_rads
+        used = [min(max(v / thrust_max, 0.0), 1.0) for v in command.thrust_n.tolist()]
         if params.has_tilt:
-            controls[4:8] = [float(v) for v in np.clip(command.tilt_rate_rads / params.tilt_rate_max_rads, -1.0, 1.0)]
-    mode = ARMED if armed else 0
-    flags = LOCKSTEP_FLAG if lockstep else 0
-    return mav.hil_actuator_controls_encode(int(time_usec), controls, mode, flags).pack(mav)
+            used += [min(max(v / rate_max, -1.0), 1.0) for v in command.tilt_rate_rads.tolist()]
+        controls = (*used, *_NO_CONTROLS[len(used):])
+    return codec.pack(mav, codec.HIL_ACTUATOR_CONTROLS, int(time_usec), LOCKSTEP_FLAG if lockstep else 0, *controls,
+                      ARMED if armed else 0)
 
 
-def decode_command(msg, params: VehicleParams) -> tuple[int, ActuatorCommand, bool]:
-    """HIL_ACTUATOR_CONTROLS -> (answered time_usec, physical command, armed). Disarmed means motors off."""
-    if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
-        raise SimLinkError(f"expected HIL_ACTUATOR_CONTROLS, got {msg.get_type()}")
-    controls = _finite(msg.controls[:8], "HIL_ACTUATOR_CONTROLS.controls")
-    armed = bool(msg.mode & ARMED)
-    thrust = np.clip(controls[0:4], 0.0, 1.0) * params.thrust_max_n if armed else np.zeros(4)
-    tilt = (np.clip(controls[4:8], -1.0, 1.0) * params.tilt_rate_max_rads if armed else np.zeros(4)) \
-        if params.has_tilt else NO_TILT
-    return int(msg.time_usec), ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt), armed
+def decode_command(fields: tuple, params: VehicleParams) -> tuple[int, ActuatorCommand, bool]:
+    """HIL_ACTUATOR_CONTROLS's fields (wire order) -> (answered time_usec, physical command, armed).
+    Disarmed means motors off."""
+    controls = fields[_CONTROLS_USED]
+    if not all(map(math.isfinite, controls)):
+        raise SimLinkError("HIL_ACTUATOR_CONTROLS.controls has non-finite values")
+    armed = bool(fields[_MODE] & ARMED)
+    if armed:  # clipped as np.clip clips, in floats
+        thrust_max, rate_max = params.thrust_max_n, params.tilt_rate_max_rads
+        thrust = np.array([min(max(c, 0.0), 1.0) * thrust_max for c in controls[0:4]])
+        tilt = np.array([min(max(c, -1.0), 1.0) * rate_max for c in controls[4:8]]) if params.has_tilt else NO_TILT
+    else:
+        thrust, tilt = np.zeros(4), np.zeros(4) if params.has_tilt else NO_TILT
+    return int(fields[0]), ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt), armed

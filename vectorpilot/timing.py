@@ -32,6 +32,23 @@ def stamp_arrivals(sock: socket.socket) -> bool:
     return True
 
 
+class _ClockOffset:
+    """The real-time clock minus the monotonic one, read afresh every `REFRESH_S` rather than for
+    every datagram (three clock reads each; the offset moves only by NTP's slew, at most 0.5 ms
+    a second, so a 50 ms old offset is off by 25 µs at worst, and a stamp is never put later
+    than the time it was read)."""
+
+    REFRESH_S = 0.05
+
+    def __init__(self):
+        self._offset_s, self._until = 0.0, -float("inf")
+
+    def at(self, now: float) -> float:
+        if now >= self._until:
+            self._offset_s, self._until = _realtime_minus_monotonic(), now + self.REFRESH_S
+        return self._offset_s
+
+
 def _realtime_minus_monotonic() -> float:
     """The offset between the two clocks, read back to back (again if this process was
     descheduled between the reads, which would skew it by the stall)."""
@@ -44,12 +61,16 @@ def _realtime_minus_monotonic() -> float:
     return (before + after) / 2 - mono
 
 
+_CLOCK_OFFSET = _ClockOffset()
+_TIMESPEC = struct.Struct("qq")
+
+
 def recv_stamped(sock: socket.socket, size: int = 65535) -> tuple[bytes, tuple, float]:
     """One datagram, its sender, and when it arrived (time.monotonic() seconds).
 
     Without a kernel stamp the arrival is the time of reading. The stamp is on the real-time
-    clock; it is moved onto the monotonic one by their offset at the time of reading, and
-    never put later than that time."""
+    clock; it is moved onto the monotonic one by their offset (`_ClockOffset`), and never put
+    later than the time of reading."""
     if not hasattr(sock, "recvmsg"):
         data, sender = sock.recvfrom(size)
         return data, sender, time.monotonic()
@@ -57,8 +78,8 @@ def recv_stamped(sock: socket.socket, size: int = 65535) -> tuple[bytes, tuple, 
     now = time.monotonic()
     for level, kind, raw in ancillary:
         if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= 16:
-            seconds, nanoseconds = struct.unpack("qq", raw[:16])
-            return data, sender, min(now, seconds + nanoseconds * 1e-9 - _realtime_minus_monotonic())
+            seconds, nanoseconds = _TIMESPEC.unpack_from(raw)
+            return data, sender, min(now, seconds + nanoseconds * 1e-9 - _CLOCK_OFFSET.at(now))
     return data, sender, now
 
 
