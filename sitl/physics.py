@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from sitl.faults import FaultConfig, Randomisation
@@ -30,6 +31,12 @@ TILT_RATE = slice(6, 10)
 _RESET_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 # The model fields `VehicleBatch._randomise` changes per vehicle.
 _RANDOMISED_FIELDS = ("body_mass", "body_inertia", "actuator_dynprm")
+# The forward stages a step computes at the new state when asked to sense: mj_forward's.
+_SENSE = mujoco.mjtStage.mjSTAGE_ACC.value
+_NO_STAGES = mujoco.mjtStage.mjSTAGE_NONE.value
+# What `_compile` builds again after unpickling, rather than pickle.
+_REBUILT = ("model", "models", "_sims", "_state", "_clean_state", "qpos", "qvel", "act", "ctrl", "_force", "sensordata",
+            "_command", "_models_changed")
 
 
 class VehicleBatch:
@@ -37,7 +44,10 @@ class VehicleBatch:
 
     State after the latest step is in the arrays `qpos`, `qvel` and `act` (rotor thrust
     after the motor lag), with named views `position_m`, `quaternion_wxyz`, `tilt_rad`,
-    `velocity_mps`, `angular_velocity_rads` and `rotor_thrust_n`.
+    `velocity_mps`, `angular_velocity_rads` and `rotor_thrust_n`. They are live views of
+    the simulations' state rows (a `mujoco.batch.Batch`, which steps every vehicle in one
+    call, bit-identical to a loop of `mj_step` over one MjData each): read them, copy what
+    must outlast the next step, and change a state through `reset`.
     """
 
     def __init__(self, params: VehicleParams, n: int, *, faults: FaultConfig = FaultConfig(),
@@ -52,11 +62,6 @@ class VehicleBatch:
         self._build = {"contacts": contacts, "sensors": sensors}
         self._compile()
         self.rngs = rngs if rngs is not None else [np.random.default_rng(i) for i in range(n)]
-        nq, nv, nu = self.model.nq, self.model.nv, self.model.nu
-        self.qpos = np.zeros((n, nq))
-        self.qvel = np.zeros((n, nv))
-        self.act = np.zeros((n, 4))
-        self.ctrl = np.zeros((n, nu))
         self.time_s = np.zeros(n)
         self._nominal_mass = self.model.body_mass.copy()
         self._nominal_inertia = self.model.body_inertia.copy()
@@ -75,29 +80,32 @@ class VehicleBatch:
             self.reset(i)
 
     def _compile(self) -> None:
-        """The compiled model, one model per vehicle where randomisation changes it, fresh data,
-        and the views into that data that `step` writes and reads."""
+        """The compiled model, one model per vehicle where randomisation changes it, the batch
+        of simulations that runs on them, and the views of its state rows that `step` writes
+        and reads."""
         self.model = build_model(self.params, **self._build)
         changes = self.randomisation.changes_model
         self.models = [copy.deepcopy(self.model) if changes else self.model for _ in range(self.n)]
-        self.datas = [mujoco.MjData(m) for m in self.models]
+        self._sims = mujoco.batch.Batch(self.model, self.n, nthread=1)
+        # The batch runs on our models (so a change to `model` takes effect) and is told again
+        # before the next call when `_randomise` has changed one of `models`.
+        self._sims.set_models(self.models if changes else self.model)
+        self._models_changed = False
+        self._state = self._sims.state
         self._clean_state = np.zeros(mujoco.mj_stateSize(self.model, _RESET_STATE))
-        mujoco.mj_getState(self.model, self.datas[0], self._clean_state, _RESET_STATE)
-        core = self.model.body("core").id
-        self._views = [(d.ctrl, d.qpos, d.qvel, d.act, d.xfrc_applied[core]) for d in self.datas]
+        mujoco.mj_getState(self.model, mujoco.MjData(self.model), self._clean_state, _RESET_STATE)
+        self.qpos, self.qvel, self.act, self.ctrl = (self._sims.bind(f) for f in ("qpos", "qvel", "act", "ctrl"))
+        self._force = self._sims.bind("xfrc_applied")[:, self.model.body("core").id, :3]
+        self.sensordata = self._sims.bind("sensordata")  # read-only: after a step with `sense`, or `forward`
+        self._command = np.zeros((self.n, self.model.nu))  # a step's actuator commands, checked before they reach ctrl
 
     # -- pickling: a copy that steps exactly as the original ---------------------------
-    # MjData is mostly scratch arenas (megabytes per vehicle) and `_views` point into it, so a
-    # pickle keeps each vehicle's integration state and the model fields `_randomise` changes,
-    # and the copy compiles its model again and writes them back.
+    # The batch and the views into it are rebuilt: a pickle keeps each vehicle's integration
+    # state and the model fields `_randomise` changes, and the copy compiles its model again
+    # and writes them back.
     def __getstate__(self) -> dict:
-        state = {k: v for k, v in self.__dict__.items()
-                 if k not in ("model", "models", "datas", "_clean_state", "_views")}
-        size = mujoco.mj_stateSize(self.model, _RESET_STATE)
-        integration = np.zeros((self.n, size))
-        for i, (m, d) in enumerate(zip(self.models, self.datas)):
-            mujoco.mj_getState(m, d, integration[i], _RESET_STATE)
-        state["_integration"] = integration
+        state = {k: v for k, v in self.__dict__.items() if k not in _REBUILT}
+        state["_integration"] = self._state.copy()
         if self.randomisation.changes_model:
             state["_randomised"] = [{name: getattr(m, name).copy() for name in _RANDOMISED_FIELDS} for m in self.models]
         return state
@@ -107,11 +115,12 @@ class VehicleBatch:
         randomised = state.pop("_randomised", None)
         self.__dict__.update(state)
         self._compile()
-        for i, (m, d) in enumerate(zip(self.models, self.datas)):
-            if randomised is not None:
-                for name, value in randomised[i].items():
+        if randomised is not None:
+            for m, fields in zip(self.models, randomised):
+                for name, value in fields.items():
                     getattr(m, name)[:] = value
-            mujoco.mj_setState(m, d, integration[i], _RESET_STATE)
+            self._models_changed = True
+        self._state[:] = integration
 
     # -- named readouts -------------------------------------------------------------
     @property
@@ -153,22 +162,32 @@ class VehicleBatch:
         """Put vehicle i in a state; rotors spin at hover thrust unless told otherwise.
 
         Derived quantities (body poses, sensors) are computed by the next step, or by
-        `mujoco.mj_forward` where a caller needs them at once."""
-        m, d = self.models[i], self.datas[i]
-        mujoco.mj_setState(m, d, self._clean_state, _RESET_STATE)
-        d.qpos[POSITION] = position_m
-        d.qpos[QUATERNION] = np.asarray(quaternion_wxyz) / np.linalg.norm(quaternion_wxyz)
-        d.qvel[VELOCITY] = velocity_mps
-        d.qvel[ANGULAR_VELOCITY] = angular_velocity_rads
+        `forward` where a caller needs them at once."""
+        self._state[i] = self._clean_state
+        qpos = self.qpos[i]
+        qpos[POSITION] = position_m
+        qpos[QUATERNION] = np.asarray(quaternion_wxyz) / np.linalg.norm(quaternion_wxyz)
+        qvel = self.qvel[i]
+        qvel[VELOCITY] = velocity_mps
+        qvel[ANGULAR_VELOCITY] = angular_velocity_rads
         if self.params.has_tilt:
-            d.qpos[TILT] = tilt_rad
-        d.act[:] = self.params.hover_thrust_n if rotor_thrust_n is None else rotor_thrust_n
+            qpos[TILT] = tilt_rad
+        self.act[i] = self.params.hover_thrust_n if rotor_thrust_n is None else rotor_thrust_n
         self.held_tilt_rate[i] = 0.0
         self._gust_n[i] = 0.0
         if self.randomisation.enabled:
             self._randomise(i)
-        self.qpos[i], self.qvel[i], self.act[i] = d.qpos, d.qvel, d.act
         self.time_s[i] = 0.0
+
+    def forward(self) -> None:
+        """Compute the derived quantities (`sensordata`) at the current state, as `mj_forward`."""
+        self._refresh_models()
+        self._sims.forward()
+
+    def _refresh_models(self) -> None:
+        if self._models_changed:
+            self._sims.set_models(self.models)
+            self._models_changed = False
 
     def set_faults(self, i: int, *, faulty_servos=None, motor_thrust_scale=None) -> None:
         """Override vehicle i's faults (evaluation trials draw them per trial)."""
@@ -186,13 +205,21 @@ class VehicleBatch:
             m.body_mass[:] = self._nominal_mass * mass
             m.body_inertia[:] = self._nominal_inertia * mass * inertia
             m.actuator_dynprm[:4, 0] = self._nominal_tau * tau
+            self._models_changed = True
         self.thrust_gain[i] = gain
 
-    def step(self, thrust_n: np.ndarray, tilt_rate_rads: np.ndarray | None = None, substeps: int = 1) -> None:
-        """Hold the commands for `substeps` physics steps. Shapes (n, 4) and (n, 4) or None."""
+    def step(self, thrust_n: np.ndarray, tilt_rate_rads: np.ndarray | None = None, substeps: int = 1, *,
+             sense: bool = False) -> None:
+        """Hold the commands for `substeps` physics steps. Shapes (n, 4) and (n, 4) or None.
+
+        `sense` also computes the sensors (`sensordata`) at the new state, as `forward` would."""
         p = self.params
-        ctrl = self.ctrl
-        ctrl[:, :4] = np.minimum(np.maximum(thrust_n, p.thrust_min_n), p.thrust_max_n) * self.motor_scale * self.thrust_gain
+        command = self._command
+        thrust = command[:, :4]
+        np.maximum(thrust_n, p.thrust_min_n, out=thrust)
+        np.minimum(thrust, p.thrust_max_n, out=thrust)
+        thrust *= self.motor_scale
+        thrust *= self.thrust_gain
         if p.has_tilt:
             rate = np.minimum(np.maximum(tilt_rate_rads, -p.tilt_rate_max_rads), p.tilt_rate_max_rads)
             faulty_rows = np.flatnonzero(self.faulty_servos.any(axis=1)) if self._any_faulty else ()
@@ -207,24 +234,19 @@ class VehicleBatch:
             # The servo's end stops: never command a rate that would carry a tilt past its
             # range within this control period (the hinge limit catches what is left).
             lower, upper = p.servo_end_stops(self.qpos[:, TILT], substeps * p.timestep_s)
-            ctrl[:, 4:8] = np.minimum(np.maximum(self.held_tilt_rate, lower), upper)
-        if not np.all(np.isfinite(ctrl)):
+            tilt = command[:, 4:8]
+            np.maximum(self.held_tilt_rate, lower, out=tilt)
+            np.minimum(tilt, upper, out=tilt)
+        if not np.isfinite(command).all():
             raise ValueError("actuator commands must be finite")
+        self.ctrl[:] = command
         if self.faults.has_wind:
             self._update_wind(substeps * p.timestep_s)
-        wind = self.faults.has_wind or bool(self.push_n.any()) or self._pushed
+        if self.faults.has_wind or self._pushed or self.push_n.any():
+            np.add(self.wind_n, self.push_n, out=self._force)
         self._pushed = bool(self.push_n.any())  # one more step after a push ends clears the force
-        step = mujoco.mj_step
-        qpos, qvel, act = self.qpos, self.qvel, self.act
-        for i, (m, d, (c, q, v, a, f)) in enumerate(zip(self.models, self.datas, self._views)):
-            c[:] = ctrl[i]
-            if wind:
-                f[:3] = self.wind_n[i] + self.push_n[i]
-            for _ in range(substeps):
-                step(m, d)
-            qpos[i] = q
-            qvel[i] = v
-            act[i] = a
+        self._refresh_models()
+        self._sims.step(nstep=substeps, stage=_SENSE if sense else _NO_STAGES)
         self.time_s += substeps * p.timestep_s
 
     def _update_wind(self, dt: float) -> None:

@@ -10,7 +10,6 @@ GPS noise when the fix is read, so the caller reads each once per step.
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
 from sitl.faults import FaultConfig, ScriptedGust
@@ -34,13 +33,13 @@ class SimWorld:
         if self._pending_faults:
             self.vehicle.set_faults(0, faulty_servos=(), motor_thrust_scale=(1.0, 1.0, 1.0, 1.0))
         self.vehicle.reset(0, position_m=start_position_m, rotor_thrust_n=0.0)
-        self._model, self._data = self.vehicle.model, self.vehicle.datas[0]
-        mujoco.mj_forward(self._model, self._data)
+        self.vehicle.forward()
         self._substeps = max(1, int(round(control_period_s / params.timestep_s)))
         self.period_usec = int(round(self._substeps * params.timestep_s * 1e6))
         self.time_usec = 0
-        self._accel = self._model.sensor("accelerometer").adr[0]
-        self._gyro = self._model.sensor("gyro").adr[0]
+        model, sensordata = self.vehicle.model, self.vehicle.sensordata[0]
+        self._accel = sensordata[model.sensor("accelerometer").adr[0]:][:3]
+        self._gyro = sensordata[model.sensor("gyro").adr[0]:][:3]
         self._thrust = np.zeros((1, 4))
         self._tilt_rate = np.zeros((1, 4)) if params.has_tilt else None
         self.origin = GeodeticOrigin()
@@ -51,11 +50,9 @@ class SimWorld:
 
     def frame(self) -> SensorFrame:
         """The state and the sensor readings now (draws this frame's sensor noise)."""
-        d = self._data
         state = self.vehicle.state(0)
         state.time_s = self.time_usec * 1e-6
-        reading = self._sensors.read(d.sensordata[self._accel:self._accel + 3], d.sensordata[self._gyro:self._gyro + 3],
-                                     state.quaternion_wxyz, state.position_m)
+        reading = self._sensors.read(self._accel, self._gyro, state.quaternion_wxyz, state.position_m)
         return SensorFrame(time_usec=self.time_usec, state=state, specific_force_mps2=reading.specific_force_mps2,
                            angular_rate_rads=reading.angular_rate_rads, magnetic_field_gauss=reading.magnetic_field_gauss,
                            pressure_hpa=reading.pressure_hpa)
@@ -94,6 +91,5 @@ class SimWorld:
             self.vehicle.set_faults(0, faulty_servos=f.faulty_servos, motor_thrust_scale=f.motor_thrust_scale)
         if self.gust.duration_s > 0:
             self.vehicle.push_n[0] = self.gust.force_at(self.time_usec * 1e-6)
-        self.vehicle.step(self._thrust, self._tilt_rate, self._substeps)
-        mujoco.mj_forward(self._model, self._data)
+        self.vehicle.step(self._thrust, self._tilt_rate, self._substeps, sense=True)
         self.time_usec += self.period_usec

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from sitl.faults import FaultConfig, Randomisation
 from sitl.model import build_model, robot_file
 from sitl.physics import VehicleBatch
 from vectorpilot.config import ConfigError, load_yaml
@@ -172,6 +173,73 @@ def test_tilts_stop_at_their_limits(direction):
         peak = max(peak, np.abs(vehicles.tilt_rad).max())
     assert peak <= math.pi / 3 + 0.02
     np.testing.assert_allclose(np.abs(vehicles.tilt_rad), math.pi / 3, atol=0.005)
+
+
+def _flown(vehicles: VehicleBatch, steps: int, substeps: int = 2) -> list[np.ndarray]:
+    """Fly `vehicles` on seeded commands around hover; the state after each step."""
+    p, n = vehicles.params, vehicles.n
+    rng = np.random.default_rng(3)
+    states = []
+    for _ in range(steps):
+        thrust = p.hover_thrust_n * (1.0 + 0.3 * rng.uniform(-1, 1, (n, 4)))
+        tilt = rng.uniform(-1, 1, (n, 4)) if p.has_tilt else None
+        vehicles.step(thrust, tilt, substeps)
+        states.append(np.concatenate([vehicles.qpos, vehicles.qvel, vehicles.act], axis=1))
+    return states
+
+
+def test_vehicles_stepped_together_move_exactly_as_each_stepped_alone(params):
+    """Randomised airframes, a faulty servo and gusts: a batch is bit-identical to its vehicles one by one."""
+    faults = FaultConfig(faulty_servos=("left",), gust_std_n=0.5)
+    randomisation = Randomisation(mass_scale=(0.8, 1.2), motor_time_constant_scale=(0.7, 1.3), thrust_gain_scale=(0.9, 1.1))
+    together = VehicleBatch(params, 3, faults=faults, randomisation=randomisation, contacts=False,
+                            rngs=[np.random.default_rng(seed) for seed in range(3)])
+    alone = [VehicleBatch(params, 1, faults=faults, randomisation=randomisation, contacts=False,
+                          rngs=[np.random.default_rng(seed)]) for seed in range(3)]
+    batch_states = _flown(together, 40)
+    for i, vehicle in enumerate(alone):
+        rng = np.random.default_rng(3)
+        for step, batch_state in enumerate(batch_states):
+            thrust = params.hover_thrust_n * (1.0 + 0.3 * rng.uniform(-1, 1, (3, 4)))
+            tilt = rng.uniform(-1, 1, (3, 4)) if params.has_tilt else None
+            vehicle.step(thrust[i:i + 1], None if tilt is None else tilt[i:i + 1], 2)
+            state = np.concatenate([vehicle.qpos, vehicle.qvel, vehicle.act], axis=1)
+            np.testing.assert_array_equal(state[0], batch_state[i], err_msg=f"vehicle {i}, step {step}")
+
+
+def test_a_heavier_randomised_airframe_sinks_on_the_thrust_that_holds_the_nominal_one(params):
+    vehicles = VehicleBatch(params, 8, contacts=False, randomisation=Randomisation(mass_scale=(0.7, 1.3)))
+    hover = np.full((8, 4), params.hover_thrust_n)
+    for _ in range(50):
+        vehicles.step(hover, np.zeros((8, 4)) if params.has_tilt else None)
+    masses = np.array([m.body_mass.sum() for m in vehicles.models])
+    climb = vehicles.velocity_mps[:, 2]
+    assert np.all(np.sign(climb) == np.sign(params.mass_kg - masses)), (masses, climb)
+
+
+def test_a_sensing_step_reads_what_mj_forward_reads_at_the_new_state(params):
+    vehicles = VehicleBatch(params, 2)
+    thrust = np.full((2, 4), params.hover_thrust_n * 1.2)
+    tilt = np.full((2, 4), 0.5) if params.has_tilt else None
+    for _ in range(5):
+        vehicles.step(thrust, tilt, sense=True)
+    data = mujoco.MjData(vehicles.model)
+    data.qpos[:], data.qvel[:], data.act[:], data.ctrl[:] = vehicles.qpos[1], vehicles.qvel[1], vehicles.act[1], vehicles.ctrl[1]
+    mujoco.mj_forward(vehicles.model, data)
+    np.testing.assert_allclose(vehicles.sensordata[1], data.sensordata, rtol=1e-12, atol=1e-12)
+    assert np.abs(vehicles.sensordata[1]).max() > 1.0
+
+
+def test_a_command_that_is_not_finite_is_refused_before_it_reaches_the_rotors():
+    vehicles = VehicleBatch(load_vehicle("tiltrotor"), 2, contacts=False)
+    before = vehicles.ctrl.copy()
+    thrust = np.full((2, 4), 5.0)
+    thrust[1, 2] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        vehicles.step(thrust, np.zeros((2, 4)))
+    np.testing.assert_array_equal(vehicles.ctrl, before)
+    vehicles.step(np.full((2, 4), 5.0), np.zeros((2, 4)))
+    assert np.all(np.isfinite(vehicles.qpos))
 
 
 def test_tilt_servo_follows_its_rate_command():
