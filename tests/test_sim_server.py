@@ -1,5 +1,6 @@
 """The simulator's side of the lockstep protocol: lost answers, stale answers, real time."""
 
+import socket
 import threading
 import time
 
@@ -9,6 +10,7 @@ from autopilot.control.pid import CascadedPID
 from autopilot.simclient import SimClient
 from sitl.server import SimServer
 from sitl.world import SimWorld
+from vectorpilot.fuzz import Fuzzer
 from vectorpilot.messages import ActuatorCommand, Setpoint
 from vectorpilot.simlink import encode_command
 from vectorpilot.vehicle import load_vehicle
@@ -136,3 +138,21 @@ def test_a_command_with_a_bad_crc_is_counted_malformed_and_never_flown():
     assert server.counters.malformed == 1 and server.counters.commands_applied == 5
     assert server.world.frame().state.position_m[2] <= resting_m + 1e-3  # only the zero-thrust answers were flown
     server.close()
+
+
+def test_fuzzed_datagrams_at_both_ends_of_the_sim_link_do_not_stop_a_flight():
+    params, server, thread, client = serve(0.2)
+    fuzzer, stranger = Fuzzer(seed=3), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    pid, setpoint = CascadedPID(params), Setpoint(position_m=np.array([0.0, 0.0, 1.0]))
+    frame = client.connect(10.0)
+    while frame is not None:
+        for _ in range(10):
+            stranger.sendto(fuzzer.datagram(), client.sock.getsockname())
+            client.sock.sendto(fuzzer.datagram(), client.sim)  # from the peer's address: the simulator reads them all
+        client.send(frame.time_usec, pid.update(frame.state, setpoint, 0.01))
+        frame = client.receive_frame(1.0)
+    thread.join(5)
+    assert not thread.is_alive() and server.counters.commands_applied == 20
+    assert server.counters.malformed > 20  # bad CRCs, bad prefixes: counted, never flown
+    server.close()
+    stranger.close()

@@ -7,7 +7,7 @@ from vectorpilot.messages import ActuatorCommand, VehicleState
 from vectorpilot.rotations import uniform_quaternion
 from vectorpilot.simlink import (SensorFrame, SensorFrameAssembler, SimLinkError, decode_command, encode_command,
                                  encode_sensor_frame, new_mavlink)
-from vectorpilot.simlink_codec import HIL_ACTUATOR_CONTROLS, decode_datagram
+from vectorpilot.simlink_codec import HIL_ACTUATOR_CONTROLS, LAYOUTS, decode_datagram, parse_datagram
 from vectorpilot.vehicle import load_vehicle
 
 
@@ -77,3 +77,23 @@ def test_non_finite_values_are_rejected():
     with pytest.raises(SimLinkError, match="ODOMETRY position"):
         for m in parse_all(encode_sensor_frame(mav, frame)):
             assembler.add(*m)
+
+
+def test_a_frame_whose_quaternion_is_not_a_unit_one_is_rejected():
+    frame = a_frame(False)
+    frame.state.quaternion_wxyz = np.array([2.0, 0.0, 0.0, 0.0])
+    assembler = SensorFrameAssembler(False)
+    with pytest.raises(SimLinkError, match="unit quaternion"):
+        for m in parse_all(encode_sensor_frame(new_mavlink(1, 1), frame)):
+            assembler.add(*m)
+
+
+def test_frames_and_commands_come_as_pymavlinks_objects_would_give_them(params):
+    """The codec's tuples are pymavlink's field values, so a flight reads the same numbers either way."""
+    mav, frame = new_mavlink(1, 154), a_frame(params.has_tilt)
+    command = ActuatorCommand(np.array([1.0, 2.0, 30.0, -1.0]), np.array([0.5, -9.0, 0.0, 1.0]) if params.has_tilt
+                              else np.zeros(0))
+    datagram = b"".join(encode_sensor_frame(mav, frame)) + encode_command(mav, 5, command, params, True)
+    through_objects = [(msg.get_type(), LAYOUTS[msg.get_msgId()].wire_values(msg))
+                       for msg in parse_datagram(new_mavlink(2, 2), datagram)]
+    assert repr(decode_datagram(new_mavlink(2, 2), datagram)) == repr(through_objects)  # repr: NaN equals NaN

@@ -98,10 +98,10 @@ def best_us(fn, number: int = 300) -> float:
     return min(timeit.repeat(fn, number=number, repeat=5)) / number * 1e6
 
 
-def compare(reference, codec, repeats: int) -> tuple[float, float]:
-    """Medians of best-of-5 timings, the two taken in turn so that the machine's drift falls on both."""
-    pairs = [(best_us(reference), best_us(codec)) for _ in range(repeats)]
-    return statistics.median(p[0] for p in pairs), statistics.median(p[1] for p in pairs)
+def compare(cases, repeats: int) -> list[float]:
+    """Medians of best-of-5 timings of each case, taken in turn so that the machine's drift falls on all alike."""
+    rounds = [[best_us(case) for case in cases] for _ in range(repeats)]
+    return [statistics.median(column) for column in zip(*rounds)]
 
 
 def main() -> None:
@@ -118,8 +118,8 @@ def main() -> None:
     print(f"{args.vehicle}: us per frame, medians of {args.repeats} best-of-5 timings")
     print(f"{'':22s}{'pymavlink objects':>18s}{'codec':>8s}{'ratio':>7s}{'sim link functions':>20s}")
     for name in reference:
-        before, after = compare(reference[name], packed[name], args.repeats)
-        print(f"{name:22s}{before:18.1f}{after:8.1f}{before / after:6.1f}x{statistics.median(best_us(link[name]) for _ in range(args.repeats)):20.1f}")
+        before, after, whole = compare((reference[name], packed[name], link[name]), args.repeats)
+        print(f"{name:22s}{before:18.1f}{after:8.1f}{before / after:6.1f}x{whole:20.1f}")
 
 
 if __name__ == "__main__":

@@ -178,14 +178,14 @@ class SensorFrameAssembler:
 
 # one array per frame: ODOMETRY x .. yawspeed, the first 8 actuator outputs, HIL_SENSOR xacc .. abs_pressure
 _ODOMETRY_MOTION = codec.ODOMETRY.span("x", "yawspeed")
-_ACTUATORS_USED = slice(codec.ACTUATOR_OUTPUT_STATUS.index["actuator"].start,
-                        codec.ACTUATOR_OUTPUT_STATUS.index["actuator"].start + 8)
+_ACTUATOR_OUTPUTS = codec.ACTUATOR_OUTPUT_STATUS.index["actuator"]
+_ACTUATORS_USED = slice(_ACTUATOR_OUTPUTS.start, _ACTUATOR_OUTPUTS.start + 8)
 _SENSOR_USED = codec.HIL_SENSOR.span("xacc", "abs_pressure")
 _POSITION, _QUATERNION, _VELOCITY, _RATES = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 13)
 _ACTUATORS, _ACC, _GYRO, _MAG, _PRESSURE = slice(13, 21), slice(21, 24), slice(24, 27), slice(27, 30), 30
 _FRAME_FIELDS = (("ODOMETRY position", _POSITION), ("ODOMETRY.q", _QUATERNION), ("ODOMETRY velocity", _VELOCITY),
                  ("ODOMETRY rates", _RATES), ("ACTUATOR_OUTPUT_STATUS.actuator", _ACTUATORS), ("HIL_SENSOR acc", _ACC),
-                 ("HIL_SENSOR gyro", _GYRO), ("HIL_SENSOR mag", _MAG), ("HIL_SENSOR abs_pressure", slice(30, 31)))
+                 ("HIL_SENSOR gyro", _GYRO), ("HIL_SENSOR mag", _MAG), ("HIL_SENSOR abs_pressure", slice(_PRESSURE, _PRESSURE + 1)))
 # the frame's values back: vectors to ENU/FLU; the quaternion (kept here) converts on its own, actuators and pressure stay
 _FROM_WIRE = _conversion(ned_to_enu, 4, ned_to_enu, frd_to_flu, 8, frd_to_flu, frd_to_flu, frd_to_flu, 1)
 
@@ -252,5 +252,5 @@ def decode_command(fields: tuple, params: VehicleParams) -> tuple[int, ActuatorC
         thrust = np.array([min(max(c, 0.0), 1.0) * thrust_max for c in controls[0:4]])
         tilt = np.array([min(max(c, -1.0), 1.0) * rate_max for c in controls[4:8]]) if params.has_tilt else NO_TILT
     else:
-        thrust, tilt = np.zeros(4), np.zeros(4) if params.has_tilt else NO_TILT
+        thrust, tilt = np.zeros(4), (np.zeros(4) if params.has_tilt else NO_TILT)
     return int(fields[0]), ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt), armed
