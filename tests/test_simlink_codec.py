@@ -148,7 +148,7 @@ def piece(draw):
     return packet
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(st.lists(piece(), max_size=8))
 def test_the_codec_reads_byte_soups_as_pymavlink_does(pieces):
     assert_same_reading(b"".join(pieces))

@@ -82,8 +82,7 @@ LAYOUTS = {layout.msg_id: layout for layout in (HIL_SENSOR, HIL_GPS, ODOMETRY, A
 
 
 def _take_seq(mav: mavlink.MAVLink) -> int:
-    if mav.signing.sign_outgoing:
-        raise ValueError("the sim link codec writes unsigned packets; this MAVLink object signs what it sends")
+    """The sender's sequence number for this packet, advanced for the next (as `MAVLink.send` does)."""
     seq = mav.seq
     mav.seq = (seq + 1) % 256
     return seq
@@ -92,6 +91,8 @@ def _take_seq(mav: mavlink.MAVLink) -> int:
 def pack(mav: mavlink.MAVLink, layout: Layout, *values) -> bytes:
     """One packet of `layout` from its field values in wire order, from `mav`'s system and
     component with its next sequence number: the bytes `msg.pack(mav)` would give."""
+    if mav.signing.sign_outgoing:
+        raise ValueError("the sim link codec writes unsigned packets; this MAVLink object signs what it sends")
     payload = layout.payload.pack(*values).rstrip(b"\0") or b"\0"  # MAVLink 2 drops trailing zeros, keeps one byte
     msg_id = layout.msg_id
     covered = _HEADER_AFTER_MAGIC.pack(len(payload), 0, 0, _take_seq(mav), mav.srcSystem, mav.srcComponent,
