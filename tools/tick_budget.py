@@ -4,7 +4,7 @@
 
 Flies the scripted hover of `vectorpilot bench lockstep` (the policy holding (0, 0, 2)) with
 the two processes' code run back to back in this one process, through the real sim-link
-bytes, the autopilot's real sockets and a real MCAP log, and times each stage of a tick in
+bytes over loopback UDP, and a real MCAP log, and times each stage of a tick in
 microseconds of CPU time (median over the repeats of each stage's mean; CPU time, so that
 other work on a shared machine does not count). Beside them, the floors:
 `mujoco.mj_step` for one control period, the policy's forward pass, and one pymavlink
@@ -30,17 +30,17 @@ import numpy as np
 from autopilot.process import AutopilotOptions, AutopilotProcess
 from sitl.server import SimServer
 from sitl.world import SimWorld
-from vectorpilot.simlink import decode_command, new_mavlink, parse_datagram
+from vectorpilot.simlink import new_mavlink
 from vectorpilot.vehicle import load_vehicle
 from vectorpilot_cli.harness import free_port
 
-STAGES = ("sim: frame + encode", "autopilot: parse frame", "autopilot: control", "autopilot: encode command",
-          "sim: decode command", "sim: step", "autopilot: record, log, telemetry")
+STAGES = ("sim: frame, encode, send", "autopilot: receive, parse frame", "autopilot: control", "autopilot: encode, send command",
+          "sim: receive, decode command", "sim: step", "autopilot: record, log, telemetry")
 CRITICAL = STAGES[:6]
 
 
 def fly(vehicle: str, estimator: str, ticks: int, log: bool, folder: Path) -> dict[str, float]:
-    """Mean microseconds per tick of each stage over `ticks` ticks (after a second of warm-up)."""
+    """Mean microseconds of CPU per tick of each stage over `ticks` ticks (after a second of warm-up)."""
     params = load_vehicle(vehicle)
     server = SimServer(SimWorld(params), port=0)
     options = AutopilotOptions(estimator=estimator, log_path=str(folder / "tick_budget.mcap") if log else None,
@@ -48,24 +48,25 @@ def fly(vehicle: str, estimator: str, ticks: int, log: bool, folder: Path) -> di
                                gcs_targets=[("127.0.0.1", free_port())])
     pilot = AutopilotProcess(params, options)
     pilot.core.scripted_hover = np.array([0.0, 0.0, 2.0])
-    sim_rx = new_mavlink(1, 154)
     totals = dict.fromkeys(STAGES, 0.0)
     clock = time.thread_time  # CPU time of this thread: a shared machine that deschedules it does not count
     try:
+        pilot.sim.hello()
+        if not server._receive(1.0) and server.peer is None:
+            raise RuntimeError("the simulator did not hear the autopilot's hello")
         for tick in range(ticks + 100):
             t0 = clock()
-            datagram = server._frame_datagram()
+            server._send_frame()
             t1 = clock()
-            frame = pilot.sim._parse(datagram)
+            frame = pilot.sim.poll_frame(0.1)
             t2 = clock()
             control = pilot.core.control(frame, pilot.sim.gps)
             t3 = clock()
             pilot.sim.send(frame.time_usec, control.command, pilot.core.armed)
             t4 = clock()
-            (msg,) = parse_datagram(sim_rx, pilot.sim.last_answer)
-            _, command, _ = decode_command(msg, params)
+            if not server._receive(1.0):
+                raise RuntimeError(f"tick {tick}: the command did not reach the simulator")
             t5 = clock()
-            server.world.apply(command)
             server._step()
             t6 = clock()
             pilot._after_tick(control, frame.state.time_s)
@@ -87,7 +88,9 @@ def floors(vehicle: str, calls: int = 5000) -> dict[str, float]:
 
     params = load_vehicle(vehicle)
     world = SimWorld(params)
-    model, data = world.vehicle.model, world.vehicle.datas[0]
+    model = world.vehicle.model
+    data = mujoco.MjData(model)
+    data.qpos[2] = 2.0   # in the air, as in the hover
     substeps = world._substeps
     start = time.thread_time()
     for _ in range(calls):
@@ -105,7 +108,7 @@ def floors(vehicle: str, calls: int = 5000) -> dict[str, float]:
     ping = mav.hil_actuator_controls_encode(0, [0.5] * 16, 128, 1)
     start = time.thread_time()
     for _ in range(calls):
-        parse_datagram(mav, ping.pack(mav))
+        mav.parse_buffer(ping.pack(mav))
     pymavlink = (time.thread_time() - start) / calls * 1e6
     return {f"mj_step x {substeps} (one control period)": mj, "policy forward": policy,
             "pymavlink pack + parse, one message": pymavlink}
