@@ -36,7 +36,8 @@ _SENSE = mujoco.mjtStage.mjSTAGE_ACC.value
 _NO_STAGES = mujoco.mjtStage.mjSTAGE_NONE.value
 # What `_compile` builds again after unpickling, rather than pickle.
 _REBUILT = ("model", "models", "_sims", "_state", "_clean_state", "qpos", "qvel", "act", "ctrl", "_force", "sensordata",
-            "_command", "_models_changed")
+            "_command", "_thrust_command", "_tilt_command", "_wind", "_models_changed",
+            "_message_index")
 
 
 class VehicleBatch:
@@ -98,6 +99,21 @@ class VehicleBatch:
         self._force = self._sims.bind("xfrc_applied")[:, self.model.body("core").id, :3]
         self.sensordata = self._sims.bind("sensordata")  # read-only: after a step with `sense`, or `forward`
         self._command = np.zeros((self.n, self.model.nu))  # a step's actuator commands, checked before they reach ctrl
+        self._thrust_command, self._tilt_command = self._command[:, :4], self._command[:, 4:8]
+        self._wind = self.faults.has_wind
+        self._message_index = self._message_fields()
+
+    def _message_fields(self) -> np.ndarray:
+        """Where a state row holds what `state` copies, in the message's order: position, velocity,
+        quaternion, body rates, tilts (a tilt-rotor's), rotor thrusts. A row is the state components
+        one after another in the order of their mjtState bits: time, qpos, qvel, act, ..."""
+        qpos = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_TIME)
+        qvel, act = qpos + self.model.nq, qpos + self.model.nq + self.model.nv
+        parts = [qpos + np.r_[POSITION], qvel + np.r_[VELOCITY], qpos + np.r_[QUATERNION], qvel + np.r_[ANGULAR_VELOCITY]]
+        if self.params.has_tilt:
+            parts.append(qpos + np.r_[TILT])
+        parts.append(act + np.r_[0:4])
+        return np.concatenate(parts)
 
     # -- pickling: a copy that steps exactly as the original ---------------------------
     # The batch and the views into it are rebuilt: a pickle keeps each vehicle's integration
@@ -148,12 +164,11 @@ class VehicleBatch:
         return self.act
 
     def state(self, i: int) -> VehicleState:
-        """Vehicle i's state as the typed message (copies, safe to keep)."""
-        return VehicleState(time_s=float(self.time_s[i]), position_m=self.position_m[i].copy(),
-                            velocity_mps=self.velocity_mps[i].copy(), quaternion_wxyz=self.quaternion_wxyz[i].copy(),
-                            angular_velocity_rads=self.angular_velocity_rads[i].copy(),
-                            tilt_rad=self.tilt_rad[i].copy() if self.params.has_tilt else NO_TILT,
-                            rotor_thrust_n=self.rotor_thrust_n[i].copy())
+        """Vehicle i's state as the typed message (one copy of its state row, safe to keep)."""
+        values = self._state[i, self._message_index]
+        return VehicleState(time_s=float(self.time_s[i]), position_m=values[0:3], velocity_mps=values[3:6],
+                            quaternion_wxyz=values[6:10], angular_velocity_rads=values[10:13],
+                            tilt_rad=values[13:17] if self.params.has_tilt else NO_TILT, rotor_thrust_n=values[-4:])
 
     # -- control --------------------------------------------------------------------
     def reset(self, i: int, *, position_m=(0.0, 0.0, 1.0), quaternion_wxyz=(1.0, 0.0, 0.0, 0.0),
@@ -214,40 +229,42 @@ class VehicleBatch:
 
         `sense` also computes the sensors (`sensordata`) at the new state, as `forward` would."""
         p = self.params
-        command = self._command
-        thrust = command[:, :4]
+        period_s = substeps * p.timestep_s
+        thrust = self._thrust_command
         np.maximum(thrust_n, p.thrust_min_n, out=thrust)
         np.minimum(thrust, p.thrust_max_n, out=thrust)
         thrust *= self.motor_scale
         thrust *= self.thrust_gain
         if p.has_tilt:
-            rate = np.minimum(np.maximum(tilt_rate_rads, -p.tilt_rate_max_rads), p.tilt_rate_max_rads)
             faulty_rows = np.flatnonzero(self.faulty_servos.any(axis=1)) if self._any_faulty else ()
             if len(faulty_rows):
+                rate = np.minimum(np.maximum(tilt_rate_rads, -p.tilt_rate_max_rads), p.tilt_rate_max_rads)
                 accept = np.ones((self.n, 4), dtype=bool)
                 for i in faulty_rows:
                     draw = self.rngs[i].random(4) < self.faults.servo_accept_probability
                     accept[i] = ~self.faulty_servos[i] | draw
                 self.held_tilt_rate = np.where(accept, rate, self.held_tilt_rate)
             else:
-                self.held_tilt_rate[:] = rate
+                np.maximum(tilt_rate_rads, -p.tilt_rate_max_rads, out=self.held_tilt_rate)
+                np.minimum(self.held_tilt_rate, p.tilt_rate_max_rads, out=self.held_tilt_rate)
             # The servo's end stops: never command a rate that would carry a tilt past its
             # range within this control period (the hinge limit catches what is left).
-            lower, upper = p.servo_end_stops(self.qpos[:, TILT], substeps * p.timestep_s)
-            tilt = command[:, 4:8]
+            lower, upper = p.servo_end_stops(self.tilt_rad, period_s)
+            tilt = self._tilt_command
             np.maximum(self.held_tilt_rate, lower, out=tilt)
             np.minimum(tilt, upper, out=tilt)
-        if not np.isfinite(command).all():
+        if np.count_nonzero(np.isfinite(self._command)) < self._command.size:
             raise ValueError("actuator commands must be finite")
-        self.ctrl[:] = command
-        if self.faults.has_wind:
-            self._update_wind(substeps * p.timestep_s)
-        if self.faults.has_wind or self._pushed or self.push_n.any():
+        self.ctrl[:] = self._command
+        if self._wind:
+            self._update_wind(period_s)
+        pushed = np.count_nonzero(self.push_n) > 0
+        if self._wind or pushed or self._pushed:
             np.add(self.wind_n, self.push_n, out=self._force)
-        self._pushed = bool(self.push_n.any())  # one more step after a push ends clears the force
+        self._pushed = pushed  # one more step after a push ends clears the force
         self._refresh_models()
         self._sims.step(nstep=substeps, stage=_SENSE if sense else _NO_STAGES)
-        self.time_s += substeps * p.timestep_s
+        self.time_s += period_s
 
     def _update_wind(self, dt: float) -> None:
         f = self.faults

@@ -12,6 +12,7 @@ from vectorpilot.environment import EARTH_FIELD_ENU_GAUSS, pressure_hpa
 from vectorpilot.rotations import quat_to_matrix
 
 TYPICAL = {"accel_mps2": 0.05, "gyro_rads": 0.005, "mag_gauss": 0.003, "baro_hpa": 0.03, "gps_m": 0.3}
+_VALUES = (3, 3, 3, 1)   # a reading's values: specific force, angular rate, magnetic field, pressure
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,16 +40,27 @@ class SensorReading:
 
 
 class SensorModel:
+    """The readings of the true state, with white noise drawn from `rng` in one call a reading:
+    the accelerometer's, gyro's, magnetometer's and barometer's draws in that order, each only
+    where its standard deviation is positive, the same stream as a draw per sensor."""
+
     def __init__(self, noise: SensorNoise, rng: np.random.Generator, home_altitude_m: float):
         self.noise, self.rng, self.home_altitude_m = noise, rng, home_altitude_m
-
-    def _noisy(self, value, std: float):
-        return value + self.rng.normal(0.0, std, np.shape(value)) if std > 0 else value
+        per_value = np.repeat([noise.accel_mps2, noise.gyro_rads, noise.mag_gauss, noise.baro_hpa], _VALUES)
+        noisy = np.flatnonzero(per_value > 0)
+        self._std = per_value[noisy]
+        self._draws = len(noisy)
+        # A run of values is noised through a slice, cheaper than an index array.
+        contiguous = self._draws and noisy[-1] - noisy[0] == self._draws - 1
+        self._noisy = slice(noisy[0], noisy[-1] + 1) if contiguous else noisy
 
     def read(self, specific_force_mps2, angular_rate_rads, quaternion_wxyz, position_m) -> SensorReading:
-        n = self.noise
-        field_body = quat_to_matrix(quaternion_wxyz).T @ EARTH_FIELD_ENU_GAUSS
-        return SensorReading(self._noisy(np.asarray(specific_force_mps2, float), n.accel_mps2),
-                             self._noisy(np.asarray(angular_rate_rads, float), n.gyro_rads),
-                             self._noisy(field_body, n.mag_gauss),
-                             float(self._noisy(pressure_hpa(self.home_altitude_m + float(position_m[2])), n.baro_hpa)))
+        values = np.empty(sum(_VALUES))
+        values[0:3] = specific_force_mps2
+        values[3:6] = angular_rate_rads
+        values[6:9] = quat_to_matrix(quaternion_wxyz).T @ EARTH_FIELD_ENU_GAUSS
+        values[9] = pressure_hpa(self.home_altitude_m + float(position_m[2]))
+        if self._draws:
+            # 0.0 + std * z: what Generator.normal(0.0, std) computes from the same draw z.
+            values[self._noisy] += 0.0 + self._std * self.rng.standard_normal(self._draws)
+        return SensorReading(values[0:3], values[3:6], values[6:9], float(values[9]))

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 from sitl.faults import FaultConfig, ScriptedGust
-from sitl.sensors import SensorNoise
+from sitl.sensors import SensorModel, SensorNoise
 from sitl.world import SimWorld
+from vectorpilot.environment import EARTH_FIELD_ENU_GAUSS, pressure_hpa
 from vectorpilot.messages import NO_TILT, ActuatorCommand
+from vectorpilot.rotations import quat_to_matrix
 from vectorpilot.vehicle import load_vehicle
 
 
@@ -95,3 +97,24 @@ def test_cut_motors_stops_the_thrust_the_last_command_asked_for():
     for _ in range(50):
         world.step()
     assert world.frame().state.rotor_thrust_n.max() < 0.05 * world.params.hover_thrust_n
+
+
+@pytest.mark.parametrize("noise", [SensorNoise.typical(), SensorNoise(gyro_rads=0.01, baro_hpa=0.05), SensorNoise()])
+def test_sensor_noise_is_the_stream_of_one_normal_draw_per_noisy_sensor_in_turn(noise):
+    """Seeded flights recorded before stay valid: accelerometer, gyro, magnetometer, barometer,
+    each drawn from the seeded generator only when its noise is on."""
+    model = SensorModel(noise, np.random.default_rng(4), home_altitude_m=400.0)
+    reference = np.random.default_rng(4)
+    quat = np.array([0.9, 0.1, -0.3, 0.2]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2])
+    for k in range(20):
+        force, rate, position = np.array([0.1, -0.2, 9.8 + k]), np.array([0.01 * k, 0.0, -0.3]), np.array([1.0, 2.0, 0.5 * k])
+        reading = model.read(force, rate, quat, position)
+        expected = []
+        for value, std in ((force, noise.accel_mps2), (rate, noise.gyro_rads),
+                           (quat_to_matrix(quat).T @ EARTH_FIELD_ENU_GAUSS, noise.mag_gauss),
+                           (pressure_hpa(400.0 + position[2]), noise.baro_hpa)):
+            expected.append(value + reference.normal(0.0, std, np.shape(value)) if std > 0 else value)
+        np.testing.assert_array_equal(reading.specific_force_mps2, expected[0])
+        np.testing.assert_array_equal(reading.angular_rate_rads, expected[1])
+        np.testing.assert_array_equal(reading.magnetic_field_gauss, expected[2])
+        assert reading.pressure_hpa == float(expected[3])

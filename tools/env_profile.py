@@ -11,7 +11,8 @@ it), and the microseconds per batch step outside the physics. `--flight` uses th
 recipe's conditions (noise, delays, ground starts, randomised dynamics).
 world: microseconds per control period of `SimWorld.step()` + `frame()` + `gps_fix()` with
 typical sensor noise, beside bare `mj_step` x substeps + `mj_forward` on one MjData.
-Medians over repeats, measured alternately, since the machine is shared and noisy.
+Times are this thread's CPU time, medians over repeats measured alternately, since the
+machine is shared and noisy.
 """
 
 from __future__ import annotations
@@ -35,11 +36,11 @@ from vectorpilot.vehicle import load_vehicle
 
 
 def _timed(run, calls: int) -> float:
-    """Seconds per call of `run`."""
-    start = time.perf_counter()
+    """CPU seconds per call of `run` (this thread's: less disturbed than wall time on a shared machine)."""
+    start = time.thread_time()
     for _ in range(calls):
         run()
-    return (time.perf_counter() - start) / calls
+    return (time.thread_time() - start) / calls
 
 
 def _calls_for(run, seconds: float) -> int:
@@ -70,10 +71,10 @@ def profile_env(vehicle: str, num_envs: int, flight: bool, seconds: float, repea
         env_s.append(_timed(env_step, env_calls))
         bare_s.append(_timed(bare_step, bare_calls))
     env_t, bare_t = statistics.median(env_s), statistics.median(bare_s)
+    excess = statistics.median(e - b for e, b in zip(env_s, bare_s))
     print(f"{vehicle} N={num_envs}{' flight' if flight else ''}: env {num_envs / env_t:,.0f} vehicle-steps/s, "
-          f"bare batch {num_envs / bare_t:,.0f} ({env_t / bare_t * 100 - 100:.0f}% more time); "
-          f"outside the physics {(env_t - bare_t) * 1e6:.0f} us per batch step, "
-          f"{(env_t - bare_t) / num_envs * 1e6:.2f} us per vehicle-step")
+          f"bare batch {num_envs / bare_t:,.0f}; outside the physics {excess * 1e6:.0f} us per batch step, "
+          f"{excess / num_envs * 1e6:.2f} us per vehicle-step (medians of the paired differences)")
 
 
 def profile_world(vehicle: str, periods: int, repeats: int) -> None:
@@ -101,8 +102,10 @@ def profile_world(vehicle: str, periods: int, repeats: int) -> None:
         world_s.append(_timed(world_period, periods))
         bare_s.append(_timed(bare_period, periods))
     world_t, bare_t = statistics.median(world_s) * 1e6, statistics.median(bare_s) * 1e6
+    excess = statistics.median(w - b for w, b in zip(world_s, bare_s)) * 1e6
     print(f"{vehicle} SimWorld step + frame + gps_fix: {world_t:.1f} us per period, bare mj_step x {substeps} + "
-          f"mj_forward {bare_t:.1f} us: {world_t - bare_t:.1f} us of Python around the physics")
+          f"mj_forward {bare_t:.1f} us: {excess:.1f} us of Python around the physics, {excess / bare_t:.1f} x the physics "
+          f"(median of the paired differences)")
 
 
 def main() -> None:
