@@ -11,6 +11,7 @@ import signal
 
 import numpy as np
 
+from vectorpilot.command_line import add_spin_argument
 from vectorpilot.simlink import SIM_HOST, SIM_PORT
 from vectorpilot.vehicle import VEHICLES
 
@@ -36,8 +37,6 @@ def tcp_port(text: str) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from autopilot.process import SPIN_S
-
     from autopilot.ground_port import API_PORT, GCS_BIND_PORT, GCS_PORT
 
     parser.add_argument("--vehicle", default="tiltrotor", help=f"{' or '.join(VEHICLES)}, or a vehicle YAML file")
@@ -72,9 +71,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="arm at once and hold this point, metres, x east, y north, z up")
     parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     parser.add_argument("--summary", metavar="PATH", help="write the run's summary here as JSON at exit")
-    parser.add_argument("--spin-us", type=_spin_us, default=SPIN_S * 1e6, metavar="US",
-                        help=f"after each command, poll this long for the next frame before sleeping (default "
-                        f"{SPIN_S * 1e6:g}: saves a wake-up per tick in lockstep; 0 where flights outnumber the cores)")
+    add_spin_argument(parser)
     parser.add_argument("--timeout", type=float, default=5.0, help="wall seconds without a frame that end the flight "
                         "(the first frame is awaited for 30 s)")
 
@@ -130,13 +127,6 @@ def run(args: argparse.Namespace) -> int:
         print("autopilot: missed ticks at monotonic t = " + " ".join(f"{t:.3f}" for t in summary.control.missed_at_monotonic_s),
               flush=True)
     return code
-
-
-def _spin_us(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 10_000.0:
-        raise argparse.ArgumentTypeError(f"{text}: expected 0 to 10000 microseconds")
-    return value
 
 
 def _metadata(pairs: list[str]) -> dict[str, str]:

@@ -40,11 +40,10 @@ from autopilot.parameters import flight_parameters
 from autopilot.simclient import AUTOPILOT_COMPONENT_ID, AUTOPILOT_SYSTEM_ID, SimClient
 from autopilot.summary import AutopilotSummary
 from vectorpilot.events import Event, EventKind, Severity
-from vectorpilot.simlink import SIM_HOST, SIM_PORT
+from vectorpilot.simlink import LOCKSTEP_SPIN_S, SIM_HOST, SIM_PORT
 from vectorpilot.timing import TickDeadlines
 from vectorpilot.vehicle import VehicleParams
 
-SPIN_S = 0.0003        # in lockstep the next frame is a few hundred microseconds away: poll, then sleep
 HELLO_S = 0.5          # how often to tell a missing simulator where we are
 WAIT_S = 0.05          # the longest sleep between looks at the sockets
 
@@ -67,8 +66,7 @@ class AutopilotOptions:
     frame_timeout_s: float = 5.0             # wall seconds without a frame that end the flight
     first_frame_timeout_s: float = 30.0
     battery: BatterySettings = dataclasses.field(default_factory=BatterySettings)
-    spin_s: float = SPIN_S                   # after a command, poll this long for the next frame before sleeping
-    # (0: sleep at once, the better choice where flights outnumber the cores, as in a campaign)
+    spin_s: float = LOCKSTEP_SPIN_S          # after a command, poll this long for the next frame before sleeping
 
 
 class AutopilotProcess:

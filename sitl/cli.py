@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from vectorpilot.command_line import add_spin_argument
 from vectorpilot.simlink import SIM_HOST, SIM_PORT
 from vectorpilot.vehicle import ROTORS, VEHICLES
 
@@ -36,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rt-priority", type=int, default=0, metavar="N",
                         help="ask for SCHED_FIFO at priority N (1-99; needs CAP_SYS_NICE; default off)")
     parser.add_argument("--summary", metavar="PATH", help="write the counters as JSON here at exit (sitl/summary.py)")
+    add_spin_argument(parser)
     faults = parser.add_argument_group("faults (all off by default)")
     faults.add_argument("--faults", metavar="YAML", help="a fault file: vehicle / link / gust sections")
     faults.add_argument("--faulty-servo", action="append", choices=ROTORS, help="a tilt servo with the paper's fault (repeatable)")
@@ -100,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
     faults = simulator_faults(args)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # a clean stop: the counters are still printed
     world = SimWorld(load_vehicle(args.vehicle), faults=faults.vehicle, gust=faults.gust, noise=faults.sensors, seed=args.seed)
-    server = SimServer(world, link=faults.link, host=args.host, port=args.port, lockstep=not args.realtime, speed=args.speed)
+    server = SimServer(world, link=faults.link, host=args.host, port=args.port, lockstep=not args.realtime, speed=args.speed,
+                       spin_s=args.spin_us * 1e-6)
     print(f"sitl: {world.params.kind} on udp {server.address[0]}:{server.address[1]}, "
           f"{'real time x%g' % args.speed if args.realtime else 'lockstep'}; waiting for the autopilot", flush=True)
     for note in prepare_loop(args.rt_priority):

@@ -32,12 +32,12 @@ import numpy as np
 
 from sitl.faults import LinkFaults
 from sitl.world import SimWorld
-from vectorpilot.simlink import SIM_HOST, SIM_PORT, SimLinkError, decode_command, encode_gps, encode_sensor_frame, new_mavlink
+from vectorpilot.simlink import (LOCKSTEP_SPIN_S, SIM_HOST, SIM_PORT, SimLinkError, decode_command, encode_gps,
+                                 encode_sensor_frame, new_mavlink)
 from vectorpilot.simlink_codec import decode_datagram
 from vectorpilot.timing import DurationHistogram, poll_stamped, stamp_arrivals
 
 SIM_SYSTEM_ID = 1
-SPIN_S = 0.0003
 SILENCE_SAFE_USEC = 500_000  # real time: no command for 0.5 s of simulated time -> motors off
 SIM_COMPONENT_ID = 154  # MAV_COMP_ID_SIMULATOR... is not defined in common; 154 is unused there
 
@@ -65,9 +65,10 @@ class SimServer:
     """The UDP end of the sim link around one `SimWorld`: peers, link faults, lockstep and real-time scheduling."""
 
     def __init__(self, world: SimWorld, *, host: str = SIM_HOST, port: int = SIM_PORT, lockstep: bool = True,
-                 speed: float = 1.0, resend_s: float = 0.05, link: LinkFaults = LinkFaults()):
+                 speed: float = 1.0, resend_s: float = 0.05, link: LinkFaults = LinkFaults(),
+                 spin_s: float = LOCKSTEP_SPIN_S):
         self.world = world
-        self.lockstep, self.speed, self.resend_s = lockstep, speed, resend_s
+        self.lockstep, self.speed, self.resend_s, self.spin_s = lockstep, speed, resend_s, spin_s
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, port))
         self.address = self.sock.getsockname()
@@ -137,7 +138,7 @@ class SimServer:
         """The next datagram within `wait_s` (what has already arrived is read even when the wait
         is over), with its kernel arrival time; None if none came. In lockstep the answer is a few
         hundred microseconds away: poll for it before sleeping, which saves two wake-ups per tick."""
-        received = poll_stamped(self.sock, min(SPIN_S, wait_s) if self.lockstep else 0.0)
+        received = poll_stamped(self.sock, min(self.spin_s, wait_s) if self.lockstep else 0.0)
         if received is not None or wait_s <= 0:
             return received
         if not select.select([self.sock], [], [], wait_s)[0]:

@@ -13,7 +13,7 @@ from sitl.summary import SimSummary
 from vectorpilot_cli.harness import free_port
 
 
-def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int = 0, sitl_args=()):
+def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int = 0, sitl_args=(), autopilot_args=()):
     port = free_port()
     with tempfile.TemporaryDirectory(prefix="vp-lockstep-") as folder:
         folder = Path(folder)
@@ -24,7 +24,8 @@ def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int =
             pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--controller", controller,
                                     "--estimator", "truth", "--sim-port", str(port), "--hover", "0", "0", "2", "--timeout", "1",
                                     "--gcs-bind", "127.0.0.1:0", "--gcs-target", f"127.0.0.1:{free_port()}",
-                                    "--state-dir", str(folder / "state"), "--summary", str(folder / "autopilot.json")],
+                                    "--state-dir", str(folder / "state"), "--summary", str(folder / "autopilot.json"),
+                                    *autopilot_args],
                                    capture_output=True, text=True, timeout=120)
             _, sitl_err = sitl.communicate(timeout=30)
         finally:
@@ -53,3 +54,12 @@ def test_lost_duplicated_and_delayed_packets_do_not_change_a_lockstep_flight():
     faulty, sitl = fly("tiltrotor", seconds=2.0, sitl_args=["--loss", "0.05", "--duplicate", "0.05", "--delay-ms", "1"])
     assert clean.final_position_m == faulty.final_position_m
     assert sitl.link_dropped > 5 and sitl.link_duplicated > 5
+
+
+def test_processes_that_sleep_instead_of_polling_fly_the_identical_lockstep_flight():
+    """--spin-us 0 (a campaign's setting, where flights outnumber the cores) changes only how
+    each process waits for the other, never what is flown."""
+    polling, _ = fly("tiltrotor", seconds=2.0)
+    sleeping, _ = fly("tiltrotor", seconds=2.0, sitl_args=["--spin-us", "0"], autopilot_args=["--spin-us", "0"])
+    assert sleeping.ticks == polling.ticks == 200
+    assert sleeping.final_position_m == polling.final_position_m

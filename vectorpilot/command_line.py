@@ -34,3 +34,21 @@ def process_main(prog: str, description: str, add_arguments: Callable[[argparse.
     parser = OneLineParser(prog=prog, description=description)
     add_arguments(parser)
     return run_parsed(prog, run, parser.parse_args(sys.argv[1:] if argv is None else argv))
+
+
+def add_spin_argument(parser: argparse.ArgumentParser) -> None:
+    """`--spin-us`, the same for both processes: how long to poll for the other's answer in lockstep."""
+    from vectorpilot.simlink import LOCKSTEP_SPIN_S
+
+    def microseconds(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number of microseconds") from None
+        if not 0.0 <= value <= 10_000.0:
+            raise argparse.ArgumentTypeError(f"{text}: expected 0 to 10000 microseconds")
+        return value
+
+    parser.add_argument("--spin-us", type=microseconds, default=LOCKSTEP_SPIN_S * 1e6, metavar="US",
+                        help=f"lockstep: poll this long for the other process's answer before sleeping (default "
+                        f"{LOCKSTEP_SPIN_S * 1e6:g}, which saves a wake-up per tick; 0 where flights outnumber the cores)")

@@ -40,6 +40,9 @@ SIM_PORT = 4560
 HIL_SENSOR_FIELDS = 0b1011_1111_1111  # acc, gyro, mag, abs pressure, pressure altitude updated
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
+# In lockstep each end polls this long for the other's answer (a few hundred microseconds away)
+# before sleeping, which saves a wake-up per message; 0 where flights outnumber the cores.
+LOCKSTEP_SPIN_S = 0.0003
 _NAN21 = (float("nan"),) * 21
 _ZEROS32 = (0.0,) * 32
 

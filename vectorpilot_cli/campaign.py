@@ -3,8 +3,8 @@ wind x seed) fanned out on Ray, the way ArduPilot's autotest and PX4's failure-i
 suites are run, and a table of their outcomes.
 
 Each case is one job on one CPU: `flight_bench.fly`, a lockstep `sitl` and `autopilot` pair on
-free loopback ports of the worker that runs it (the two processes take turns, so one CPU
-serves both), seeded by `sitl --seed`, so its outcome does not depend on the number of
+free loopback ports of the worker that runs it (the two processes take turns and sleep while
+the other works, `--spin-us 0`, so one CPU serves both), seeded by `sitl --seed`, so its outcome does not depend on the number of
 workers or where they run. A job carries what it flies as text (the mission, the fault file,
 a vehicle file), flies in a scratch folder of its worker and returns plain data: its row and,
 for a failing case (not completed, a failsafe, a process that died) or with `keep_logs`, the
@@ -212,7 +212,7 @@ class CampaignCase:
         folder.mkdir(parents=True, exist_ok=True)
         suffix, text = self.mission_file
         (folder / f"mission{suffix}").write_text(text)
-        sitl_args = [f"--duration={self.timeout_s:g}"]
+        sitl_args = [f"--duration={self.timeout_s:g}", "--spin-us=0"]
         if self.faults_text is not None:
             (folder / "faults.yaml").write_text(self.faults_text)
             sitl_args += ["--faults", str(folder / "faults.yaml")]
@@ -222,8 +222,10 @@ class CampaignCase:
         if self.vehicle_text is not None:
             (folder / "vehicle.yaml").write_text(self.vehicle_text)
             vehicle = str(folder / "vehicle.yaml")
+        # both processes sleep while the other works (no polling): a flight then takes one core, so as
+        # many flights as cores run at full speed
         return Flight(str(folder / f"mission{suffix}"), vehicle, self.controller, self.estimator, None, self.seed,
-                      tuple(sitl_args))
+                      tuple(sitl_args), ("--spin-us=0",))
 
 
 def cases(spec: CampaignSpec) -> list[CampaignCase]:
