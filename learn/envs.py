@@ -44,6 +44,7 @@ class HoverBatch:
                  randomisation: Randomisation, conditions: FlightConditions = FlightConditions()):
         self.params, self.task, self.n, self.conditions = params, task, n, conditions
         self.layout = conditions.layout
+        self._flight, self._ground = conditions.enabled, conditions.ground   # asked every step: a dataclass compare
         spread = conditions.dynamics_spread
         if spread:
             band = (1.0 - spread, 1.0 + spread)
@@ -53,7 +54,8 @@ class HoverBatch:
         self.vehicles = VehicleBatch(params, n, faults=faults, randomisation=randomisation,
                                      contacts=conditions.ground, sensors=False, rngs=self.rngs)
         self.rest_height_m = _rest_height(params) if conditions.ground else 0.0
-        self.goal = np.tile(np.asarray(task.goal_m, dtype=float), (n, 1))
+        self._task_goal = np.asarray(task.goal_m, dtype=float)
+        self.goal = np.tile(self._task_goal, (n, 1))
         self.goal_yaw = np.zeros(n)
         self.steps = np.zeros(n, dtype=np.int64)
         self.episodes = np.zeros(n, dtype=np.int64)
@@ -67,6 +69,7 @@ class HoverBatch:
         self.delay = np.zeros(n, dtype=np.int64)
         self.bias = np.zeros((n, 4, 3))    # position, velocity, attitude (rotation vector), rates
         self.noise_rng = np.random.default_rng()  # the per-step noise of the whole batch (one draw a step)
+        self._rows = np.arange(n)
 
     def seed(self, i: int, seed: int | None) -> None:
         self.rngs[i] = seeding.np_random(seed)[0]
@@ -80,9 +83,9 @@ class HoverBatch:
         for i in indices:
             rng = self.rngs[i]
             start = sample_initial_state(self.task, rng, int(self.episodes[i]), self.params.has_tilt)
-            goal = np.asarray(self.task.goal_m, dtype=float)
-            if c.enabled:
-                ground = sample_ground_start(c, self.task, rng, self.rest_height_m, start) if c.ground else None
+            goal = self._task_goal
+            if self._flight:
+                ground = sample_ground_start(c, self.task, rng, self.rest_height_m, start) if self._ground else None
                 if ground is not None:
                     start, goal = ground
                 yaw = (2.0 * rng.random() - 1.0) * np.pi
@@ -108,7 +111,7 @@ class HoverBatch:
         build_observation(v.position_m, v.velocity_mps, v.quaternion_wxyz, v.angular_velocity_rads,
                           tilt, self.goal, out=self.true_obs, layout=self.layout, goal_yaw_rad=self.goal_yaw,
                           action_history=history)
-        if not self.conditions.enabled:
+        if not self._flight:
             np.copyto(self.obs, self.true_obs)
             return self.obs
         white = self.noise_rng.standard_normal((self.n, 16))
@@ -119,12 +122,12 @@ class HoverBatch:
 
     def step(self, action: np.ndarray):
         a = check_action(action, self.params.n_actuators).reshape(self.n, self.params.n_actuators)
-        clipped = np.clip(a, -1.0, 1.0)
+        clipped = np.minimum(np.maximum(a, -1.0), 1.0)   # np.clip's bits, without its Python wrapper's cost
         applied = a
-        if self.conditions.enabled:
+        if self._flight:
             self.pipeline[:, 1:] = self.pipeline[:, :-1]
             self.pipeline[:, 0] = clipped
-            applied = self.pipeline[np.arange(self.n), self.delay]
+            applied = self.pipeline[self._rows, self.delay]
             self.history[:, 1:] = self.history[:, :-1]
             self.history[:, 0] = clipped
         thrust, tilt_rate = scale_action(applied, self.params)
@@ -132,14 +135,15 @@ class HoverBatch:
         self.steps += 1
         obs = self.observe()
         truth = self.true_obs
-        terms = reward_terms(self.task, truth, clipped, self.layout)
+        distance = distance_to_goal(truth)
+        terms = reward_terms(self.task, truth, clipped, self.layout, distance_m=distance)
         reward = sum(terms.values())
         terminated = out_of_bounds(self.task, truth)
-        if self.conditions.ground:
+        if self._ground:
             terminated |= _capsized(truth, self.vehicles.position_m[:, 2] - self.rest_height_m)
         truncated = (self.steps >= self.task.max_steps) & ~terminated
         info = {f"reward_{k}": v for k, v in terms.items()}
-        info["distance_m"] = distance_to_goal(truth)
+        info["distance_m"] = distance
         return obs, reward, terminated, truncated, info
 
 

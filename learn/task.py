@@ -69,14 +69,16 @@ def sample_initial_state(task: HoverTask, rng: np.random.Generator, episode_inde
     cheap: resets are frequent early in training)."""
     u = rng.random(12)
     normal = rng.standard_normal(6)
-    position = np.asarray(task.goal_m) + (2.0 * u[0:3] - 1.0) * task.start_half_width_m
-    velocity = normal[0:3] * (u[3] * task.start_speed_max_mps / math.sqrt(normal[0:3] @ normal[0:3]))
-    rates = normal[3:6] * (u[4] * task.start_rate_max_rads / math.sqrt(normal[3:6] @ normal[3:6]))
+    centred = 2.0 * u - 1.0          # uniform in [-1, 1)
+    speed, rate = u[3:5].tolist()    # Python floats: the same arithmetic, without numpy's cost per scalar
+    position = np.asarray(task.goal_m) + centred[0:3] * task.start_half_width_m
+    velocity = normal[0:3] * (speed * task.start_speed_max_mps / math.sqrt(normal[0:3] @ normal[0:3]))
+    rates = normal[3:6] * (rate * task.start_rate_max_rads / math.sqrt(normal[3:6] @ normal[3:6]))
     if episode_index < task.so3_episodes:
         quat = uniform_quaternion(u[5:8])
     else:
-        quat = euler_to_quat((2.0 * u[5:8] - 1.0) * task.start_attitude_max_rad)
-    tilt = (2.0 * u[8:12] - 1.0) * task.start_tilt_max_rad if has_tilt else np.zeros(4)
+        quat = euler_to_quat(centred[5:8] * task.start_attitude_max_rad)
+    tilt = centred[8:12] * task.start_tilt_max_rad if has_tilt else np.zeros(4)
     return {"position_m": position, "quaternion_wxyz": quat, "velocity_mps": velocity,
             "angular_velocity_rads": rates, "tilt_rad": tilt}
 
@@ -90,16 +92,19 @@ def _norm(x: np.ndarray) -> np.ndarray:
     return np.sqrt(total)
 
 
-def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray,
-                 layout: ObservationLayout = PAPER) -> dict[str, np.ndarray]:
-    """The signed parts of reward (3), or (4) with a tilt observation; their sum is the reward."""
+def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray, layout: ObservationLayout = PAPER, *,
+                 distance_m: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The signed parts of reward (3), or (4) with a tilt observation; their sum is the reward.
+
+    `distance_m`: `distance_to_goal(obs)` where the caller has it already."""
     has_tilt = obs.shape[-1] > layout.dim(False)
+    distance = distance_to_goal(obs) if distance_m is None else distance_m
     roll = np.arctan2(obs[..., _R21], obs[..., _R22])
-    pitch = np.arcsin(np.clip(obs[..., _R20], -1.0, 1.0))
+    pitch = np.arcsin(np.minimum(np.maximum(obs[..., _R20], -1.0), 1.0))   # np.clip's bits, cheaper
     terms = {
         "alive": np.full(obs.shape[:-1], task.beta),
         "action": -task.alpha_a * _norm(action),
-        "position": -task.alpha_p * _norm(obs[..., E_P]),
+        "position": -task.alpha_p * distance,
         "velocity": -task.alpha_v * _norm(obs[..., E_V]),
         "rate": -task.alpha_omega * _norm(obs[..., E_OMEGA]),
         "roll": -task.alpha_phi * np.abs(roll),
@@ -108,19 +113,18 @@ def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray,
     if has_tilt:
         terms["tilt"] = -task.alpha_tilt * _norm(obs[..., layout.tilt_slice()])
     if task.goal_bonus:
-        terms["goal_bonus"] = np.where(_norm(obs[..., E_P]) < task.goal_bonus_radius_m, task.goal_bonus, 0.0)
+        terms["goal_bonus"] = np.where(distance < task.goal_bonus_radius_m, task.goal_bonus, 0.0)
     if task.alpha_yaw and layout.heading_frame:
         terms["heading"] = -task.alpha_yaw * np.abs(heading_error_rad(obs))
     if task.precision_bonus:
-        terms["precision"] = task.precision_bonus * np.exp(-_norm(obs[..., E_P]) / task.precision_scale_m)
+        terms["precision"] = task.precision_bonus * np.exp(-distance / task.precision_scale_m)
     return terms
 
 
 def out_of_bounds(task: HoverTask, obs: np.ndarray) -> np.ndarray:
     """True where the vehicle left the bound cube or its state is no longer finite."""
-    e_p = obs[..., E_P]
-    outside = np.any(np.abs(e_p) > task.bound_half_width_m, axis=-1)
-    return outside | ~np.all(np.isfinite(obs), axis=-1)
+    outside = (np.abs(obs[..., E_P]) > task.bound_half_width_m).any(axis=-1)
+    return outside | ~np.isfinite(obs).all(axis=-1)
 
 
 def distance_to_goal(obs: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ airframe would suffer them.
 from __future__ import annotations
 
 import copy
+import math
 
 import mujoco
 import mujoco.batch
@@ -181,7 +182,8 @@ class VehicleBatch:
         self._state[i] = self._clean_state
         qpos = self.qpos[i]
         qpos[POSITION] = position_m
-        qpos[QUATERNION] = np.asarray(quaternion_wxyz) / np.linalg.norm(quaternion_wxyz)
+        quat = np.asarray(quaternion_wxyz, dtype=float)
+        qpos[QUATERNION] = quat / math.sqrt(quat @ quat)   # np.linalg.norm's arithmetic, without its wrapper
         qvel = self.qvel[i]
         qvel[VELOCITY] = velocity_mps
         qvel[ANGULAR_VELOCITY] = angular_velocity_rads

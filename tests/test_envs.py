@@ -183,3 +183,18 @@ def test_goal_bonus_is_off_by_default_and_paid_only_near_the_goal():
     assert "goal_bonus" not in reward_terms(HoverTask(), obs, np.zeros((2, 4)))
     terms = reward_terms(HoverTask(goal_bonus=15.0), obs, np.zeros((2, 4)))
     np.testing.assert_array_equal(terms["goal_bonus"], [15.0, 0.0])
+
+
+def test_reward_parts_are_the_same_given_the_distance_the_environment_has_already():
+    from learn.task import distance_to_goal, reward_terms
+
+    rng = np.random.default_rng(2)
+    obs = rng.uniform(-1, 1, (6, 22))
+    obs[:, ROTATION] = quat_to_matrix(rng.normal(size=(6, 4)) / 2.0).reshape(6, 9)
+    task = HoverTask(goal_bonus=15.0, goal_bonus_radius_m=1.0, precision_bonus=2.0)
+    action = rng.uniform(-1, 1, (6, 8))
+    computed = reward_terms(task, obs, action)
+    given = reward_terms(task, obs, action, distance_m=distance_to_goal(obs))
+    assert computed.keys() == given.keys()
+    for part in computed:
+        np.testing.assert_array_equal(computed[part], given[part], err_msg=part)
