@@ -207,11 +207,17 @@ class FlightCore:
         record = self.conclude(control, now_s, ground_heard_s)
         return TickOutcome(control.command, record, self.take_events())
 
-    def control(self, frame: SensorFrame, gps: GpsFix | None = None) -> ControlStep:
-        """The first half of a tick: the actuator command for this frame."""
+    def sense(self, frame: SensorFrame, gps: GpsFix | None = None) -> tuple[VehicleState, float]:
+        """Take in a frame: the estimate and the time since the last frame. Alone, it gives the
+        preflight checks their data while simulated time is held (`AutopilotOptions.hold_start`)."""
         dt = self.params.timestep_s if self.frame is None else max(1e-4, frame.state.time_s - self.frame.state.time_s)
         self.frame, self.gps = frame, gps
-        state = self.state = frame.state if self.estimator is None else self.estimator.update(frame, gps, dt)
+        self.state = frame.state if self.estimator is None else self.estimator.update(frame, gps, dt)
+        return self.state, dt
+
+    def control(self, frame: SensorFrame, gps: GpsFix | None = None) -> ControlStep:
+        """The first half of a tick: the actuator command for this frame."""
+        state, dt = self.sense(frame, gps)
         if self.scripted_hover is not None and not self.armed and self.ticks == 0:
             self.arm(True)
             self.navigator.goto(self.scripted_hover)

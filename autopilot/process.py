@@ -40,6 +40,7 @@ from autopilot.parameters import flight_parameters
 from autopilot.simclient import AUTOPILOT_COMPONENT_ID, AUTOPILOT_SYSTEM_ID, SimClient
 from autopilot.summary import AutopilotSummary
 from vectorpilot.events import Event, EventKind, Severity
+from vectorpilot.modes import FlightMode
 from vectorpilot.simlink import LOCKSTEP_SPIN_S, SIM_HOST, SIM_PORT
 from vectorpilot.timing import TickDeadlines
 from vectorpilot.vehicle import VehicleParams
@@ -67,6 +68,9 @@ class AutopilotOptions:
     first_frame_timeout_s: float = 30.0
     battery: BatterySettings = dataclasses.field(default_factory=BatterySettings)
     spin_s: float = LOCKSTEP_SPIN_S          # after a command, poll this long for the next frame before sleeping
+    hold_start: bool = False                 # lockstep: leave the first frame unanswered (simulated time stands
+    # still) until the vehicle is armed in a mode other than HOLD, so a flight a ground tool sets up is the same
+    # flight in simulated time however long the tool took
 
 
 class AutopilotProcess:
@@ -135,8 +139,11 @@ class AutopilotProcess:
         core, ground, sim = self.core, self.ground, self.sim
         last_frame_wall, just_answered = time.monotonic(), False
         self._awaiting_frames_since = last_frame_wall
+        held, held_since, resends_seen = None, 0.0, 0   # the frame left unanswered while the start is held
         while True:
             now = time.monotonic()
+            if held is not None and sim.duplicates != resends_seen:
+                resends_seen, last_frame_wall = sim.duplicates, now  # the simulator resends the held frame: it is there
             if core.frame is None:
                 if now - self._awaiting_frames_since > self.options.first_frame_timeout_s:
                     self.say("no frames from the simulator", Severity.ERROR, state="never heard")
@@ -159,6 +166,21 @@ class AutopilotProcess:
             ground_waiting = self.port.sock in readable or ground.work_queued()
             if frame is None and (ground_waiting or ground.timers_due(now)):
                 ground.serve(time.monotonic())  # the ground link waits while a frame is due: control first
+            if held is not None:
+                ground.send_telemetry(time.monotonic() - held_since)  # on the wall clock while simulated time stands still
+                ground.flush()
+                if not (core.armed and core.navigator.mode is not FlightMode.HOLD):
+                    continue
+                frame, held = held, None   # the flight is set up: answer the held frame, and time runs
+                sim.arrival_s = sim.first_arrival_s = time.monotonic()  # its answer is not late: it was held
+                ground.telemetry.reset()
+            elif frame is not None and self.options.hold_start and core.frame is None:
+                held, held_since = frame, time.monotonic()
+                core.sense(frame, sim.gps)   # the preflight checks' data
+                last_frame_wall = held_since
+                self.say("holding simulated time at the first frame until the vehicle is armed and flying",
+                         Severity.INFO, state="holding")
+                continue
             if frame is None:
                 continue
             if sim.resets and core.frame is not None and frame.time_usec <= core.frame.time_usec:

@@ -43,6 +43,9 @@ class FlightMetrics:
     #                                     last tick, the end of its hold; None: no such item
     touchdown_speed_mps: float | None   # descent speed just before ground contact; None: no landing
     landing_error_m: float | None       # horizontal distance from the landing point; None: no landing
+    flown_until_s: float | None = None  # simulated time of the last tick a controller flew (where the flight
+    #                                     ended, whenever the log stops); None: it never flew
+    disarmed: bool = False              # armed, and disarmed again by the end of the log
 
 
 def planned_path(items: list[MissionItem], home: GeodeticOrigin, start_m: np.ndarray, ground_height_m: float,
@@ -122,9 +125,10 @@ def flight_metrics(ticks: list[dict], items: list[MissionItem], home: GeodeticOr
     ends_landed = bool(items) and items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
     flying = [t for t in ticks if t["controller"] != "idle"]
     share = sum(t["controller"] == "policy" for t in flying) / len(flying) if flying else 0.0
+    flown_until = flying[-1]["time_s"] if flying else None
     if armed_at is None:
         return FlightMetrics(len(items), len(reached), ends_landed, False, False, len(flying), share,
-                             math.nan, None, None, None)
+                             math.nan, None, None, None, flown_until)
     start = np.asarray(ticks[armed_at]["state"]["position_m"], dtype=float)
     path = planned_path(items, home, start, ground_height_m, rtl_altitude_m)
     errors, hold_end = [], {}
@@ -154,7 +158,8 @@ def flight_metrics(ticks: list[dict], items: list[MissionItem], home: GeodeticOr
         flying_ticks=len(flying), policy_share=share,
         cross_track_p95_m=float(np.percentile(errors, 95)) if errors else math.nan,
         heading_error_p95_deg=math.degrees(float(np.percentile(list(hold_end.values()), 95))) if hold_end else None,
-        touchdown_speed_mps=touchdown, landing_error_m=landing_error)
+        touchdown_speed_mps=touchdown, landing_error_m=landing_error, flown_until_s=flown_until,
+        disarmed=not ticks[-1]["armed"])
 
 
 def touchdown_speed_mps(ticks: list[dict], rest_height_m: float, contact_margin_m: float = 0.01,

@@ -54,12 +54,12 @@ def test_a_tiny_campaign_writes_a_row_per_case_with_its_outcome(embedded):
     assert dead["faults"].endswith("dead_motor.yaml")
     assert dead["completed"] == "False" and dead["reached"] == "0/3" and dead["failsafes"] == "1"
     assert "no control margin: disarming" in dead["failsafe_events"]
-    assert dead["problem"] == "the mission did not complete within 20 s simulated"
+    assert dead["problem"] == "the vehicle disarmed after 0 of 3 items"
     table = (out / "campaign.md").read_text()
     assert "| 000 | hover | quadcopter | none | none | 0 | yes | 3/3 | 0 |" in table
     assert "2 flights on 2 workers (embedded Ray)" in table
     assert "campaign: 2 cases, 1 completed, 1 failing" in done.stdout
-    assert f"campaign: failing: {dead['case']}: the mission did not complete" in done.stdout
+    assert f"campaign: failing: {dead['case']}: the vehicle disarmed after 0 of 3 items" in done.stdout
 
 
 def test_a_failing_case_keeps_its_folder_and_a_passing_one_does_not(embedded):

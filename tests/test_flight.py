@@ -331,3 +331,28 @@ def test_a_motor_failing_in_flight_without_a_control_margin_lands_the_vehicle_un
     touchdown = next(t for t in ticks if t["time_s"] > failed_at and t["landed"])
     assert abs(touchdown["state"]["velocity_mps"][2]) < 1.0
     assert tilt_cosine(ticks[-1]["state"]["quaternion_wxyz"]) > 0.9  # upright on the ground: landed, not crashed
+
+
+def test_a_held_start_flies_the_same_flight_however_long_the_ground_tool_takes(tmp_path):
+    """--hold-start (campaigns use it): simulated time waits at the first frame until the mission
+    starts, so a seeded flight is the same flight in simulated time whether the tool is quick or slow."""
+    items = load_mission(MISSIONS / "hover.plan").items
+    flights = []
+    for run, pause_s in (("quick", 0.0), ("slow", 1.0)):
+        processes = launch(tmp_path / run, "tiltrotor", estimator="sensors", sitl_args=["--sensor-noise", "typical",
+                           "--duration", "6"], autopilot_args=["--hold-start"])
+        try:
+            link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
+            link.wait_armable()
+            time.sleep(pause_s)
+            link.upload(items)
+            link.arm(True)
+            time.sleep(pause_s)
+            link.start_mission()
+            processes.sitl.wait(timeout=120)  # it serves 6 s of simulated time from the mission's start
+        finally:
+            processes.stop()
+        flights.append([(t["time_usec"], t["state"], t["command"], t["mode"]) for _, _, t in
+                        read_messages(processes.log_path, ["/tick"])])
+    assert len(flights[0]) == 600 and flights[0][0][0] == 0 and flights[0][-1][3] == "MISSION"
+    assert flights[0] == flights[1]

@@ -175,12 +175,14 @@ def fly(flight: Flight, folder: Path, timeout_s: float) -> dict:
     ticks = pilot.ticks_by_controller
     flying = sum(n for who, n in ticks.items() if who != "idle")
     failsafes = [event["message"] for event in record.topic("/events") if event.get("kind") in FAILSAFE_KINDS]
-    return {**outcome, "completed": status == 0 and metrics.completed, "reached": f"{metrics.reached}/{metrics.items}",
+    if metrics.disarmed and not metrics.completed:   # from the log: a watcher on the wall clock may miss a quick disarm
+        problem = f"the vehicle disarmed after {metrics.reached} of {metrics.items} items"
+    return {**outcome, "problem": problem, "completed": status == 0 and metrics.completed, "reached": f"{metrics.reached}/{metrics.items}",
             "policy_share": ticks.get("policy", 0) / flying if flying else 0.0,
             "cross_track_p95_m": metrics.cross_track_p95_m, "heading_error_p95_deg": metrics.heading_error_p95_deg,
             "touchdown_speed_mps": metrics.touchdown_speed_mps, "landing_error_m": metrics.landing_error_m,
             "failsafes": len(failsafes), "failsafe_events": "; ".join(failsafes), "deadline_misses": pilot.deadline_misses, "late_frames": sim.late_frames,
-            "simulated_s": pilot.time_s}
+            "simulated_s": metrics.flown_until_s if metrics.flown_until_s is not None else pilot.time_s}
 
 
 def fly_case(case: Case, folder: Path, jitter_ms: float, gust_spec: str, policy: str | None, timeout_s: float) -> dict:
