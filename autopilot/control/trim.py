@@ -20,7 +20,6 @@ import numpy as np
 
 from vectorpilot.config import param
 from vectorpilot.messages import Setpoint, VehicleState
-from vectorpilot.observation import heading_rotation
 from vectorpilot.rotations import yaw_error_rad
 
 
@@ -37,25 +36,32 @@ class TrimSettings:
 
 
 class SetpointTrim:
+    """In Python floats: it runs every tick on 3-vectors, where numpy's cost per call dominates."""
+
     def __init__(self, settings: TrimSettings | None = None):
         self.settings = settings or TrimSettings()
-        self.offset_m = np.zeros(3)      # heading frame
+        self.offset_m = [0.0, 0.0, 0.0]   # heading frame
         self.yaw_offset_rad = 0.0
 
     def reset(self) -> None:
-        self.offset_m[:] = 0.0
+        self.offset_m = [0.0, 0.0, 0.0]
         self.yaw_offset_rad = 0.0
 
     def update(self, state: VehicleState, setpoint: Setpoint, dt: float) -> Setpoint:
         s = self.settings
         if s.gain_per_s <= 0.0 and s.yaw_gain_per_s <= 0.0:
             return setpoint
-        turn = heading_rotation(setpoint.yaw_rad)
-        error = turn @ (state.position_m - setpoint.position_m)
+        # the world -> heading frame rotation Rz(-yaw), as vectorpilot.observation.heading_rotation
+        c, n = math.cos(setpoint.yaw_rad), math.sin(setpoint.yaw_rad)
+        dx, dy, dz = (state.position_m - setpoint.position_m).tolist()
+        error = (c * dx + n * dy, c * dy - n * dx, dz)
         yaw_error = yaw_error_rad(state.quaternion_wxyz, setpoint.yaw_rad)
-        if float(np.linalg.norm(error)) < s.zone_m and abs(yaw_error) < s.yaw_zone_rad:
-            self.offset_m = np.clip(self.offset_m + s.gain_per_s * dt * error, -s.limit_m, s.limit_m)
+        if math.sqrt(sum(e * e for e in error)) < s.zone_m and abs(yaw_error) < s.yaw_zone_rad:
+            step, limit = s.gain_per_s * dt, s.limit_m
+            self.offset_m = [min(limit, max(-limit, o + step * e)) for o, e in zip(self.offset_m, error)]
             yaw_limit = s.yaw_zone_rad
             self.yaw_offset_rad = min(yaw_limit, max(-yaw_limit, self.yaw_offset_rad + s.yaw_gain_per_s * dt * yaw_error))
-        return dataclasses.replace(setpoint, position_m=setpoint.position_m - turn.T @ self.offset_m,
-                                   yaw_rad=setpoint.yaw_rad - self.yaw_offset_rad)
+        ox, oy, oz = self.offset_m
+        shift = np.array([c * ox - n * oy, n * ox + c * oy, oz])   # the offset back in the world frame
+        return Setpoint(position_m=setpoint.position_m - shift, yaw_rad=setpoint.yaw_rad - self.yaw_offset_rad,
+                        velocity_mps=setpoint.velocity_mps, max_speed_mps=setpoint.max_speed_mps)
