@@ -30,7 +30,8 @@ class SimClient:
         self.mav = new_mavlink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID)
         self.rx = new_mavlink(AUTOPILOT_SYSTEM_ID, AUTOPILOT_COMPONENT_ID)
         self.frames = SensorFrameAssembler(params.has_tilt)
-        self.rejected = 0
+        self.rejected = 0            # frames refused (non-finite values, not a unit quaternion)
+        self.malformed = 0           # bad CRCs, noise, cut packets: dropped
         self.duplicates = 0
         self.last_answer: bytes | None = None   # the last command sent, resent if its frame comes again
         self.answered_usec = -1
@@ -93,6 +94,9 @@ class SimClient:
     def _parse(self, data: bytes) -> SensorFrame | None:
         frame = None
         for name, body in decode_datagram(self.rx, data):
+            if name == "BAD_DATA":
+                self.malformed += 1
+                continue
             if name == "HIL_GPS":
                 self.gps = decode_gps(body)
                 continue

@@ -30,6 +30,14 @@ class GroundCounts:
 
 
 @dataclasses.dataclass
+class SimLinkCounts:
+    malformed: int                    # bad CRCs, noise, cut packets
+    rejected: int                     # whole frames refused (non-finite values, not a unit quaternion)
+    duplicates: int                   # frames seen again (the simulator resends one it has no answer to)
+    resets: int                       # the simulator's clock went backwards: it restarted
+
+
+@dataclasses.dataclass
 class AutopilotSummary:
     vehicle: str
     controller: str
@@ -44,6 +52,7 @@ class AutopilotSummary:
     ticks_per_s: float | None
     control: ControlTiming
     ground: GroundCounts
+    sim_link: SimLinkCounts
     hover_setpoint_m: list[float] | None = None   # a scripted hover's point ...
     hover_error_m: float | None = None            # ... and the final distance from it
     log: str | None = None
@@ -53,7 +62,7 @@ class AutopilotSummary:
     @classmethod
     def of(cls, process, hover_m: np.ndarray | None = None) -> "AutopilotSummary":
         """From an `autopilot.process.AutopilotProcess` after its run."""
-        core, port, d = process.core, process.port, process.deadlines
+        core, port, d, sim = process.core, process.port, process.deadlines, process.sim
         frame = core.frame
         position = frame.state.position_m if frame is not None else None
         wall = ticks_per_s = None
@@ -69,6 +78,7 @@ class AutopilotSummary:
             ticks_per_s=ticks_per_s,
             control=ControlTiming(d.missed, d.skipped, d.response.as_dict(), list(d.missed_at_s)),
             ground=GroundCounts(port.received, port.malformed, port.incomplete, port.rejected_unsigned, port.shed),
+            sim_link=SimLinkCounts(sim.malformed, sim.rejected, sim.duplicates, sim.resets),
             hover_setpoint_m=[float(v) for v in hover_m] if hover_m is not None else None,
             hover_error_m=float(np.linalg.norm(position - hover_m)) if hover_m is not None and position is not None else None,
             log=str(process.log.path) if process.log and process.log.path else None)
@@ -84,6 +94,7 @@ class AutopilotSummary:
     def read(cls, path: str | Path) -> "AutopilotSummary":
         data = json.loads(Path(path).read_text())
         data["control"], data["ground"] = ControlTiming(**data["control"]), GroundCounts(**data["ground"])
+        data["sim_link"] = SimLinkCounts(**data["sim_link"])
         return cls(**data)
 
     def describe(self) -> str:
@@ -106,6 +117,9 @@ class AutopilotSummary:
         text += (f"; ground link: {g.received} messages received, {g.malformed} malformed dropped, "
                  f"{g.incomplete} datagrams without a whole message, {g.rejected_unsigned} rejected "
                  f"for want of a valid signature, {g.shed} shed from senders further ahead than it serves")
+        s = self.sim_link
+        text += (f"; sim link: {s.malformed} malformed and {s.rejected} refused frames dropped, {s.duplicates} "
+                 f"duplicates, {s.resets} simulator restarts")
         if self.log:
             text += f"; log {self.log}"
         return text

@@ -154,5 +154,6 @@ def test_fuzzed_datagrams_at_both_ends_of_the_sim_link_do_not_stop_a_flight():
     thread.join(5)
     assert not thread.is_alive() and server.counters.commands_applied == 20
     assert server.counters.malformed > 20  # bad CRCs, bad prefixes: counted, never flown
+    assert client.malformed > 20           # and at the autopilot's end, counted for its summary
     server.close()
     stranger.close()
