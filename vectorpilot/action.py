@@ -32,18 +32,15 @@ def scale_action(action: np.ndarray, params: VehicleParams) -> tuple[np.ndarray,
 
     Actions outside [-1, 1] are clipped first: the policy's Gaussian samples may exceed it.
     """
-    a = np.clip(action, -1.0, 1.0)
+    a = np.minimum(np.maximum(action, -1.0), 1.0)   # np.clip's bits, without its Python wrapper's cost
     half_range = (params.thrust_max_n - params.thrust_min_n) / 2.0
-    thrust = np.clip(params.hover_thrust_n + a[..., :4] * half_range, params.thrust_min_n, params.thrust_max_n)
+    thrust = np.minimum(np.maximum(params.hover_thrust_n + a[..., :4] * half_range, params.thrust_min_n),
+                        params.thrust_max_n)
     tilt_rate = a[..., 4:8] * params.tilt_rate_max_rads
     return thrust, tilt_rate
 
 
 def command_from_action(action: np.ndarray, params: VehicleParams) -> ActuatorCommand:
-    """One vehicle's ActuatorCommand from a validated policy action: `scale_action`'s operations
-    in Python floats (the same bits), since numpy's per-call cost dominates on one vehicle."""
-    a = [min(max(v, -1.0), 1.0) for v in check_action(action, params.n_actuators).tolist()]
-    half_range = (params.thrust_max_n - params.thrust_min_n) / 2.0
-    low, high, hover = params.thrust_min_n, params.thrust_max_n, params.hover_thrust_n
-    thrust = np.array([min(max(hover + v * half_range, low), high) for v in a[:4]])
-    return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=np.array([v * params.tilt_rate_max_rads for v in a[4:8]]))
+    """One vehicle's ActuatorCommand from a validated policy action."""
+    thrust, tilt_rate = scale_action(check_action(action, params.n_actuators), params)
+    return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt_rate)
