@@ -169,7 +169,7 @@ class AutopilotProcess:
             if held is not None:
                 ground.send_telemetry(time.monotonic() - held_since)  # on the wall clock while simulated time stands still
                 ground.flush()
-                if not (core.armed and core.navigator.mode is not FlightMode.HOLD):
+                if not core.armed or core.navigator.mode is FlightMode.HOLD:
                     continue
                 frame, held = held, None   # the flight is set up: answer the held frame, and time runs
                 sim.arrival_s = sim.first_arrival_s = time.monotonic()  # its answer is not late: it was held
