@@ -19,7 +19,8 @@ from collections import deque
 from typing import Callable, Iterator
 
 from vectorpilot import signing
-from vectorpilot.simlink import new_mavlink, parse_datagram
+from vectorpilot.simlink import new_mavlink
+from vectorpilot.simlink_codec import parse_datagram
 
 GCS_PORT = 14550
 API_PORT = 14540

@@ -19,7 +19,8 @@ from vectorpilot.events import Event, EventKind, Severity
 from vectorpilot.mission import NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT, MissionItem
 from vectorpilot.modes import FlightMode
 from vectorpilot.rotations import tilt_cosine
-from vectorpilot.simlink import new_mavlink, parse_datagram
+from vectorpilot.simlink import new_mavlink
+from vectorpilot.simlink_codec import parse_datagram
 from vectorpilot.vehicle import load_vehicle
 
 

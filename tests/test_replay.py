@@ -16,7 +16,8 @@ from vectorpilot.flight_log import load_log
 from replay.resim import resimulate
 from replay.stream import stream
 from sitl.summary import SimSummary
-from vectorpilot.simlink import new_mavlink, parse_datagram
+from vectorpilot.simlink import new_mavlink
+from vectorpilot.simlink_codec import parse_datagram
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 

@@ -9,7 +9,8 @@ from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
 from vectorpilot import simlink_codec as codec
-from vectorpilot.simlink import new_mavlink, parse_datagram
+from vectorpilot.simlink import new_mavlink
+from vectorpilot.simlink_codec import parse_datagram
 
 LAYOUTS = list(codec.LAYOUTS.values())
 MAVLINK1_LAYOUTS = [layout for layout in LAYOUTS if layout.msg_id < 256]  # MAVLink 1 ids are one byte

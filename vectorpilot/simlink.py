@@ -32,7 +32,6 @@ from vectorpilot import simlink_codec as codec
 from vectorpilot.frames import enu_to_ned, flu_to_frd, frd_to_flu, ned_to_enu, quat_enu_flu_to_ned_frd, quat_ned_frd_to_enu_flu
 from vectorpilot.environment import pressure_altitude_m
 from vectorpilot.messages import NO_TILT, ActuatorCommand, VehicleState
-from vectorpilot.simlink_codec import parse_datagram  # noqa: F401  (the sim link's datagram parser, for its importers)
 from vectorpilot.vehicle import VehicleParams
 
 SIM_HOST = "127.0.0.1"

@@ -152,7 +152,7 @@ def decode_datagram(mav: mavlink.MAVLink, data: bytes) -> list[tuple[str, object
     """The messages of one UDP datagram, in order, as (message name, body): for the messages of
     `LAYOUTS` the body is the tuple of field values in wire order, however the packet came
     (MAVLink 1 and signed ones through pymavlink); for any other it is pymavlink's message
-    object, "BAD_DATA" included, exactly as `simlink.parse_datagram` gives them.
+    object, "BAD_DATA" included, exactly as `parse_datagram` gives them.
 
     Packets are framed as pymavlink frames them (a byte that is no start marker begins a run
     of bad data up to the next marker; a marker's packet is as long as its header says), so

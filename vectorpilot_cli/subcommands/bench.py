@@ -449,7 +449,8 @@ def _flood(port: int, rate_hz: float, stop, counts: dict) -> None:
     """A ground station gone wild: valid requests at `rate_hz` to the autopilot it hears on `port`."""
     import socket
 
-    from vectorpilot.simlink import new_mavlink, parse_datagram
+    from vectorpilot.simlink import new_mavlink
+    from vectorpilot.simlink_codec import parse_datagram
 
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", port))
