@@ -287,7 +287,10 @@ class FlightCore:
         for finding in self.health.update(command, self.frame.state, dt, armed=self.armed, airborne=airborne):
             action = ACTUATOR_FAILURE_ACTIONS.get(self.failsafe.settings.actuator_failure_action)
             if finding.motor is not None:
+                # The policy trained on motors within a tenth of their thrust: the PID, told this
+                # motor's share, flies on (a flight-task policy sat short of every waypoint).
                 self.pid.degrade_motor(finding.motor, finding.share)
+                self.supervisor.actuator_fault = f"{finding.actuator} weak"
             if not finding.can_fly_on:
                 self.supervisor.actuator_fault = f"{finding.actuator} failed"
 
@@ -305,7 +308,7 @@ class FlightCore:
                 report(f": {action.name}", Severity.CRITICAL, action.name)
                 self.set_mode(action)
             else:
-                report("; flying on", Severity.CRITICAL, "none")
+                report("; flying on" + (" on the PID" if finding.motor is not None else ""), Severity.CRITICAL, "none")
 
     def _record(self, command: ActuatorCommand) -> TickRecord:
         frame, estimate, sp, nav, f32 = self.frame, self.state, self.setpoint, self.navigator, _float32

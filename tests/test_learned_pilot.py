@@ -1,4 +1,4 @@
-"""The shipped flight-task quadcopter policy flying whole missions through both processes, as a
+"""The shipped flight-task policies flying whole missions through both processes, as a
 real vehicle would: on the sensor estimator over noisy sensors, through a late real-time sim
 link, from lift-off to touchdown, facing the headings the mission commands."""
 
@@ -16,16 +16,17 @@ REAL_TIME_30_MS = ["--sitl-arg=--realtime", "--autopilot-arg=--realtime", "--sit
                    "--sitl-arg=--jitter-ms=2"]
 
 
-def fly(tmp_path, mission, *args):
-    result = subprocess.run([sys.executable, "-m", "vectorpilot", "fly", mission, "--vehicle", "quadcopter", *args,
+def fly(tmp_path, mission, *args, vehicle="quadcopter"):
+    result = subprocess.run([sys.executable, "-m", "vectorpilot", "fly", mission, "--vehicle", vehicle, *args,
                              "--out", str(tmp_path)], capture_output=True, text=True, timeout=240)
     assert result.returncode == 0, result.stdout + result.stderr
     record = load_log(tmp_path / "flight.mcap", ["/tick", "/events", "/mission"])
     return record, log_metrics(record, NavigatorSettings().ground_height_m, 3.0)
 
 
-def test_the_shipped_quadcopter_policy_is_a_ground_trained_heading_tracking_flight_policy():
-    actor = NumpyActor.load(shipped_policy("quadcopter"))
+@pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
+def test_the_shipped_policy_is_a_ground_trained_heading_tracking_flight_policy(vehicle):
+    actor = NumpyActor.load(shipped_policy(vehicle))
     assert actor.layout.heading_frame and actor.layout.action_history > 0 and actor.ground
 
 
@@ -44,3 +45,12 @@ def test_the_learned_pilot_faces_the_headings_the_mission_commands(tmp_path):
     record, metrics = fly(tmp_path, "headings")
     assert metrics.completed and metrics.policy_share == pytest.approx(1.0)
     assert metrics.heading_error_p95_deg < 10.0, metrics
+
+
+def test_the_learned_tilt_rotor_pilot_flies_the_headings_mission_lift_off_to_touchdown_facing_each_heading(tmp_path):
+    record, metrics = fly(tmp_path, "headings", vehicle="tiltrotor")
+    assert metrics.completed and metrics.landed
+    assert metrics.policy_share == pytest.approx(1.0)     # lift-off and touchdown included
+    assert metrics.heading_error_p95_deg < 5.0, metrics
+    flying = [t for t in record.topic("/tick") if t["controller"] != "idle"]
+    assert flying[0]["controller"] == "policy" and flying[-1]["controller"] == "policy"

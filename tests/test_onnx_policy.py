@@ -45,8 +45,8 @@ def test_the_onnx_file_passes_onnx_s_checker_and_runs_batched(exported):
     import onnxruntime
 
     session = onnxruntime.InferenceSession(str(exported["tiltrotor"]), providers=["CPUExecutionProvider"])
-    obs = np.random.default_rng(1).normal(size=(32, 22)).astype(np.float32)
     actor = NumpyActor.load(shipped_policy("tiltrotor"))
+    obs = np.random.default_rng(1).normal(size=(32, actor.layout.dim(True))).astype(np.float32)
     np.testing.assert_allclose(session.run(None, {"obs": obs})[0], np.array([actor(o) for o in obs]), atol=1e-5)
 
 
