@@ -2,7 +2,8 @@
 
 The RL actor flies while it can be trusted; the PID takes over in the same tick when
 there is no policy, the policy's output is not finite, the state is outside the envelope
-the policy was trained on, the policy missed its compute deadline, or the operator asks.
+the policy was trained on, the policy missed its compute deadline, an actuator has failed
+or weakened beyond what the policy trained with, or the operator asks.
 It hands back only after the state has stayed inside a tighter envelope for
 `handback_s` (hysteresis), so a vehicle near the edge does not chatter between the two.
 A policy trained on the ground (its file says so) flies from the first armed tick, lift-off
