@@ -306,7 +306,10 @@ def udp_addresses_of(pid: int) -> list[str]:
 
     inodes = set()
     for fd in os.listdir(f"/proc/{pid}/fd"):
-        target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except FileNotFoundError:   # closed since the listing (a starting process opens and closes files)
+            continue
         if target.startswith("socket:["):
             inodes.add(target[8:-1])
     addresses = []
