@@ -288,7 +288,7 @@ class FlightCore:
             action = ACTUATOR_FAILURE_ACTIONS.get(self.failsafe.settings.actuator_failure_action)
             if finding.motor is not None:
                 # The policy trained on motors within a tenth of their thrust: the PID, told this
-                # motor's share, flies on (a flight-task policy sat short of every waypoint).
+                # motor's share, flies on (the flight-task policies sat short of the waypoints and timed out).
                 self.pid.degrade_motor(finding.motor, finding.share)
                 self.supervisor.actuator_fault = f"{finding.actuator} weak"
             if not finding.can_fly_on:

@@ -5,7 +5,7 @@
 #   the tilt-rotor's exploration before it has learned to fly: every such run stalled at a
 #   mean episode of about 1 s, whatever else was on or off;
 # - a control delay of 0-4 periods, what a 30 ms sim link gives (flight.yaml: 0-8); at 0-8
-#   the tilt-rotor stalls even with nothing else on;
+#   the tilt-rotor stalls with only the ground episodes besides;
 # - only the previous action in the observation (RAPTOR's; flight.yaml: the last 8): the
 #   longer history stalls the tilt-rotor with nothing else on.
 # Its layout differs from flight.yaml's quadcopter, so there is no developmental stage from
