@@ -279,6 +279,8 @@ class FlightCore:
             self._emit_current()
         if guidance.finished:
             self._emit(EventKind.MISSION, "mission finished", change="finished")
+        if guidance.failure is not None:
+            self._emit(EventKind.MISSION, guidance.failure, Severity.CRITICAL, change="failed")
         if guidance.mode_changed_to is not None:
             self._emit(EventKind.MODE, f"mode {guidance.mode_changed_to.name}", mode=guidance.mode_changed_to.name)
 

@@ -14,7 +14,9 @@ The setpoint's heading (its yaw: internal frame, 0 = east, counter-clockwise) tu
 heading at arming. The target comes from the mission (param4 of a waypoint, takeoff or land;
 CONDITION_YAW), a command, or, where an item leaves it NaN, from the heading mode
 (MPC_YAW_MODE, PX4's values). HOLD, POSCTL, TAKEOFF and LAND keep the target they find; a
-return faces home on its way back (PX4's RTL).
+return faces home on its way back (PX4's RTL). A waypoint with a heading of its own starts its
+hold once the vehicle faces it within MIS_YAW_ERR (PX4's heading acceptance; MIS_YAW_TMT
+bounds the wait). A takeoff climbs at MPC_TKO_SPEED.
 """
 
 from __future__ import annotations
@@ -49,6 +51,11 @@ class NavigatorSettings:
     cruise_speed_mps: float = param(1.5, unit="m/s", lo=0.1, hi=10.0, doc="mission speed", ground="MPC_XY_CRUISE")
     climb_speed_mps: float = param(1.0, unit="m/s", lo=0.1, hi=5.0, doc="takeoff climb speed", ground="MPC_TKO_SPEED")
     land_speed_mps: float = param(0.5, unit="m/s", lo=0.1, hi=3.0, doc="landing descent speed", ground="MPC_LAND_SPEED")
+    land_crawl_speed_mps: float = param(0.3, unit="m/s", lo=0.05, hi=3.0, ground="MPC_LAND_CRWL",
+                                        doc="landing descent speed below MPC_LAND_ALT3 (PX4 crawls on a distance sensor; "
+                                            "here the height above home, the simulated ground being flat)")
+    land_crawl_height_m: float = param(1.0, unit="m", lo=0.0, hi=20.0, ground="MPC_LAND_ALT3",
+                                       doc="height above home under which a landing crawls (0: never)")
     rtl_altitude_m: float = param(3.0, unit="m", lo=0.5, hi=100.0, doc="return altitude above home", ground="RTL_RETURN_ALT")
     carrot_lead_m: float = param(1.0, unit="m", lo=0.1, hi=1.5, doc="how far the setpoint may lead the vehicle",
                                  ground="NAV_CARROT_LEAD")
@@ -60,7 +67,13 @@ class NavigatorSettings:
                                      doc="how fast the setpoint's heading turns, deg/s")
     heading_lock_m: float = 1.0            # nearer than this (horizontally) to what it faces, the heading is kept
     heading_speed_mps: float = 0.5         # slower than this, "along the trajectory" keeps the heading
-    yaw_first_error_rad: float = math.radians(12.0)  # MPC_YAW_MODE 4 moves on within this (PX4's MIS_YAW_ERR)
+    yaw_acceptance_rad: float = param(math.radians(12.0), unit="rad", lo=math.radians(1.0), hi=math.radians(90.0),
+                                 ground="MIS_YAW_ERR", scale=180.0 / math.pi,
+                                 doc="heading acceptance, deg: a waypoint's hold starts once the vehicle faces its "
+                                     "heading within this (MPC_YAW_MODE 4 moves on within it)")
+    yaw_timeout_s: float = param(-1.0, unit="s", lo=-1.0, hi=3600.0, ground="MIS_YAW_TMT",
+                                 doc="how long a waypoint waits for its heading before the mission fails to HOLD "
+                                     "(-1: waits as long as it takes)")
     ground_height_m: float = 0.04          # the centre of mass above the ground when landed
     landed_height_m: float = 0.15          # below this, slow and descending = landed
     landed_time_s: float = 0.5
@@ -76,6 +89,7 @@ class Guidance:
     finished: bool = False
     landed_now: bool = False                   # touched down this tick (the loop disarms)
     mode_changed_to: FlightMode | None = None  # the navigator changed mode itself (takeoff done, mission done)
+    failure: str | None = None                 # why the mission stopped in HOLD (a heading not reached in time)
 
     def given(self, setpoint: Setpoint | None) -> "Guidance":
         """This tick's guidance with its setpoint (the navigator hands each tick's object over once)."""
@@ -109,6 +123,8 @@ class Navigator:
         self._yaw_turn = 0                       # CONDITION_YAW's way round: 1 counter-clockwise, -1 clockwise, 0 shortest
         self._yaw_rate: float | None = None      # CONDITION_YAW's rate until it arrives (None: yaw_rate_max_rads)
         self._yaw_carry = False                  # a CONDITION_YAW item's heading holds through the next positional item
+        self._heading_commanded = False          # the current item has a heading of its own (it waits to face it)
+        self._reached_at = 0.0                   # when the current item's position was reached
 
     @property
     def landing(self) -> bool:
@@ -185,7 +201,7 @@ class Navigator:
         `direction` is -1 (ArduPilot's reading: a relative 270 turns 270). At `rate_degps` (0:
         MPC_YAWRAUTO_MAX, which it never exceeds). The heading holds until something else sets one.
         As a mission item it is reached at once (PX4 waits for the heading): the turn goes on while
-        the next item is flown."""
+        the next item is flown, whose hold waits for it (MIS_YAW_ERR)."""
         rate = math.radians(rate_degps) if rate_degps > 0 else None
         if relative and self._yaw is not None:
             clockwise = direction != -1
@@ -234,7 +250,8 @@ class Navigator:
             return out.given(None if self.landed else Setpoint(position_m=here.copy(), yaw_rad=self._yaw))
         if self.landed and self._goal[2] <= here[2] + 0.05:
             return out.given(None)
-        speed = self.settings.land_speed_mps if self._landing else self._speed if aligned else 0.0
+        speed = self._landing_speed(here) if self._landing else self.settings.climb_speed_mps if self.taking_off \
+            else self._speed if aligned else 0.0
         return out.given(Setpoint(position_m=self._advance_carrot(here, speed, dt), yaw_rad=self._yaw))
 
     # -- the heading ------------------------------------------------------------
@@ -254,7 +271,7 @@ class Navigator:
         if target is None:
             target = self._auto_heading(state)
             if target is not None and self.settings.yaw_mode == YAW_WAYPOINT_FIRST and self.mode is FlightMode.MISSION:
-                aligned = abs(yaw_error_rad(state.quaternion_wxyz, target)) < self.settings.yaw_first_error_rad
+                aligned = abs(yaw_error_rad(state.quaternion_wxyz, target)) < self.settings.yaw_acceptance_rad
         if target is None:
             return aligned
         rate = self.settings.yaw_rate_max_rads if self._yaw_rate is None else min(self._yaw_rate, self.settings.yaw_rate_max_rads)
@@ -308,6 +325,12 @@ class Navigator:
         elif at_altitude:
             self._goal = np.array([self.home_m[0], self.home_m[1], goal[2]])
 
+    def _landing_speed(self, here: np.ndarray) -> float:
+        """MPC_LAND_SPEED, slowing to MPC_LAND_CRWL for the last MPC_LAND_ALT3 above the ground."""
+        s = self.settings
+        low = here[2] - self.home_m[2] < s.land_crawl_height_m
+        return min(s.land_speed_mps, s.land_crawl_speed_mps) if low else s.land_speed_mps
+
     def _begin_landing(self, here: np.ndarray) -> None:
         self._landing = True
         self._goal = np.array([here[0], here[1], self.home_m[2] - 0.5])  # below the ground: descend until contact
@@ -351,6 +374,7 @@ class Navigator:
         if item.command not in POSITIONAL and item.command != NAV_RETURN_TO_LAUNCH:
             return
         heading, carried, self._yaw_carry = item_heading_deg(item), self._yaw_carry, False
+        self._heading_commanded = heading is not None or carried
         if heading is not None:
             self._aim(yaw_from_heading_deg(heading))
         elif carried:
@@ -401,12 +425,33 @@ class Navigator:
                 if not reached:
                     return
                 self._item_reached = True
-                self._hold_until = state.time_s + (item.param1 if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) else 0.0)
+                self._reached_at = state.time_s
                 out.reached.append(self.current)
+            if self._hold_until is None:
+                if not self._facing(state, out):
+                    return
+                self._hold_until = state.time_s + (item.param1 if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) else 0.0)
             if state.time_s < self._hold_until:
                 return
             if not self._item_done(out):
                 return
+
+    def _facing(self, state: VehicleState, out: Guidance) -> bool:
+        """PX4's heading acceptance: an item with a heading of its own (param4, or a CONDITION_YAW
+        before it) starts its hold once the vehicle faces it within MIS_YAW_ERR; past MIS_YAW_TMT
+        (when set) the mission fails to HOLD. Takeoff and a heading the mode chooses never wait."""
+        item = self.items[self.current]
+        if self._yaw_target is None or item.command == NAV_TAKEOFF or not self._heading_commanded:
+            return True
+        if abs(yaw_error_rad(state.quaternion_wxyz, self._yaw_target)) < self.settings.yaw_acceptance_rad:
+            return True
+        timeout = self.settings.yaw_timeout_s
+        if timeout >= 0.0 and state.time_s - self._reached_at >= timeout:
+            out.failure = f"item {self.current}: unable to reach heading within {timeout:g} s (MIS_YAW_TMT)"
+            self.mode = out.mode_changed_to = FlightMode.HOLD
+            self._goal = state.position_m.copy()
+            self._keep_heading()
+        return False
 
     def _item_done(self, out: Guidance) -> bool:
         """Move to the next item; False when the mission waits (end, or autocontinue off)."""

@@ -19,7 +19,7 @@ def test_the_flight_benchmark_flies_the_hover_mission_and_writes_its_row(tmp_pat
     assert row["completed"] == "True" and row["reached"] == "3/3" and row["problem"] == ""
     assert float(row["policy_share"]) == 0.0
     assert float(row["cross_track_p95_m"]) < 0.1             # straight up, hold, straight down
-    assert 0.3 < float(row["touchdown_speed_mps"]) < 0.7     # the PID descends at MPC_LAND_SPEED, 0.5 m/s
+    assert 0.2 < float(row["touchdown_speed_mps"]) < 0.45    # the PID's last metre crawls at MPC_LAND_CRWL, 0.3 m/s
     assert float(row["landing_error_m"]) < 0.05
     assert row["heading_error_p95_deg"] == ""                # the hover mission commands no yaw
     table = (out / "flights.md").read_text()

@@ -54,8 +54,8 @@ class Kinematic:
     """A vehicle that moves toward its setpoint (velocity 4/s times the error, at most 3 m/s) and turns
     toward its yaw at most 90 deg/s, with a starting heading."""
 
-    def __init__(self, nav, heading_deg=90.0):
-        self.nav, self.yaw = nav, yaw_from_heading_deg(heading_deg)
+    def __init__(self, nav, heading_deg=90.0, turn_degps=90.0):
+        self.nav, self.yaw, self.turn_rads = nav, yaw_from_heading_deg(heading_deg), math.radians(turn_degps)
         self.position, self.velocity, self.t = np.array([0.0, 0.0, 0.04]), np.zeros(3), 0.0
         self.log = []   # (t, position, heading deg, guidance)
 
@@ -71,7 +71,7 @@ class Kinematic:
                 step = guidance.setpoint.position_m - self.position
                 self.velocity = 4.0 * step / max(1.0, 4.0 * np.linalg.norm(step) / 3.0)
                 self.position = self.position + self.velocity * DT
-                self.yaw = turn_toward(self.yaw, guidance.setpoint.yaw_rad, math.radians(90) * DT)[0]
+                self.yaw = turn_toward(self.yaw, guidance.setpoint.yaw_rad, self.turn_rads * DT)[0]
             self.t += DT
         return self
 
@@ -82,10 +82,10 @@ class Kinematic:
         return {seq: t for t, _, _, g in self.log for seq in g.reached}
 
 
-def fly(items, settings=None, heading_deg=90.0):
+def fly(items, settings=None, heading_deg=90.0, turn_degps=90.0):
     nav = Navigator(settings or NavigatorSettings(), HOME)
     nav.set_mission(items)
-    vehicle = Kinematic(nav, heading_deg)
+    vehicle = Kinematic(nav, heading_deg, turn_degps)
     nav.arm(True, vehicle.state())
     assert nav.set_mode(FlightMode.MISSION, vehicle.state()) is None
     return nav, vehicle
@@ -153,6 +153,30 @@ def test_yaw_mode_4_turns_to_the_waypoint_before_it_moves_on():
     assert 2 in reached
 
 
+def test_a_waypoints_hold_starts_only_once_the_vehicle_faces_its_heading():
+    items = [takeoff(), at(NAV_WAYPOINT, 0, 0, 2, hold=1.0, yaw=270.0), at(NAV_WAYPOINT, 0, 3, 2)]
+    nav, vehicle = fly(items, heading_deg=90.0, turn_degps=15.0)   # slower than the setpoint's 45 deg/s
+    vehicle.run(20.0)
+    reached = vehicle.reached_at()
+    faced = next(t for t, _, h, _ in vehicle.log if t > reached[1] and off(h, 270.0) < 12.0)   # MIS_YAW_ERR
+    assert faced - reached[1] > 5.0                        # the 180 deg turn at 15 deg/s took the time it took ...
+    assert reached[2] > faced + 1.0                        # ... and the 1 s hold began after it
+    moved_on = next(t for t, _, _, g in vehicle.log if g.setpoint is not None and g.setpoint.position_m[1] > 0.02)
+    assert faced + 1.0 - DT <= moved_on <= faced + 1.0 + 0.1   # the next leg starts as the hold ends
+
+
+def test_a_heading_not_reached_within_mis_yaw_tmt_stops_the_mission_in_hold_with_the_reason():
+    items = [takeoff(), at(NAV_WAYPOINT, 0, 0, 2, hold=1.0, yaw=270.0), at(NAV_WAYPOINT, 0, 3, 2)]
+    nav, vehicle = fly(items, NavigatorSettings(yaw_timeout_s=2.0), heading_deg=90.0, turn_degps=0.0)   # it cannot turn
+    vehicle.run(10.0)
+    failures = [(t, g.failure) for t, _, _, g in vehicle.log if g.failure]
+    reached = vehicle.reached_at()
+    assert len(failures) == 1 and "MIS_YAW_TMT" in failures[0][1]
+    assert failures[0][0] == pytest.approx(reached[1] + 2.0, abs=2 * DT)
+    assert nav.mode is FlightMode.HOLD and nav.current == 1 and 2 not in reached
+    assert np.linalg.norm(vehicle.position - [0.0, 0.0, 2.0]) < 0.35                      # holding where it was
+
+
 def test_a_condition_yaw_item_is_reached_at_once_and_its_heading_holds_for_the_next_waypoint_only():
     items = [takeoff(), at(NAV_WAYPOINT, 0, 0, 2), condition_yaw(0.0, rate=30.0, direction=1), at(NAV_WAYPOINT, 4, 0, 2, hold=12),
              at(NAV_WAYPOINT, 14, 0, 2)]
@@ -164,9 +188,11 @@ def test_a_condition_yaw_item_is_reached_at_once_and_its_heading_holds_for_the_n
     steps = [math.remainder(b - a, 360.0) for a, b in zip(headings, headings[1:])]
     turn = [s for (t, *_), s in zip(vehicle.log[1:], steps) if reached[2] < t < reached[2] + 8.0]
     assert all(0 <= s <= 30.0 * DT + 1e-9 for s in turn) and max(turn) > 0.29  # clockwise 90 -> 0, the long way, 30 deg/s
-    end_of_hold = [h for t, _, h, _ in vehicle.log if t <= reached[3] + 12.0][-1]
+    left = next(t for t, _, _, g in vehicle.log if g.setpoint is not None and g.setpoint.position_m[0] > 4.02)
+    assert left >= reached[3] + 12.0                                       # its hold began once it faced the heading
+    end_of_hold = [h for t, _, h, _ in vehicle.log if t < left][-1]
     assert off(end_of_hold, 0.0) < 1.0                                     # the waypoint's NaN yaw did not undo it
-    after = [h for t, p, h, _ in vehicle.log if t > reached[3] + 14.5 and p[0] < 12.0]
+    after = [h for t, p, h, _ in vehicle.log if t > left + 2.5 and p[0] < 12.0]
     assert after and all(off(h, 90.0) < 2.0 for h in after)                # the one after faces its waypoint again
 
 

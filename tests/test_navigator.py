@@ -143,3 +143,30 @@ def test_takeoff_mode_climbs_then_holds():
     flight = KinematicFlight(nav).run(10.0)
     assert nav.mode is FlightMode.HOLD
     assert flight.position[2] == pytest.approx(2.5, abs=0.35)
+
+
+def test_a_takeoff_climbs_at_mpc_tko_speed_and_the_legs_fly_at_the_cruise_speed():
+    items = [at(NAV_TAKEOFF, 0, 0, 2.0), at(NAV_WAYPOINT, 4, 0, 2.0, p2=0.3)]
+    nav = Navigator(NavigatorSettings(climb_speed_mps=0.5, cruise_speed_mps=2.0), HOME)
+    nav.set_mission(items)
+    here = state(0.0, (0.0, 0.0, 0.04))
+    nav.arm(True, here)
+    nav.set_mode(FlightMode.MISSION, here)
+    flight = KinematicFlight(nav).run(12.0)
+    points = [(t, g.setpoint.position_m) for t, _, g in flight.log if g.setpoint is not None]
+    climbing = [b[2] - a[2] for (_, a), (_, b) in zip(points, points[1:]) if b[2] < 1.9]
+    assert max(climbing) == pytest.approx(0.5 * DT, rel=1e-6)
+    along = [np.linalg.norm(b - a) for (_, a), (_, b) in zip(points, points[1:]) if 0.1 < b[0] < 3.0]
+    assert max(along) == pytest.approx(2.0 * DT, rel=1e-6)
+
+
+def test_a_landing_descends_at_mpc_land_speed_and_crawls_for_the_last_metre():
+    items = [at(NAV_TAKEOFF, 0, 0, 3.0), at(NAV_LAND, 0, 0, 0.0)]
+    nav, flight = start(items)
+    flight.run(20.0)
+    assert nav.landed
+    points = [(p, g.setpoint.position_m) for _, p, g in flight.log if g.setpoint is not None]
+    high = [a[2] - b[2] for (_, a), (p, b) in zip(points, points[1:]) if 1.2 < p[2] < 2.5 and b[2] < a[2]]
+    low = [a[2] - b[2] for (_, a), (p, b) in zip(points, points[1:]) if 0.2 < p[2] < 0.8 and b[2] < a[2]]
+    assert max(high) == pytest.approx(nav.settings.land_speed_mps * DT, rel=1e-6)
+    assert max(low) == pytest.approx(nav.settings.land_crawl_speed_mps * DT, rel=1e-6)

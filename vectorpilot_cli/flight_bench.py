@@ -269,4 +269,6 @@ def _flags_of(args: argparse.Namespace) -> list[str]:
             flags.append(f"--jitter-ms={args.jitter_ms:g}")
     if "on" in args.gusts:
         flags.append(f"--gust-spec={args.gust_spec}")
+    if args.policy and "policy" in args.controllers:
+        flags.append(f"--policy={args.policy}")
     return flags
