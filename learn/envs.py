@@ -25,6 +25,8 @@ import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 
+from autopilot.control.carrot import carrots
+from autopilot.navigator import NavigatorSettings
 from learn.task import (FlightConditions, HoverTask, distance_to_goal, out_of_bounds, reward_terms, sample_ground_start,
                         sample_initial_state, sensed_state, sensing_bias)
 from sitl.faults import FaultConfig, Randomisation
@@ -45,6 +47,7 @@ class HoverBatch:
         self.params, self.task, self.n, self.conditions = params, task, n, conditions
         self.layout = conditions.layout
         self._flight, self._ground = conditions.enabled, conditions.ground   # asked every step: a dataclass compare
+        self._moving = conditions.goal_speed_mps > 0
         spread = conditions.dynamics_spread
         if spread:
             band = (1.0 - spread, 1.0 + spread)
@@ -57,6 +60,11 @@ class HoverBatch:
         self._task_goal = np.asarray(task.goal_m, dtype=float)
         self.goal = np.tile(self._task_goal, (n, 1))
         self.goal_yaw = np.zeros(n)
+        self.goal_end = self.goal.copy()        # where a moving goal is heading (`FlightConditions.goal_speed_mps`)
+        self.goal_step_m = np.zeros(n)          # how far it moves per step; 0: it stands
+        navigator = NavigatorSettings()
+        self.goal_lead_m, self._land_speed_mps = navigator.carrot_lead_m, 1.4 * navigator.land_speed_mps
+        self.dt_s = task.control_substeps * params.timestep_s
         self.steps = np.zeros(n, dtype=np.int64)
         self.episodes = np.zeros(n, dtype=np.int64)
         dim = self.layout.dim(params.has_tilt)
@@ -83,11 +91,14 @@ class HoverBatch:
         for i in indices:
             rng = self.rngs[i]
             start = sample_initial_state(self.task, rng, int(self.episodes[i]), self.params.has_tilt)
-            goal = self._task_goal
+            goal, self.goal_step_m[i] = self._task_goal, 0.0
             if self._flight:
                 ground = sample_ground_start(c, self.task, rng, self.rest_height_m, start) if self._ground else None
                 if ground is not None:
-                    start, goal = ground
+                    start, goal, kind = ground
+                    if self._moving:   # a landing descends at about the navigator's landing speed
+                        speed = self._land_speed_mps if kind == "landing" else c.goal_speed_mps
+                        self.goal_step_m[i] = (0.3 + 0.7 * rng.random()) * speed * self.dt_s
                 yaw = (2.0 * rng.random() - 1.0) * np.pi
                 offset = (2.0 * rng.random() - 1.0) * c.start_yaw_max_rad
                 start["quaternion_wxyz"] = quat_multiply(euler_to_quat(np.array([0.0, 0.0, yaw + offset])),
@@ -96,7 +107,8 @@ class HoverBatch:
                 self.delay[i] = rng.integers(0, c.delay_steps_max + 1)
                 self.bias[i] = sensing_bias(c, rng)
                 self.vehicles.push_n[i] = rng.standard_normal(3) * c.disturbance_force_g * self.params.mass_kg * 9.81
-            self.goal[i] = goal
+            self.goal_end[i] = goal
+            self.goal[i] = start["position_m"] if self.goal_step_m[i] else goal
             self.vehicles.reset(i, **start)
             self.history[i] = 0.0
             self.pipeline[i] = 0.0
@@ -133,6 +145,8 @@ class HoverBatch:
         thrust, tilt_rate = scale_action(applied, self.params)
         self.vehicles.step(thrust, tilt_rate, self.task.control_substeps)
         self.steps += 1
+        if self._moving:
+            self._advance_goals()
         obs = self.observe()
         truth = self.true_obs
         distance = distance_to_goal(truth)
@@ -145,6 +159,14 @@ class HoverBatch:
         info = {f"reward_{k}": v for k, v in terms.items()}
         info["distance_m"] = distance
         return obs, reward, terminated, truncated, info
+
+    def _advance_goals(self) -> None:
+        """Move each moving goal toward its end, then keep it within the carrot's lead of the
+        vehicle: the navigator's rule (`Navigator._advance_carrot`), so training sees the setpoints a mission gives."""
+        rows = self.goal_step_m > 0
+        if rows.any():
+            moved = carrots(self.goal[rows], self.goal_end[rows], self.goal_step_m[rows])
+            self.goal[rows] = carrots(self.vehicles.position_m[rows], moved, np.full(int(rows.sum()), self.goal_lead_m))
 
 
 def _capsized(obs: np.ndarray, height_m: np.ndarray) -> np.ndarray:

@@ -153,6 +153,9 @@ class FlightConditions:
     takeoff_fraction: float = param(0.0, lo=0.0, hi=1.0, doc="episodes that start at rest on the ground with the goal above")
     landing_fraction: float = param(0.0, lo=0.0, hi=1.0, doc="episodes that start low with the goal at or under the ground")
     start_yaw_max_rad: float = param(0.0, unit="rad", lo=0.0, hi=math.pi, doc="heading error at the start in +-this (0: the task's attitudes)")
+    goal_speed_mps: float = param(0.0, unit="m/s", lo=0.0, hi=10.0, doc="takeoff and landing episodes: the goal starts at "
+                                  "the vehicle and moves toward its end as the navigator's carrot does, at 0.3-1 x this "
+                                  "drawn per episode (0: the goal stands at its end)")
 
     def __post_init__(self) -> None:
         if self.takeoff_fraction + self.landing_fraction > 1.0:
@@ -176,8 +179,8 @@ LANDING_AIM_BELOW_M = 0.06   # landing goals from this far under the landed heig
 
 
 def sample_ground_start(conditions: FlightConditions, task: HoverTask, rng: np.random.Generator, rest_height_m: float,
-                        start: dict) -> tuple[dict, np.ndarray] | None:
-    """A takeoff or landing episode instead of `start`, or None for an airborne one.
+                        start: dict) -> tuple[dict, np.ndarray, str] | None:
+    """A takeoff or landing episode instead of `start`, and its kind; or None for an airborne one.
 
     Takeoff: at rest on the ground (rotors idle), level, the goal 0.3-1.5 m above and up to
     0.3 m aside (the navigator's carrot climbs from where the vehicle stands). Landing: 0.1-1.5 m
@@ -202,7 +205,8 @@ def sample_ground_start(conditions: FlightConditions, task: HoverTask, rng: np.r
         state = {**start, "position_m": position, "quaternion_wxyz": euler_to_quat(tilt_small + np.array([0.0, 0.0, yaw])),
                  "velocity_mps": start["velocity_mps"] * 0.5, "angular_velocity_rads": start["angular_velocity_rads"] * 0.3,
                  "tilt_rad": start["tilt_rad"] * 0.3}
-    return state, goal
+        return state, goal, "landing"
+    return state, goal, "takeoff"
 
 
 def _sensing_std(c: FlightConditions) -> np.ndarray:

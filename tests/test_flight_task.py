@@ -99,6 +99,25 @@ def test_takeoff_episodes_start_at_rest_on_the_ground_and_landing_episodes_aim_a
     assert np.all(landing.vehicles.position_m[:, 2] > rest)
 
 
+def test_moving_goals_start_at_the_vehicle_and_lead_it_toward_their_end_as_the_navigators_carrot():
+    b = batch(takeoff_fraction=0.5, landing_fraction=0.5, goal_speed_mps=1.5, n=16)
+    assert (b.goal_step_m > 0).all()
+    np.testing.assert_allclose(b.goal, b.vehicles.position_m)              # the carrot starts where the vehicle is
+    landing = b.goal_end[:, 2] < b.vehicles.position_m[:, 2]
+    assert landing.any() and (~landing).any()
+    speeds = b.goal_step_m / b.dt_s
+    assert np.all((speeds[~landing] >= 0.45 - 1e-9) & (speeds[~landing] <= 1.5 + 1e-9))   # climbing: 0.3-1 x 1.5 m/s
+    assert np.all(speeds[landing] <= 0.7 + 1e-9)                                            # about MPC_LAND_SPEED
+    ends, before = b.goal_end.copy(), b.goal.copy()
+    b.step(np.zeros((16, 4)))
+    assert np.all(np.einsum("ij,ij->i", b.goal - before, ends - before) > 0)                # toward its end
+    for _ in range(200):   # motors idle: the vehicles fall or sit, and the carrot never leads them by more than the lead
+        b.step(np.full((16, 4), -1.0))
+        assert np.all(np.linalg.norm(b.goal - b.vehicles.position_m, axis=1) <= b.goal_lead_m + 1e-9)
+    fixed = batch(takeoff_fraction=1.0)
+    assert not (fixed.goal_step_m > 0).any() and np.all(fixed.goal[:, 2] >= fixed.rest_height_m + 0.3)   # 0: goals stand
+
+
 def test_the_flight_recipe_trains_the_flight_layout_with_every_condition_on():
     cfg = load_config("flight")
     assert cfg.layout.heading_frame and cfg.layout.action_history == cfg.flight.action_history > 0

@@ -2,6 +2,7 @@
 real vehicle would: on the sensor estimator over noisy sensors, through a late real-time sim
 link, from lift-off to touchdown, facing the headings the mission commands."""
 
+import math
 import subprocess
 import sys
 
@@ -54,3 +55,14 @@ def test_the_learned_tilt_rotor_pilot_flies_the_headings_mission_lift_off_to_tou
     assert metrics.heading_error_p95_deg < 5.0, metrics
     flying = [t for t in record.topic("/tick") if t["controller"] != "idle"]
     assert flying[0]["controller"] == "policy" and flying[-1]["controller"] == "policy"
+
+
+def test_the_learned_tilt_rotor_climbs_straight_and_tracks_the_square_close_to_its_path(tmp_path):
+    record, metrics = fly(tmp_path, "square", vehicle="tiltrotor")
+    assert metrics.completed and metrics.policy_share == pytest.approx(1.0)
+    climbing = [t["state"]["position_m"] for t in record.topic("/tick")
+                if t["controller"] == "policy" and t["mission"] and t["mission"]["current"] == 0]
+    assert climbing and max(math.hypot(p[0], p[1]) for p in climbing) < 0.35   # 0.42-0.53 m before moving goals
+    assert metrics.cross_track_p95_m < 0.35, metrics                            # 0.46-0.52 m before
+    assert metrics.touchdown_speed_mps is None or metrics.touchdown_speed_mps <= 0.5
+    assert metrics.landing_error_m < 0.25

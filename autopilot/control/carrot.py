@@ -14,3 +14,11 @@ def carrot(position_m: np.ndarray, target_m: np.ndarray, max_distance_m: float) 
     if distance <= max_distance_m:
         return np.asarray(target_m, dtype=float).copy()
     return np.asarray(position_m, dtype=float) + offset * (max_distance_m / distance)
+
+
+def carrots(position_m: np.ndarray, target_m: np.ndarray, max_distance_m) -> np.ndarray:
+    """`carrot` for a batch of rows (the training environments' moving goals)."""
+    offset = target_m - position_m
+    distance = np.linalg.norm(offset, axis=-1, keepdims=True)
+    scale = np.asarray(max_distance_m, dtype=float).reshape(-1, 1) / np.maximum(distance, 1e-12)
+    return np.where(distance <= np.asarray(max_distance_m, dtype=float).reshape(-1, 1), target_m, position_m + offset * scale)

@@ -7,7 +7,13 @@
 # - a control delay of 0-4 periods, what a 30 ms sim link gives (flight.yaml: 0-8); at 0-8
 #   the tilt-rotor stalls with only the ground episodes besides;
 # - only the previous action in the observation (RAPTOR's; flight.yaml: the last 8): the
-#   longer history stalls the tilt-rotor with nothing else on.
+#   longer history stalls the tilt-rotor with nothing else on;
+# - moving goals in the takeoff and landing episodes (goal_speed_mps): the goal starts at the
+#   vehicle and moves as the navigator's carrot does. With the goal standing 0.3-1.5 m above,
+#   drifting aside while climbing cost almost nothing (a second-order term of the distance),
+#   and the policy drifted 0.3-0.5 m aside on every lift-off (cross-track p95 0.46-0.52 m in
+#   the square); with the moving goal, 0.21-0.28 m. Adding airborne legs with moving goals as
+#   well (20% of episodes) loosened the heading to 7-14 deg p95 at the holds, and was left out.
 # Its layout differs from flight.yaml's quadcopter, so there is no developmental stage from
 # that quadcopter: `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor`.
 total_steps: 6000000
@@ -51,3 +57,4 @@ flight:
   dynamics_spread: 0.1
   takeoff_fraction: 0.1
   landing_fraction: 0.1
+  goal_speed_mps: 1.5
