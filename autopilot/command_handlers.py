@@ -157,7 +157,9 @@ class CommandHandler:
         return ACCEPTED
 
     def _mode(self, mode: FlightMode) -> int:
-        if self.core.navigator.mode is mode and mode is not FlightMode.MISSION:
+        """Enter `mode`; being in it already is enough, except for a mission (it restarts when
+        finished) and a takeoff (a vehicle disarmed mid-climb, as by a simulator restart, climbs again)."""
+        if self.core.navigator.mode is mode and mode not in (FlightMode.MISSION, FlightMode.TAKEOFF):
             return ACCEPTED
         problem = self.core.set_mode(mode)
         if problem:
