@@ -166,7 +166,7 @@ class HoverBatch:
         rows = self.goal_step_m > 0
         if rows.any():
             moved = carrots(self.goal[rows], self.goal_end[rows], self.goal_step_m[rows])
-            self.goal[rows] = carrots(self.vehicles.position_m[rows], moved, np.full(int(rows.sum()), self.goal_lead_m))
+            self.goal[rows] = carrots(self.vehicles.position_m[rows], moved, self.goal_lead_m)
 
 
 def _capsized(obs: np.ndarray, height_m: np.ndarray) -> np.ndarray:

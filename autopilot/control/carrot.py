@@ -17,8 +17,9 @@ def carrot(position_m: np.ndarray, target_m: np.ndarray, max_distance_m: float) 
 
 
 def carrots(position_m: np.ndarray, target_m: np.ndarray, max_distance_m) -> np.ndarray:
-    """`carrot` for a batch of rows (the training environments' moving goals)."""
+    """`carrot` for a batch of rows (the training environments' moving goals); `max_distance_m`
+    one for all rows or one per row."""
     offset = target_m - position_m
     distance = np.linalg.norm(offset, axis=-1, keepdims=True)
-    scale = np.asarray(max_distance_m, dtype=float).reshape(-1, 1) / np.maximum(distance, 1e-12)
-    return np.where(distance <= np.asarray(max_distance_m, dtype=float).reshape(-1, 1), target_m, position_m + offset * scale)
+    limit = np.reshape(max_distance_m, (-1, 1))
+    return np.where(distance <= limit, target_m, position_m + offset * (limit / np.maximum(distance, 1e-12)))
