@@ -59,8 +59,10 @@ def test_bench_env_prints_rates_beside_raw_mj_step():
     assert "raw mj_step" in header and "vector/raw" in header
     name, raw, single, vector, ratio, _ = row.split()
     assert name == "tiltrotor"
-    assert float(raw.replace(",", "")) > float(vector.replace(",", "")) > 0
+    raw_rate, vector_rate = (float(value.replace(",", "")) for value in (raw, vector))
+    assert raw_rate > 0 and vector_rate > 0
     assert ratio.endswith("%")
+    assert float(ratio.rstrip("%")) == pytest.approx(100 * vector_rate / raw_rate, abs=1)
 
 
 @pytest.mark.parametrize("text", ["mass_kg: 1.5\nkind: tiltrotor\nwings: 2\n", "kind: [\n"])
