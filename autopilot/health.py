@@ -13,8 +13,11 @@ the other servos did follow theirs (so a late frame, which holds every servo's c
 is not blamed on one servo). A servo that ignores more than 30% of its last 100 such
 ticks, and more than twice the best servo's share plus 10%, is faulty (when every servo
 looks bad, the model or the link is to blame, not one servo; four faulty servos are
-therefore not found). Measured on the square mission: healthy servos 1-3% of ticks,
-the faulty one 79%.
+therefore not found). Measured with the model integrated as the simulator integrates
+it: healthy servos 0-1% of ticks, and a servo that takes 40% of its commands (the paper's
+fault) 59-65% (hover from a training start, policy and PID; the square mission's report).
+With a continuous-time servo model, healthy servos of the shipped tilt-rotor policy showed
+41-51%, and a 100-tick window at times blamed one of them.
 
 Pure: commands and states in, findings out; the loop reports them and acts.
 """
@@ -46,17 +49,25 @@ class Finding:
 
 
 class ServoModel:
-    """The tilt servo as the simulator builds it: a velocity servo, first order in rate."""
+    """The tilt servo as the simulator builds and integrates it: a velocity servo, first order
+    in rate, stepped by MuJoCo's implicit Euler (exact for the velocity term, one physics step
+    at a time). The continuous-time exponential it approximates differs by 20-30% of a rate
+    change at the 10 ms step, enough to blame a healthy servo for half its commands."""
 
     def __init__(self, params: VehicleParams):
-        self.tau_s = (params.servo_armature_kgm2 + params.rotor_inertia_kgm2[0]) / params.servo_kv_nms
+        self.inertia_kgm2 = params.servo_armature_kgm2 + params.rotor_inertia_kgm2[0]
+        self.kv_nms = params.servo_kv_nms
+        self.step_s = params.timestep_s
         self.velocity = [0.0] * 4
 
     def applied_rate(self, tilt_change_rad: list[float], dt: float) -> list[float]:
         """The constant rate that moved the servos by `tilt_change_rad` in `dt`, from the
         model's velocity at its start; advances the model's velocity to the tick's end."""
-        decay = math.exp(-dt / self.tau_s)
-        carry = self.tau_s * (1.0 - decay)   # the angle a unit rate error adds before it decays
+        steps = max(1, round(dt / self.step_s))
+        h = dt / steps
+        keep = 1.0 / (1.0 + h * self.kv_nms / self.inertia_kgm2)   # each step keeps this share of the rate error
+        decay = keep ** steps
+        carry = h * keep * (1.0 - decay) / (1.0 - keep)             # the angle a unit rate error adds in dt
         rate = [(change - v * carry) / (dt - carry) for change, v in zip(tilt_change_rad, self.velocity)]
         self.velocity = [r + (v - r) * decay for r, v in zip(rate, self.velocity)]
         return rate
