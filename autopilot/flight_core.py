@@ -85,7 +85,7 @@ class FlightCore:
         self.trim = TrimSettings()  # a flight-task policy's setpoint trim (ground parameters whether or not one flies)
         self.policy = self._load_policy(controller, policy_path)
         self.supervisor = Supervisor(self.policy, self.pid, Envelope(), clock=deadline_clock)
-        self.navigator = Navigator(NavigatorSettings(), self.origin)
+        self.navigator = Navigator(NavigatorSettings(), self.origin, weight_n=4 * params.hover_thrust_n)
         self.failsafe = Failsafe()
         self.health = ActuatorHealth(params)
         self.battery = Battery(params.hover_thrust_n, battery)

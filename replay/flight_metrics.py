@@ -147,7 +147,11 @@ def flight_metrics(ticks: list[dict], items: list[MissionItem], home: GeodeticOr
                       and not ticks[i - 1]["landed"]), None)
     touchdown = landing_error = None
     if ends_landed and landed_at is not None:
-        touchdown = touchdown_speed_mps(ticks[armed_at:landed_at + 1], float(start[2]))
+        # A vehicle declared landed (and disarmed) before it touched drops the rest of the way:
+        # the ground is met within the second after, and that speed counts.
+        settled_by = ticks[landed_at]["time_s"] + 1.0
+        until = next((i for i in range(landed_at, len(ticks)) if ticks[i]["time_s"] > settled_by), len(ticks))
+        touchdown = touchdown_speed_mps(ticks[armed_at:until], float(start[2]))
         if path.landing_point_m is not None:
             final = np.asarray(ticks[landed_at]["state"]["position_m"][:2], dtype=float)
             landing_error = float(np.linalg.norm(final - path.landing_point_m))

@@ -83,6 +83,18 @@ def test_a_bounce_after_contact_does_not_change_the_touchdown_speed():
     assert metrics.touchdown_speed_mps == pytest.approx(0.8)
 
 
+def test_a_vehicle_declared_landed_above_the_ground_is_timed_where_it_drops_onto_it():
+    ticks = hop(land_at=(4, 0), descent_mps=0.2)
+    low = next(i for i, t in enumerate(ticks) if t["time_s"] >= 6 and t["state"]["position_m"][2] < GROUND + 0.05)
+    t0 = ticks[low]["time_s"]
+    ticks = ticks[:low] + [tick(t0, (4, 0, GROUND + 0.03), velocity=(0, 0, -0.2), current=2, armed=False, landed=True,
+                                controller="idle", finished=True),
+                           tick(t0 + 0.1, (4, 0, GROUND), velocity=(0, 0, -0.9), armed=False, landed=True,
+                                controller="idle", finished=True)]
+    metrics = flight_metrics(ticks, MISSION, HOME, {0, 1, 2}, GROUND, 3.0)
+    assert metrics.touchdown_speed_mps == pytest.approx(0.9)
+
+
 def test_the_landing_error_is_the_horizontal_distance_from_the_land_item():
     metrics = flight_metrics(hop(land_at=(4.3, 0.4)), MISSION, HOME, {0, 1, 2}, GROUND, 3.0)
     assert metrics.landing_error_m == pytest.approx(0.5, abs=1e-6)
