@@ -22,10 +22,12 @@ ABLATION_SEED0 = 100_000  # trial k of every column and every controller uses se
 
 
 def fault_ablation(params: VehicleParams, controllers: dict, trials: int = 100, counts=(1, 2, 3, 4),
-                   fanout: FanOut | None = None) -> dict[str, dict[int, int]]:
-    """Successes out of `trials` per controller and number of faulty servos (Table 3).
+                   fanout: FanOut | None = None,
+                   conditions: TrialConditions = TrialConditions()) -> dict[str, dict[int, int]]:
+    """Successes out of `trials` per controller and number of faulty servos (Table 3), in the
+    paper's ideal conditions or through `conditions` (a late link, sensor noise).
 
-    Identical initial states and identical faulty servos for every controller: both depend
+    Identical initial states, faulty servos and sensing noise for every controller: all depend
     on the trial's seed alone. Success: within 0.2 m of (0, 0, 3) inside 1500 steps."""
     task = HoverTask.ablation()
     seeds = range(ABLATION_SEED0, ABLATION_SEED0 + trials)
@@ -34,24 +36,27 @@ def fault_ablation(params: VehicleParams, controllers: dict, trials: int = 100, 
         table[name] = {}
         for count in counts:
             results = run_trials(params, task, make, seeds, fanout=fanout, n_faulty_servos=count,
-                                 stop_when_reached=True)
+                                 stop_when_reached=True, conditions=conditions)
             table[name][count] = sum(r.reached for r in results)
     return table
 
 
-def write_ablation(table: dict[str, dict[int, int]], trials: int, out: Path, paper: dict | None = None) -> Path:
+def write_ablation(table: dict[str, dict[int, int]], trials: int, out: Path, paper: dict | None = None,
+                   name: str = "ablation", conditions: str = "") -> Path:
+    """`name`.csv and `name`.md; `conditions` says what the trials flew through, if not the paper's."""
     out.mkdir(parents=True, exist_ok=True)
     counts = sorted(next(iter(table.values())))
-    with (out / "ablation.csv").open("w", newline="") as f:
+    with (out / f"{name}.csv").open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["controller", *[f"faulty_{c}" for c in counts], "trials"])
-        for name, row in table.items():
-            writer.writerow([name, *[row[c] for c in counts], trials])
+        for controller, row in table.items():
+            writer.writerow([controller, *[row[c] for c in counts], trials])
     lines = [f"| controller | {' | '.join(f'{c} faulty' for c in counts)} |", f"|---|{'---|' * len(counts)}"]
-    for name, row in {**(paper or {}), **table}.items():
-        lines.append(f"| {name} | {' | '.join(str(row[c]) for c in counts)} |")
-    path = out / "ablation.md"
-    path.write_text(f"Successes out of {trials} trials (within 0.2 m of (0, 0, 3) inside 1500 steps).\n\n"
+    for controller, row in {**(paper or {}), **table}.items():
+        lines.append(f"| {controller} | {' | '.join(str(row[c]) for c in counts)} |")
+    path = out / f"{name}.md"
+    where = f", {conditions}" if conditions else ""
+    path.write_text(f"Successes out of {trials} trials (within 0.2 m of (0, 0, 3) inside 1500 steps{where}).\n\n"
                     + "\n".join(lines) + "\n")
     return path
 

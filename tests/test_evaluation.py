@@ -7,7 +7,7 @@ import numpy as np
 from autopilot.control.carrot import carrot
 from autopilot.control.pid import CascadedPID
 from learn.evaluate import ABLATION_SEED0, best_seed, fault_ablation, fly_waypoints, hover_scores, write_ablation
-from learn.trials import faulty_servos_for, run_trial
+from learn.trials import TrialConditions, faulty_servos_for, run_trial
 from learn.task import HoverTask
 from vectorpilot.vehicle import load_vehicle
 
@@ -38,6 +38,39 @@ def test_fault_ablation_counts_successes_per_column(tmp_path):
     text = path.read_text()
     assert "| paper | 92 | 24 |" in text and "| PID |" in text
     assert (tmp_path / "ablation.csv").read_text().startswith("controller,faulty_1,faulty_4,trials")
+
+
+class FirstSight(CascadedPID):
+    """The PID, remembering the first state it was shown in each trial."""
+
+    seen: list = []
+
+    def update(self, state, setpoint, dt):
+        if not self.started:
+            FirstSight.seen.append(state.position_m.copy())
+            self.started = True
+        return super().update(state, setpoint, dt)
+
+    def reset(self):
+        self.started = False
+        super().reset()
+
+
+def test_the_flight_conditions_table_flies_the_same_starts_through_a_late_link_on_sensor_noise(tmp_path):
+    params = load_vehicle("tiltrotor")
+    flight = TrialConditions.flight(30.0)
+    assert flight.delay_steps == 4 and flight.sensing.enabled
+    sights = []
+    for conditions in (TrialConditions(), flight):
+        FirstSight.seen = []
+        fault_ablation(params, {"PID": functools.partial(FirstSight, params)}, trials=2, counts=(1,), conditions=conditions)
+        sights.append(np.array(FirstSight.seen))
+    ideal, noisy = sights
+    offset = np.linalg.norm(noisy - ideal, axis=1)
+    assert np.all((offset > 1e-3) & (offset < 0.3))   # the same starts, seen through the sensing bias and noise
+    path = write_ablation({"PID": {1: 2}}, 2, tmp_path, name="ablation_flight", conditions="through a 30 ms link")
+    assert path.name == "ablation_flight.md" and "inside 1500 steps, through a 30 ms link" in path.read_text()
+    assert (tmp_path / "ablation_flight.csv").exists() and not (tmp_path / "ablation.md").exists()
 
 
 def test_pid_flies_far_waypoints_through_the_carrot():

@@ -2,7 +2,8 @@
 
 (a) reward curves of Developmental-NN and Conventional-NN over seeds (Fig. 3) and the
 steps each needs to reach 90% of its final reward; (b) the fault ablation (Table 3) for
-the two policies and the PID; (c) ten thrown starts flown by the developmental policy
+the two policies and the PID, and again under flight conditions (a late link and sensor
+noise) with the shipped flight-task policy beside them; (c) ten thrown starts flown by the developmental policy
 (Fig. 4, 5a-c); (d) waypoints flown by the policy and by the PID (Fig. 5d).
 """
 
@@ -19,6 +20,7 @@ from vectorpilot import fanout
 
 PAPER_ABLATION = {"Conventional-NN (paper)": {1: 80, 2: 66, 3: 31, 4: 19},
                   "Developmental-NN (paper)": {1: 92, 2: 82, 3: 49, 4: 24}}
+FLIGHT_TASK = "flight-task policy (shipped)"
 WAYPOINTS = [(0.0, 0.0, 3.0), (3.0, 0.0, 3.0), (3.0, 3.0, 4.0), (0.0, 3.0, 4.0), (0.0, 0.0, 3.0)]
 
 
@@ -29,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seed whose policies fly (b)-(d): a number, or best (default): the seed whose weaker "
                              "vehicle hovers best on the selection starts (the reported hover starts play no part)")
     parser.add_argument("--trials", type=int, default=100, help="trials per ablation column (default 100)")
+    parser.add_argument("--flight-delay-ms", type=float, default=30.0, metavar="MS",
+                        help="the second Table 3 flies through a sim link this late, on the sensor estimator's noise "
+                             "(default 30)")
     fanout.add_arguments(parser)
     parser.add_argument("--out", type=Path, default=Path("results"))
 
@@ -43,13 +48,14 @@ def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
 
     import numpy as np
 
+    from autopilot.control import make_controller
     from autopilot.control.pid import CascadedPID
     from autopilot.control.policy import PolicyController, load_actor
     from learn.evaluate import (best_seed, fault_ablation, fly_waypoints, hover_scores, reward_curves, steps_to_fraction,
                                 write_ablation, write_hover)
     from learn.experiment import run_dirs
     from learn.task import HoverTask
-    from learn.trials import run_trial
+    from learn.trials import TrialConditions, run_trial
     from vectorpilot.config import ConfigError
     from vectorpilot.plotting import plot_flight
     from vectorpilot.vehicle import load_vehicle
@@ -105,6 +111,17 @@ def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
     summary["ablation"] = table
     for name, row in table.items():
         print(f"(b) {name:<17} " + "  ".join(f"{c} faulty: {n}/{args.trials}" for c, n in row.items()))
+    # The same starts and faulty servos under flight conditions, with the flight-task policy beside them.
+    flight = TrialConditions.flight(args.flight_delay_ms)
+    through = f"through a {args.flight_delay_ms:g} ms link ({flight.delay_steps} control periods late) on sensor noise"
+    flight_controllers = {**controllers, FLIGHT_TASK: functools.partial(make_controller, tilt, "policy")}
+    flight_table = fault_ablation(tilt, flight_controllers, trials=args.trials, fanout=jobs, conditions=flight)
+    write_ablation(flight_table, args.trials, out, name="ablation_flight", conditions=through)
+    summary["ablation_flight"] = {"delay_ms": args.flight_delay_ms, "delay_steps": flight.delay_steps,
+                                  "table": flight_table}
+    for name, row in flight_table.items():
+        print(f"(b) {name:<17} " + "  ".join(f"{c} faulty: {n}/{args.trials}" for c, n in row.items())
+              + f"  ({args.flight_delay_ms:g} ms, sensor noise)")
     flyer = "Developmental-NN" if "Developmental-NN" in controllers else "PID"
     starts = []
     for seed in range(10):
