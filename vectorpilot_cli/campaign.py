@@ -5,7 +5,7 @@ suites are run, and a table of their outcomes.
 Each case is one job on one CPU: `flight_bench.fly`, a lockstep `sitl` and `autopilot` pair on
 free loopback ports of the worker that runs it (the two processes take turns and sleep while
 the other works, `--spin-us 0`, so one CPU serves both), seeded by `sitl --seed`, with simulated time held at the first frame until the
-mission starts (`autopilot --hold-start`), so its outcome depends neither on the number of
+mission starts (`fly` passes `autopilot --hold-start` in lockstep), so its outcome depends neither on the number of
 workers or where they run nor on how long the ground side took to set the flight up. A job carries what it flies as text (the mission, the fault file,
 a vehicle file), flies in a scratch folder of its worker and returns plain data: its row and,
 for a failing case (not completed, a failsafe, a process that died) or with `keep_logs`, the
@@ -224,10 +224,10 @@ class CampaignCase:
             (folder / "vehicle.yaml").write_text(self.vehicle_text)
             vehicle = str(folder / "vehicle.yaml")
         # Both processes sleep while the other works (no polling): a flight then takes one core, so as
-        # many flights as cores run at full speed. Simulated time starts with the mission (--hold-start),
-        # so the outcome does not depend on how quickly the ground side set the flight up.
+        # many flights as cores run at full speed. `fly` holds simulated time until the mission starts
+        # (lockstep), so the outcome does not depend on how quickly the ground side set the flight up.
         return Flight(str(folder / f"mission{suffix}"), vehicle, self.controller, self.estimator, None, self.seed,
-                      tuple(sitl_args), ("--spin-us=0", "--hold-start"))
+                      tuple(sitl_args), ("--spin-us=0",))
 
 
 def cases(spec: CampaignSpec) -> list[CampaignCase]:

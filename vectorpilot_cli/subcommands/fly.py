@@ -8,6 +8,10 @@ a summary from the flight log. The exit status is nonzero if the mission did not
 By default the autopilot flies on its sensor estimator and the simulator adds its typical
 sensor noise, as a real vehicle flies; `--estimator truth` flies on the simulator's state
 (the paper's assumption, and its experiments'), without noise unless `--sensor-noise` asks.
+
+In lockstep (the default) simulated time stands at the first frame until the mission starts
+(`autopilot --hold-start`): however long the upload and the arming took on the wall clock,
+the same seed flies the same flight, to the bit.
 """
 
 from __future__ import annotations
@@ -75,9 +79,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"fly: {args.mission}: {len(items)} items; {args.vehicle}, {args.controller}, estimator {args.estimator}, "
           f"sensor noise {noise}; logs in {out}", flush=True)
     live = ["--foxglove", str(args.foxglove)] if args.foxglove is not None else []
+    lockstep = "--realtime" not in (*args.sitl_arg, *args.autopilot_arg)
+    held = ["--hold-start"] if lockstep else []
     processes = launch(out, args.vehicle, controller=args.controller, policy=args.policy, seed=args.seed,
                        estimator=args.estimator, sitl_args=["--sensor-noise", noise, *args.sitl_arg],
-                       autopilot_args=[*args.autopilot_arg, *live])
+                       autopilot_args=[*held, *args.autopilot_arg, *live])
     if live:
         where = f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else f"a free port ({out / 'autopilot.log'} says which)"
         print(f"fly: live view on {where} (Foxglove: Open connection, Foxglove WebSocket)", flush=True)
