@@ -73,9 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--summary", metavar="PATH", help="write the run's summary here as JSON at exit")
     add_spin_argument(parser)
     parser.add_argument("--hold-start", action="store_true",
-                        help="lockstep: hold simulated time at the first frame until the vehicle is armed in a mode "
-                        "other than HOLD (a mission, a takeoff), so a flight a ground tool sets up is the same flight "
-                        "however long the tool took (campaigns use it)")
+                        help="lockstep: once the vehicle is ready to arm (its estimator settled), hold simulated time "
+                        "until it is armed in a mode other than HOLD (a mission, a takeoff), so a flight a ground tool "
+                        "sets up is the same flight however long the tool took (`fly` and campaigns use it)")
     parser.add_argument("--timeout", type=float, default=5.0, help="wall seconds without a frame that end the flight "
                         "(the first frame is awaited for 30 s)")
 

@@ -37,6 +37,10 @@ class EstimatorGains:
     gps_velocity_gain: float = 2.0     # 1/s
     baro_gain: float = 2.0             # 1/s
     reference_smoothing_s: float = 0.2  # low-pass of the GPS-velocity acceleration
+    # Arming waits this long after the first GPS fix (three time constants of the position
+    # correction): the first fix alone is 0.3 m off per axis with typical noise, and a vehicle
+    # that took off on it drifted toward the truth all through its climb (PX4's EKF checks).
+    settle_s: float = 2.0
 
 
 def _triad(specific_force: np.ndarray, field: np.ndarray) -> np.ndarray:
@@ -68,9 +72,18 @@ class SensorEstimator:
         self._last_fix: GpsFix | None = None
         self._settling = True
         self._have_position = False
+        self._first_fix_s: float | None = None
+        self._time_s = 0.0
+
+    @property
+    def settled(self) -> bool:
+        """Attitude aligned and position fused for `settle_s`: the estimate can be flown on."""
+        return (not self._settling and self._first_fix_s is not None
+                and self._time_s - self._first_fix_s >= self.gains.settle_s)
 
     def update(self, frame: SensorFrame, fix: GpsFix | None, dt: float) -> VehicleState:
         g = self.gains
+        self._time_s = frame.state.time_s
         force, rate, field = frame.specific_force_mps2, frame.angular_rate_rads, frame.magnetic_field_gauss
         if self.q is None or self._settling:
             # at rest the accelerometer reads gravity: align with it and the magnetic field (TRIAD)
@@ -113,6 +126,7 @@ class SensorEstimator:
             self.position[:2] = measured[:2]
             self.velocity = fix.velocity_mps.copy()
             self._have_position = True
+            self._first_fix_s = self._time_s
         else:
             interval = max(1e-3, (fix.time_usec - self._last_fix.time_usec) * 1e-6)
             seen = (fix.velocity_mps - self._last_fix.velocity_mps) / interval

@@ -51,6 +51,7 @@ from vectorpilot.vehicle import VehicleParams
 # COM_ACT_FAIL_ACT: what an actuator that does not deliver, but leaves a control margin, makes the vehicle do
 ACTUATOR_FAILURE_ACTIONS = {1: FlightMode.HOLD, 2: FlightMode.LAND, 3: FlightMode.RTL}
 NO_DATA = "no data from the simulator"
+SETTLING = "the estimator is settling"
 
 
 @dataclasses.dataclass(slots=True)
@@ -124,6 +125,8 @@ class FlightCore:
         """Why arming would be refused now, or None."""
         if self.frame is None:
             return NO_DATA
+        if self.estimator is not None and not self.estimator.settled:
+            return SETTLING
         s = self.state
         if not self.navigator.landed:
             return "not landed"

@@ -68,9 +68,9 @@ class AutopilotOptions:
     first_frame_timeout_s: float = 30.0
     battery: BatterySettings = dataclasses.field(default_factory=BatterySettings)
     spin_s: float = LOCKSTEP_SPIN_S          # after a command, poll this long for the next frame before sleeping
-    hold_start: bool = False                 # lockstep: leave the first frame unanswered (simulated time stands
-    # still) until the vehicle is armed in a mode other than HOLD, so a flight a ground tool sets up is the same
-    # flight in simulated time however long the tool took
+    hold_start: bool = False                 # lockstep: once the vehicle is ready to arm (its estimator settled),
+    # leave the next frame unanswered (simulated time stands still) until it is armed in a mode other than HOLD,
+    # so a flight a ground tool sets up is the same flight in simulated time however long the tool took
 
 
 class AutopilotProcess:
@@ -140,6 +140,7 @@ class AutopilotProcess:
         last_frame_wall, just_answered = time.monotonic(), False
         self._awaiting_frames_since = last_frame_wall
         held, held_since, resends_seen = None, 0.0, 0   # the frame left unanswered while the start is held
+        start_held = False
         while True:
             now = time.monotonic()
             if held is not None and sim.duplicates != resends_seen:
@@ -174,11 +175,12 @@ class AutopilotProcess:
                 frame, held = held, None   # the flight is set up: answer the held frame, and time runs
                 sim.arrival_s = sim.first_arrival_s = time.monotonic()  # its answer is not late: it was held
                 ground.telemetry.reset()
-            elif frame is not None and self.options.hold_start and core.frame is None:
-                held, held_since = frame, time.monotonic()
-                core.sense(frame, sim.gps)   # the preflight checks' data
+            elif frame is not None and self.options.hold_start and not start_held and core.frame is not None \
+                    and core.preflight_problem() is None:
+                # Ready to arm on the frames before this one (simulated time, so the same frame every time).
+                held, held_since, start_held = frame, time.monotonic(), True
                 last_frame_wall = held_since
-                self.say("holding simulated time at the first frame until the vehicle is armed and flying",
+                self.say(f"holding simulated time at {frame.state.time_s:.2f} s until the vehicle is armed and flying",
                          Severity.INFO, state="holding")
                 continue
             if frame is None:

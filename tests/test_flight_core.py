@@ -7,7 +7,7 @@ import socket
 import numpy as np
 import pytest
 
-from autopilot.flight_core import NO_DATA, FlightCore
+from autopilot.flight_core import NO_DATA, SETTLING, FlightCore
 from autopilot.ground_port import GroundPort
 from autopilot.ground_service import GroundService
 from autopilot.mission_store import MissionStore
@@ -27,10 +27,11 @@ from vectorpilot.vehicle import load_vehicle
 class Flight:
     """A flight core flying a simulated vehicle, tick by tick; the clock is the simulated one."""
 
-    def __init__(self, vehicle: str = "quadcopter", controller: str = "pid", faults: FaultConfig = FaultConfig()):
+    def __init__(self, vehicle: str = "quadcopter", controller: str = "pid", faults: FaultConfig = FaultConfig(),
+                 estimator: str = "truth"):
         params = load_vehicle(vehicle)
         self.world = SimWorld(params, faults=faults)
-        self.core = FlightCore(params, controller=controller)
+        self.core = FlightCore(params, controller=controller, estimator=estimator)
         self.events: list[Event] = []
         self.records = []
         self.gps = None
@@ -66,6 +67,16 @@ def test_arming_needs_data_from_the_simulator_and_a_vehicle_at_rest():
     assert flight.core.preflight_problem() is None
     flight.core.arm(True)
     assert [e.fields for e in flight.kinds(EventKind.ARMING)] == [{"armed": True}]
+
+
+def test_arming_on_the_sensor_estimator_waits_until_it_has_settled():
+    flight = Flight(estimator="sensors")
+    flight.run(1.0)
+    assert flight.core.preflight_problem() == SETTLING     # 1 s after the first GPS fix
+    flight.run(1.05)
+    assert flight.core.preflight_problem() is None
+    state = flight.core.state
+    assert np.linalg.norm(state.position_m - flight.world.frame().state.position_m) < 0.05
 
 
 def test_a_takeoff_climbs_to_the_takeoff_altitude_and_switches_itself_to_hold():

@@ -9,9 +9,10 @@ By default the autopilot flies on its sensor estimator and the simulator adds it
 sensor noise, as a real vehicle flies; `--estimator truth` flies on the simulator's state
 (the paper's assumption, and its experiments'), without noise unless `--sensor-noise` asks.
 
-In lockstep (the default) simulated time stands at the first frame until the mission starts
-(`autopilot --hold-start`): however long the upload and the arming took on the wall clock,
-the same seed flies the same flight, to the bit.
+In lockstep (the default) simulated time stands still from the moment the vehicle is ready
+to arm (its estimator settled) until the mission starts (`autopilot --hold-start`): however
+long the upload and the arming took on the wall clock, the same seed flies the same flight,
+to the bit.
 """
 
 from __future__ import annotations
