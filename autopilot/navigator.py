@@ -77,12 +77,14 @@ class NavigatorSettings:
     ground_height_m: float = 0.04          # the centre of mass above the ground when landed
     landed_height_m: float = 0.15          # below this, slow, descending and down (below) = landed
     landed_time_s: float = 0.5
-    # A vehicle still sinking the last centimetres is not down (it was disarmed 2 cm up, sinking
-    # at 0.15 m/s). On the ground it stands still (PX4's LNDMC_Z_VEL_MAX test), or rests on it:
-    # below this share of its weight for landed_time_s it could not stay slow in the air (it
-    # would gain 1 m/s). A policy may hold 90% of its weight on the ground, so either will do.
+    # A vehicle still sinking or creeping down the last centimetres is not down (the tilt-rotor
+    # was disarmed 2 cm up sinking at 0.15 m/s, the quadcopter 6 cm up creeping at 0.05 m/s and
+    # dropped at 0.9 m/s). On the ground it stands still (PX4's LNDMC_Z_VEL_MAX test) and rests
+    # on it (PX4's low-thrust test): below this share of its weight for landed_time_s it could
+    # not stay within the still speed in the air (it would gain 0.25 m/s). The flight-task
+    # quadcopter holds 80-90% of its weight on its rotors on the ground, so the share is high.
     landed_vertical_speed_mps: float = 0.1
-    landed_thrust_share: float = 0.8
+    landed_thrust_share: float = 0.95
 
 
 @dataclasses.dataclass
@@ -110,7 +112,7 @@ class Navigator:
                  weight_n: float | None = None):
         self.settings = settings or NavigatorSettings()
         self.home = home or GeodeticOrigin()
-        self.weight_n = weight_n    # the vehicle's weight, for the land detector's thrust test (None: still only)
+        self.weight_n = weight_n    # the vehicle's weight, for the land detector's thrust test (None: no thrust test)
         self.home_m = np.zeros(3)
         self.mode = FlightMode.HOLD
         self.items: list[MissionItem] = []
@@ -348,8 +350,8 @@ class Navigator:
         """Landed detection; True on the tick of touchdown."""
         s = self.settings
         low = state.position_m[2] - self.home_m[2] < s.landed_height_m and norm(state.velocity_mps) < 0.3
-        down = abs(state.velocity_mps[2]) < s.landed_vertical_speed_mps or (
-            self.weight_n is not None and float(np.sum(state.rotor_thrust_n)) < s.landed_thrust_share * self.weight_n)
+        down = abs(state.velocity_mps[2]) < s.landed_vertical_speed_mps and (
+            self.weight_n is None or float(np.sum(state.rotor_thrust_n)) < s.landed_thrust_share * self.weight_n)
         if not (low and descending and down):
             self._landed_for = 0.0
             if self.landed and self._armed and state.position_m[2] - self.home_m[2] > s.landed_height_m:

@@ -172,29 +172,30 @@ def test_a_landing_descends_at_mpc_land_speed_and_crawls_for_the_last_metre():
     assert max(low) == pytest.approx(nav.settings.land_crawl_speed_mps * DT, rel=1e-6)
 
 
-def sinking_then_resting(nav, sinking_s, resting_thrust_n, weight_n):
-    """A landing vehicle 3 cm above its ground, sinking at 0.15 m/s on its full weight in thrust for
-    `sinking_s`, then standing on the ground with `resting_thrust_n`; the tick it is declared landed."""
+def sinking_then_resting(nav, sinking_s, resting_thrust_n, weight_n, sinking_mps=0.15):
+    """A landing vehicle 3 cm above its ground, sinking at `sinking_mps` on its full weight in thrust
+    for `sinking_s`, then standing on the ground with `resting_thrust_n`; the tick it is declared landed."""
     ground = nav.home_m[2] + nav.settings.ground_height_m
     for k in range(int(3.0 / DT)):
         t = k * DT
         sinking = t < sinking_s
-        s = state(t, (0.0, 0.0, ground + (0.03 if sinking else 0.0)), (0.0, 0.0, -0.15 if sinking else 0.0))
+        s = state(t, (0.0, 0.0, ground + (0.03 if sinking else 0.0)), (0.0, 0.0, -sinking_mps if sinking else 0.0))
         s.rotor_thrust_n = np.full(4, (weight_n if sinking else resting_thrust_n) / 4)
         if nav.update(s, DT).landed_now:
             return t
     return None
 
 
-@pytest.mark.parametrize("resting_share", [0.3, 0.95])
-def test_a_vehicle_still_sinking_on_its_rotors_is_not_declared_landed_until_it_stands_on_the_ground(resting_share):
+@pytest.mark.parametrize("sinking_mps, resting_share", [(0.15, 0.3), (0.15, 0.9), (0.05, 0.3)])
+def test_a_vehicle_still_sinking_on_its_rotors_is_not_declared_landed_until_it_stands_on_the_ground(sinking_mps,
+                                                                                                   resting_share):
     weight = 14.7
     nav = Navigator(NavigatorSettings(), HOME, weight_n=weight)
     nav.arm(True, state(0.0, (0.0, 0.0, 0.04)))
     airborne = state(0.0, (0.0, 0.0, 0.5))
     nav.update(airborne, DT)                                     # the landed state clears
     assert nav.set_mode(FlightMode.LAND, airborne) is None
-    landed_at = sinking_then_resting(nav, 1.5, resting_share * weight, weight)
-    # Not while it sank (it would have been after 0.5 s); half a second after it stood still,
-    # whether it rests on the ground or still holds most of its weight on its rotors.
+    landed_at = sinking_then_resting(nav, 1.5, resting_share * weight, weight, sinking_mps)
+    # Not while it sank or crept down (it would have been after 0.5 s); half a second after it
+    # stood still, whether it rests on the ground or still holds most of its weight on its rotors.
     assert landed_at == pytest.approx(1.5 + nav.settings.landed_time_s, abs=2 * DT)
