@@ -71,8 +71,7 @@ class SensorEstimator:
         self.reference_accel = np.zeros(3)
         self._last_fix: GpsFix | None = None
         self._settling = True
-        self._have_position = False
-        self._first_fix_s: float | None = None
+        self._first_fix_s: float | None = None   # when the first GPS fix set the position (None: none yet)
         self._time_s = 0.0
 
     @property
@@ -112,7 +111,7 @@ class SensorEstimator:
         self.position = self.position + self.velocity * dt
         if frame.pressure_hpa > 0:
             height = pressure_altitude_m(frame.pressure_hpa) - self.origin.altitude_m
-            if not self._have_position:
+            if self._first_fix_s is None:
                 self.position[2] = height
             self.position[2] += (1.0 - math.exp(-g.baro_gain * dt)) * (height - self.position[2])
         s = frame.state
@@ -125,7 +124,6 @@ class SensorEstimator:
         if self._last_fix is None:
             self.position[:2] = measured[:2]
             self.velocity = fix.velocity_mps.copy()
-            self._have_position = True
             self._first_fix_s = self._time_s
         else:
             interval = max(1e-3, (fix.time_usec - self._last_fix.time_usec) * 1e-6)
