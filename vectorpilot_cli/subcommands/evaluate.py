@@ -109,8 +109,7 @@ def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
     table = fault_ablation(tilt, controllers, trials=args.trials, fanout=jobs)
     write_ablation(table, args.trials, out, PAPER_ABLATION)
     summary["ablation"] = table
-    for name, row in table.items():
-        print(f"(b) {name:<17} " + "  ".join(f"{c} faulty: {n}/{args.trials}" for c, n in row.items()))
+    _print_ablation(table, args.trials)
     # The same starts and faulty servos under flight conditions, with the flight-task policy beside them.
     flight = TrialConditions.flight(args.flight_delay_ms)
     through = f"through a {args.flight_delay_ms:g} ms link ({flight.delay_steps} control periods late) on sensor noise"
@@ -119,9 +118,7 @@ def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
     write_ablation(flight_table, args.trials, out, name="ablation_flight", conditions=through)
     summary["ablation_flight"] = {"delay_ms": args.flight_delay_ms, "delay_steps": flight.delay_steps,
                                   "table": flight_table}
-    for name, row in flight_table.items():
-        print(f"(b) {name:<17} " + "  ".join(f"{c} faulty: {n}/{args.trials}" for c, n in row.items())
-              + f"  ({args.flight_delay_ms:g} ms, sensor noise)")
+    _print_ablation(flight_table, args.trials, f"  ({args.flight_delay_ms:g} ms, sensor noise)")
     flyer = "Developmental-NN" if "Developmental-NN" in controllers else "PID"
     starts = []
     for seed in range(10):
@@ -142,6 +139,11 @@ def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     print(f"results in {out}/")
     return 0
+
+
+def _print_ablation(table: dict, trials: int, where: str = "") -> None:
+    for name, row in table.items():
+        print(f"(b) {name:<17} " + "  ".join(f"{c} faulty: {n}/{trials}" for c, n in row.items()) + where)
 
 
 def _plot_waypoints(flights: dict, path: Path) -> None:
