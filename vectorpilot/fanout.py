@@ -66,6 +66,8 @@ class FanOut:
         if self._started_here:
             import ray
 
+            if self.embedded:
+                _stop_autoscaler_monitor()
             ray.shutdown()
             self._started_here = False
 
@@ -186,6 +188,18 @@ def _result(ref):
         if isinstance(cause, BaseException):
             raise cause from None
         raise
+
+
+def _stop_autoscaler_monitor() -> None:
+    """Kill the embedded Ray's autoscaler monitor outright. A single fixed-size node has nothing
+    to autoscale, and on SIGTERM the monitor takes Ray's full one-second grace period to exit:
+    without this, that second was most of `ray.shutdown()` (1.0 of 1.35 s). Where a later Ray
+    keeps its node elsewhere, the plain shutdown still stops the monitor."""
+    from ray._private import worker
+
+    node = getattr(worker, "_global_node", None)
+    if node is not None and hasattr(node, "kill_monitor"):
+        node.kill_monitor(check_alive=False)
 
 
 def _check_reachable(address: str) -> None:
