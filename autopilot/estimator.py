@@ -21,7 +21,7 @@ import numpy as np
 from vectorpilot.environment import EARTH_FIELD_ENU_GAUSS, pressure_altitude_m
 from vectorpilot.frames import GeodeticOrigin
 from vectorpilot.messages import VehicleState
-from vectorpilot.rotations import cross, quat_multiply, quat_to_matrix
+from vectorpilot.rotations import cross, quat_to_rows
 from vectorpilot.simlink import GpsFix, SensorFrame
 from vectorpilot.vehicle import GRAVITY_MPS2
 
@@ -60,6 +60,47 @@ def _triad(specific_force: np.ndarray, field: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
+_FIELD_DIRECTION = tuple((EARTH_FIELD_ENU_GAUSS / np.linalg.norm(EARTH_FIELD_ENU_GAUSS)).tolist())
+
+
+def _attitude_step(q: list[float], bias: list[float], force: list[float], rate: list[float], field: list[float],
+                   reference_accel: list[float], g: EstimatorGains, dt: float) -> tuple[list[float], list[float]]:
+    """One Mahony step of the attitude and gyro bias, in Python floats: on 3-vectors numpy's
+    cost per operation was most of the estimator's 115 us a tick."""
+    correction = [0.0, 0.0, 0.0]
+    force_norm = math.hypot(*force)
+    if force_norm > 1.0:
+        reference = [reference_accel[0], reference_accel[1], reference_accel[2] + GRAVITY_MPS2]
+        up = _rotate_back(q, [r / math.hypot(*reference) for r in reference])
+        correction = [c + g.accel_correction * e for c, e in zip(correction, _cross([f / force_norm for f in force], up))]
+    field_norm = math.hypot(*field)
+    if field_norm > 0:
+        north = _rotate_back(q, _FIELD_DIRECTION)
+        correction = [c + g.mag_correction * e for c, e in zip(correction, _cross([f / field_norm for f in field], north))]
+    bias = [b - g.gyro_bias_gain * c * dt for b, c in zip(bias, correction)]
+    tx, ty, tz = ((r - b + c) * dt / 2 for r, b, c in zip(rate, bias, correction))
+    w, x, y, z = q
+    q = [w - x * tx - y * ty - z * tz, w * tx + x + y * tz - z * ty, w * ty - x * tz + y + z * tx, w * tz + x * ty - y * tx + z]
+    length = math.hypot(*q)
+    sign = -1.0 if q[0] < 0 else 1.0
+    return [sign * c / length for c in q], bias
+
+
+def _rotate(q: list[float], v: list[float]) -> list[float]:
+    """R(q) v: a body vector in the world."""
+    return [r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in quat_to_rows(*q)]
+
+
+def _rotate_back(q: list[float], v) -> list[float]:
+    """R(q)^T v: a world vector in the body."""
+    r = quat_to_rows(*q)
+    return [r[0][i] * v[0] + r[1][i] * v[1] + r[2][i] * v[2] for i in range(3)]
+
+
+def _cross(a: list[float], b: list[float]) -> list[float]:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
 class SensorEstimator:
     def __init__(self, origin: GeodeticOrigin, gains: EstimatorGains | None = None):
         self.origin = origin
@@ -91,29 +132,20 @@ class SensorEstimator:
             self._settling = not at_rest
         if fix is not None and (self._last_fix is None or fix.time_usec != self._last_fix.time_usec):
             self._gps(fix)
-        rot = quat_to_matrix(self.q)
-        correction = np.zeros(3)
-        reference = self.reference_accel + np.array([0.0, 0.0, GRAVITY_MPS2])
-        if np.linalg.norm(force) > 1.0:
-            correction += g.accel_correction * cross(force / np.linalg.norm(force), rot.T @ (reference / np.linalg.norm(reference)))
-        if np.linalg.norm(field) > 0:
-            correction += g.mag_correction * cross(field / np.linalg.norm(field),
-                                                   rot.T @ (EARTH_FIELD_ENU_GAUSS / np.linalg.norm(EARTH_FIELD_ENU_GAUSS)))
-        self.gyro_bias -= g.gyro_bias_gain * correction * dt
+        q, bias = _attitude_step(self.q.tolist(), self.gyro_bias.tolist(), force.tolist(), rate.tolist(), field.tolist(),
+                                 self.reference_accel.tolist(), g, dt)
+        self.q, self.gyro_bias = np.array(q), np.array(bias)
         omega = rate - self.gyro_bias
-        turn = (omega + correction) * dt
-        self.q = quat_multiply(self.q, np.array([1.0, turn[0] / 2, turn[1] / 2, turn[2] / 2]))
-        self.q /= np.linalg.norm(self.q)
-        if self.q[0] < 0:
-            self.q = -self.q
-        accel = quat_to_matrix(self.q) @ force - np.array([0.0, 0.0, GRAVITY_MPS2])
-        self.velocity = self.velocity + accel * dt
-        self.position = self.position + self.velocity * dt
+        accel = _rotate(q, force.tolist())
+        accel[2] -= GRAVITY_MPS2
+        vx, vy, vz = (v + a * dt for v, a in zip(self.velocity.tolist(), accel))
+        px, py, pz = (p + v * dt for p, v in zip(self.position.tolist(), (vx, vy, vz)))
         if frame.pressure_hpa > 0:
             height = pressure_altitude_m(frame.pressure_hpa) - self.origin.altitude_m
             if self._first_fix_s is None:
-                self.position[2] = height
-            self.position[2] += (1.0 - math.exp(-g.baro_gain * dt)) * (height - self.position[2])
+                pz = height
+            pz += (1.0 - math.exp(-g.baro_gain * dt)) * (height - pz)
+        self.velocity, self.position = np.array((vx, vy, vz)), np.array((px, py, pz))
         s = frame.state
         return VehicleState(frame.state.time_s, self.position.copy(), self.velocity.copy(), self.q.copy(), omega,
                             tilt_rad=s.tilt_rad, rotor_thrust_n=s.rotor_thrust_n)

@@ -88,6 +88,7 @@ class ActuatorHealth:
         self._sent = None            # (tilt at the command, the rate the servos were sent)
         self._previous_rate = None
         self._servo_ticks = [collections.deque(maxlen=SERVO_WINDOW) for _ in ROTORS]
+        self._servo_ignored = [0] * 4    # the True ticks in each window, kept as they come and go
 
     def update(self, command: ActuatorCommand, state: VehicleState, dt: float, *, armed: bool,
                airborne: bool) -> list[Finding]:
@@ -139,9 +140,13 @@ class ActuatorHealth:
                     others = [j for j in range(4) if j != i and excited[j]]
                     if others and all(ignored[j] for j in others):
                         continue  # every servo kept its old rate: the frame was late, not the servo
-                    self._servo_ticks[i].append(ignored[i])
-                shares = [sum(ticks) / SERVO_WINDOW if len(ticks) == SERVO_WINDOW else None
-                          for ticks in self._servo_ticks]
+                    ticks = self._servo_ticks[i]
+                    if len(ticks) == SERVO_WINDOW:
+                        self._servo_ignored[i] -= ticks[0]
+                    ticks.append(ignored[i])
+                    self._servo_ignored[i] += ignored[i]
+                shares = [count / SERVO_WINDOW if len(ticks) == SERVO_WINDOW else None
+                          for count, ticks in zip(self._servo_ignored, self._servo_ticks)]
                 judged = [x for x in shares if x is not None]
                 baseline = 2.0 * min(judged) + 0.1 if judged else 1.0  # what the model's errors explain
                 for i, share in enumerate(shares):

@@ -41,13 +41,19 @@ def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
 def _one_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
     """quat_to_matrix of one quaternion in Python floats: the same operations on the same
     doubles (so the same bits), without numpy's per-operation cost on 0-d arrays."""
+    return np.array(quat_to_rows(w, x, y, z))
+
+
+def quat_to_rows(w: float, x: float, y: float, z: float) -> tuple[tuple[float, float, float], ...]:
+    """The rows of quat_to_matrix of one quaternion, as Python floats (for per-tick code that
+    stays in floats)."""
     x2, y2, z2 = x + x, y + y, z + z
     xx, yy, zz = x * x2, y * y2, z * z2
     xy, xz, yz = x * y2, x * z2, y * z2
     wx, wy, wz = w * x2, w * y2, w * z2
-    return np.array(((1.0 - (yy + zz), xy - wz, xz + wy),
-                     (xy + wz, 1.0 - (xx + zz), yz - wx),
-                     (xz - wy, yz + wx, 1.0 - (xx + yy))))
+    return ((1.0 - (yy + zz), xy - wz, xz + wy),
+            (xy + wz, 1.0 - (xx + zz), yz - wx),
+            (xz - wy, yz + wx, 1.0 - (xx + yy)))
 
 
 def matrix_to_euler(rot: np.ndarray) -> np.ndarray:
@@ -75,14 +81,14 @@ def euler_to_quat(euler: np.ndarray) -> np.ndarray:
 
 def tilt_cosine(quat: np.ndarray) -> float:
     """Cosine of the angle between body z and world z (1 = level), from a (w, x, y, z) quaternion."""
-    _w, x, y, _z = quat
-    return float(1.0 - 2.0 * (x * x + y * y))
+    _w, x, y, _z = np.asarray(quat, dtype=np.float64).tolist()   # Python floats: a tick's checks call this
+    return 1.0 - 2.0 * (x * x + y * y)
 
 
 def yaw_of(quat: np.ndarray) -> float:
     """Heading of a (w, x, y, z) quaternion: the Z-Y-X yaw, counter-clockwise about world z."""
-    w, x, y, z = quat
-    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    w, x, y, z = np.asarray(quat, dtype=np.float64).tolist()
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def yaw_error_rad(quat: np.ndarray, yaw_rad: float) -> float:
