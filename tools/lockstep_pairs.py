@@ -1,7 +1,7 @@
 """Lockstep speed of two checkouts, alternating: is a change no slower? (Medians of pairs.)
 
     git worktree add /tmp/before <old commit>
-    python tools/lockstep_pairs.py /tmp/before . --pairs 6
+    python tools/lockstep_pairs.py /tmp/before . --pairs 6 [--estimator sensors]
 
 Each run is sitl + autopilot in lockstep, logging on, a 20 s scripted hover, both processes
 from the checkout named (PYTHONPATH), on the interpreter running this script; its speed is
@@ -23,7 +23,7 @@ from pathlib import Path
 from vectorpilot_cli.harness import free_port
 
 
-def ticks_per_s(checkout: Path, vehicle: str, seconds: float) -> float:
+def ticks_per_s(checkout: Path, vehicle: str, seconds: float, estimator: str = "truth") -> float:
     env = {**os.environ, "PYTHONPATH": str(checkout)}
     port = free_port()
     with tempfile.TemporaryDirectory() as folder:
@@ -32,7 +32,7 @@ def ticks_per_s(checkout: Path, vehicle: str, seconds: float) -> float:
         pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port), "--hover",
                                 "0", "0", "1", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
                                 f"127.0.0.1:{free_port()}", "--state-dir", f"{folder}/state", "--log", f"{folder}/f.mcap",
-                                "--estimator", "truth"],
+                                "--estimator", estimator],
                                cwd=checkout, env=env, capture_output=True, text=True, timeout=seconds * 10 + 60)
         sitl.wait(timeout=30)
     found = re.search(r"\((\d+) ticks/s\)", pilot.stdout)
@@ -48,12 +48,14 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=6)
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per run")
     parser.add_argument("--vehicle", action="append", help="default both")
+    parser.add_argument("--estimator", choices=["truth", "sensors"], default="truth",
+                        help="truth (as `bench lockstep`) or sensors (as `vectorpilot fly` flies)")
     args = parser.parse_args()
     for vehicle in args.vehicle or ["tiltrotor", "quadcopter"]:
         runs = {"before": [], "after": []}
         for _ in range(args.pairs):
             for name in runs:
-                runs[name].append(ticks_per_s(getattr(args, name).resolve(), vehicle, args.seconds))
+                runs[name].append(ticks_per_s(getattr(args, name).resolve(), vehicle, args.seconds, args.estimator))
         for name, rates in runs.items():
             print(f"{vehicle:<10} {name:<6} median {statistics.median(rates):6.0f} ticks/s   runs "
                   + " ".join(f"{r:.0f}" for r in rates))
