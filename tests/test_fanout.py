@@ -5,6 +5,7 @@ import operator
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -19,6 +20,30 @@ def test_embedded_ray_returns_results_in_job_order_from_worker_processes():
         pids = fanout.map(os.getpid, [()] * 4)
     assert squares == [i * i for i in range(12)]
     assert os.getpid() not in pids
+
+
+def test_closing_the_embedded_ray_leaves_none_of_its_processes_running():
+    """The close kills the autoscaler monitor outright before Ray's shutdown: nothing of the
+    embedded Ray (its daemons, its workers) may outlive the command."""
+    from ray._private import worker
+
+    with FanOut(workers=2) as fanout:
+        workers = set(fanout.map(os.getpid, [()] * 4))
+        daemons = {info.process.pid for infos in worker._global_node.all_processes.values() for info in infos}
+    assert daemons and workers
+    deadline = time.monotonic() + 20.0
+    while (alive := [pid for pid in daemons | workers if _running(pid)]) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not alive, f"still running after close: {alive}"
+
+
+def _running(pid: int) -> bool:
+    """A process that exists and is not a zombie waiting to be reaped."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def test_a_failing_job_raises_its_own_exception_in_the_caller():
