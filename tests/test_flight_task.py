@@ -52,7 +52,6 @@ def test_the_flight_observation_is_the_same_whatever_heading_the_scene_is_turned
     np.testing.assert_array_equal(base[34:46], history[:, 4:].ravel())
 
 
-
 @pytest.mark.parametrize("tilts, history_len", [(4, 3), (0, 2), (4, 0)])
 def test_the_autopilot_sees_the_observation_training_builds_for_a_batch(tilts, history_len):
     """The autopilot's one-vehicle observation (built in floats) is the batched one, row for row."""
@@ -68,6 +67,7 @@ def test_the_autopilot_sees_the_observation_training_builds_for_a_batch(tilts, h
         batch = build_observation(position[None], velocity[None], quat[None], rates[None], tilt[None], goal, layout=layout,
                                   goal_yaw_rad=np.array([yaw]), action_history=history[None])
         np.testing.assert_allclose(one, batch[0], rtol=0.0, atol=1e-14)
+
 
 def test_the_heading_error_is_what_the_vehicle_faces_minus_the_setpoint_heading():
     obs = build_observation(np.zeros(3), np.zeros(3), euler_to_quat(np.array([0.0, 0.0, 1.0])), np.zeros(3), np.zeros(0),

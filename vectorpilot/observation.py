@@ -100,6 +100,12 @@ def heading_rotation(yaw_rad) -> np.ndarray:
     return rot
 
 
+def into_heading_frame(cos_yaw: float, sin_yaw: float, x: float, y: float) -> tuple[float, float]:
+    """A world-frame (x, y) in the heading frame, in Python floats: `heading_rotation`'s Rz(-yaw)
+    for per-tick code that stays in floats."""
+    return cos_yaw * x + sin_yaw * y, cos_yaw * y - sin_yaw * x
+
+
 def build_observation(position_m, velocity_mps, quaternion_wxyz, angular_velocity_rads,
                       tilt_rad, goal_m, out: np.ndarray | None = None, *, layout: ObservationLayout = PAPER,
                       goal_yaw_rad=0.0, action_history=None) -> np.ndarray:
@@ -152,8 +158,8 @@ def _one_flight_observation(position_m, velocity_mps, quaternion_wxyz, angular_v
     ex, ey, ez = (p - g for p, g in zip(position_m.tolist(), np.asarray(goal_m, dtype=float).tolist()))
     vx, vy, vz = np.asarray(velocity_mps, dtype=float).tolist()
     r0, r1, r2 = quat_to_rows(*np.asarray(quaternion_wxyz, dtype=float).tolist())
-    values = [c * ex + s * ey, c * ey - s * ex, ez, c * vx + s * vy, c * vy - s * vx, vz,
-              *(c * a + s * b for a, b in zip(r0, r1)), *(c * b - s * a for a, b in zip(r0, r1)), *r2,
+    turned0, turned1 = zip(*(into_heading_frame(c, s, a, b) for a, b in zip(r0, r1)))  # Rz(-yaw) R: rows 0 and 1 mix
+    values = [*into_heading_frame(c, s, ex, ey), ez, *into_heading_frame(c, s, vx, vy), vz, *turned0, *turned1, *r2,
               *np.asarray(angular_velocity_rads, dtype=float).tolist()]
     history = np.asarray(action_history, dtype=float) if layout.action_history else None
     if history is not None:

@@ -20,6 +20,7 @@ import numpy as np
 
 from vectorpilot.config import param
 from vectorpilot.messages import Setpoint, VehicleState
+from vectorpilot.observation import into_heading_frame
 from vectorpilot.rotations import yaw_error_rad
 
 
@@ -51,10 +52,9 @@ class SetpointTrim:
         s = self.settings
         if s.gain_per_s <= 0.0 and s.yaw_gain_per_s <= 0.0:
             return setpoint
-        # the world -> heading frame rotation Rz(-yaw), as vectorpilot.observation.heading_rotation
         c, n = math.cos(setpoint.yaw_rad), math.sin(setpoint.yaw_rad)
         dx, dy, dz = (state.position_m - setpoint.position_m).tolist()
-        error = (c * dx + n * dy, c * dy - n * dx, dz)
+        error = (*into_heading_frame(c, n, dx, dy), dz)
         yaw_error = yaw_error_rad(state.quaternion_wxyz, setpoint.yaw_rad)
         if math.sqrt(sum(e * e for e in error)) < s.zone_m and abs(yaw_error) < s.yaw_zone_rad:
             step, limit = s.gain_per_s * dt, s.limit_m
