@@ -72,10 +72,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     parser.add_argument("--summary", metavar="PATH", help="write the run's summary here as JSON at exit")
     add_spin_argument(parser)
-    parser.add_argument("--hold-start", action="store_true",
-                        help="lockstep: once the vehicle is ready to arm (its estimator settled), hold simulated time "
-                        "until it is armed in a mode other than HOLD (a mission, a takeoff), so a flight a ground tool "
-                        "sets up is the same flight however long the tool took (`fly` and campaigns use it)")
+    parser.add_argument("--hold-on-ground", action="store_true",
+                        help="lockstep: while the vehicle waits on the ground for a ground tool (ready to arm, its "
+                        "estimator settled; or landed and disarmed after a flight), hold simulated time until it is "
+                        "armed in a mode other than HOLD (a mission, a takeoff), so a flight a ground tool sets up is "
+                        "the same flight, ending on the same tick, however long the tool took (`fly` and campaigns use it)")
     parser.add_argument("--timeout", type=float, default=5.0, help="wall seconds without a frame that end the flight "
                         "(the first frame is awaited for 30 s)")
 
@@ -86,10 +87,10 @@ def run(args: argparse.Namespace) -> int:
     from vectorpilot.signing import SigningError, load_key
     from vectorpilot.vehicle import load_vehicle
 
-    if args.hold_start and (args.hover or args.realtime):
+    if args.hold_on_ground and (args.hover or args.realtime):
         from vectorpilot.config import ConfigError
 
-        raise ConfigError("--hold-start is for a lockstep flight a ground tool starts: not with --hover or --realtime")
+        raise ConfigError("--hold-on-ground is for a lockstep flight a ground tool starts: not with --hover or --realtime")
     params = load_vehicle(args.vehicle)
     try:
         key = load_key(args.signing_key) if args.signing_key else None
@@ -101,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
                                sim_port=args.sim_port, gcs_bind=args.gcs_bind, gcs_targets=args.gcs_target,
                                state_dir=args.state_dir, log_path=args.log, realtime=args.realtime, estimator=args.estimator,
                                frame_timeout_s=args.timeout, log_metadata=_metadata(args.log_meta), foxglove_port=args.foxglove,
-                               spin_s=args.spin_us * 1e-6, hold_start=args.hold_start)
+                               spin_s=args.spin_us * 1e-6, hold_on_ground=args.hold_on_ground)
     pilot = AutopilotProcess(params, options)
     signal.signal(signal.SIGTERM, _interrupt)  # a clean stop: the log gets its index
     address = pilot.port.address

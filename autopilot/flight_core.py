@@ -212,7 +212,7 @@ class FlightCore:
 
     def sense(self, frame: SensorFrame, gps: GpsFix | None = None) -> tuple[VehicleState, float]:
         """Take in a frame: the estimate and the time since the last frame. Alone, it gives the
-        preflight checks their data while simulated time is held (`AutopilotOptions.hold_start`)."""
+        preflight checks their data while simulated time is held (`AutopilotOptions.hold_on_ground`)."""
         dt = self.params.timestep_s if self.frame is None else max(1e-4, frame.state.time_s - self.frame.state.time_s)
         self.frame, self.gps = frame, gps
         self.state = frame.state if self.estimator is None else self.estimator.update(frame, gps, dt)

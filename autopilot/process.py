@@ -68,9 +68,10 @@ class AutopilotOptions:
     first_frame_timeout_s: float = 30.0
     battery: BatterySettings = dataclasses.field(default_factory=BatterySettings)
     spin_s: float = LOCKSTEP_SPIN_S          # after a command, poll this long for the next frame before sleeping
-    hold_start: bool = False                 # lockstep: once the vehicle is ready to arm (its estimator settled),
-    # leave the next frame unanswered (simulated time stands still) until it is armed in a mode other than HOLD,
-    # so a flight a ground tool sets up is the same flight in simulated time however long the tool took
+    hold_on_ground: bool = False             # lockstep: while the vehicle waits on the ground for a ground tool (ready
+    # to arm, its estimator settled; or landed and disarmed after a flight) leave the next frame unanswered
+    # (simulated time stands still) until it is armed in a mode other than HOLD, so a flight a ground tool sets up
+    # is the same flight in simulated time, and ends on the same tick, however long the tool took
 
 
 class AutopilotProcess:
@@ -139,8 +140,8 @@ class AutopilotProcess:
         core, ground, sim = self.core, self.ground, self.sim
         last_frame_wall, just_answered = time.monotonic(), False
         self._awaiting_frames_since = last_frame_wall
-        held, held_since, resends_seen = None, 0.0, 0   # the frame left unanswered while the start is held
-        start_held = False
+        held, held_since, resends_seen = None, 0.0, 0   # the frame left unanswered while the vehicle waits on the ground
+        flown = False   # armed and released from a hold at least once: a later landed disarm holds time again
         while True:
             now = time.monotonic()
             if held is not None and sim.duplicates != resends_seen:
@@ -172,16 +173,18 @@ class AutopilotProcess:
                 ground.flush()
                 if not core.armed or core.navigator.mode is FlightMode.HOLD:
                     continue
-                frame, held = held, None   # the flight is set up: answer the held frame, and time runs
+                frame, held, flown = held, None, True   # the flight is set up: answer the held frame, and time runs
                 sim.arrival_s = sim.first_arrival_s = time.monotonic()  # its answer is not late: it was held
                 ground.telemetry.reset()
-            elif frame is not None and self.options.hold_start and not start_held and core.frame is not None \
-                    and core.preflight_problem() is None:
-                # Ready to arm on the frames before this one (simulated time, so the same frame every time).
-                held, held_since, start_held = frame, time.monotonic(), True
+            elif frame is not None and self.options.hold_on_ground and core.frame is not None \
+                    and self._waits_on_ground(flown):
+                # Decided on the frames before this one (simulated time, so the same frame every time).
+                held, held_since = frame, time.monotonic()
                 last_frame_wall = held_since
-                self.say(f"holding simulated time at {frame.state.time_s:.2f} s until the vehicle is armed and flying",
-                         Severity.INFO, state="holding")
+                ground.telemetry.reset()  # the streams run on the wall clock from 0 while time stands still
+                waiting = "landed and disarmed" if flown else "ready to arm"
+                self.say(f"{waiting}: holding simulated time at {frame.state.time_s:.2f} s until the vehicle is armed "
+                         f"and flying", Severity.INFO, state="holding")
                 continue
             if frame is None:
                 continue
@@ -203,6 +206,14 @@ class AutopilotProcess:
                 ground.serve(time.monotonic())  # between frames, within the ground link's time budget
             if stop_after_s is not None and frame.state.time_s >= stop_after_s:
                 return 0
+
+    def _waits_on_ground(self, flown: bool) -> bool:
+        """Before the first flight: ready to arm. After one: landed and disarmed (a disarm in the air
+        is not waiting: the vehicle falls, in simulated time)."""
+        core = self.core
+        if not flown:
+            return core.preflight_problem() is None
+        return not core.armed and core.navigator.landed
 
     def _after_tick(self, control: ControlStep, time_s: float) -> None:
         """The tick's second half, while the simulator steps: record, events, telemetry."""

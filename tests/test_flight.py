@@ -333,14 +333,50 @@ def test_a_motor_failing_in_flight_without_a_control_margin_lands_the_vehicle_un
     assert tilt_cosine(ticks[-1]["state"]["quaternion_wxyz"]) > 0.9  # upright on the ground: landed, not crashed
 
 
+def wait_for_landed_disarm(link):
+    """Until the heartbeats say armed and then disarmed."""
+    wait_for(link, lambda m: m.base_mode & 128, 20, types=("HEARTBEAT",))
+    wait_for(link, lambda m: not m.base_mode & 128, 120, types=("HEARTBEAT",))
+
+
+def test_time_stands_still_after_a_landed_disarm_until_the_vehicle_is_armed_again(tmp_path):
+    """--hold-on-ground: after the mission's landing, simulated time waits for the ground tool (so
+    a repeated flight ends on the same tick), and a second arming flies the mission again."""
+    items = load_mission(MISSIONS / "hover.plan").items
+    processes = launch(tmp_path, "quadcopter", estimator="sensors", sitl_args=["--sensor-noise", "typical"],
+                       autopilot_args=["--hold-on-ground"])
+    try:
+        link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
+        link.wait_armable()
+        link.upload(items)
+        link.arm(True)
+        link.start_mission()
+        wait_for_landed_disarm(link)
+        time.sleep(1.0)  # a second of wall time: at lockstep's pace that would be seconds of simulated time
+        pause = [link.recv(["ATTITUDE"], 1.0) for _ in range(10)]
+        assert None not in pause and len({msg.time_boot_ms for msg in pause}) == 1  # the same simulated time throughout
+        link.arm(True)
+        link.start_mission()
+        wait_for_landed_disarm(link)
+    finally:
+        processes.stop()
+    ticks = [t for _, _, t in read_messages(processes.log_path, ["/tick"])]
+    armed = [t["armed"] for t in ticks]
+    arms = sum(1 for before, now in zip(armed, armed[1:]) if now and not before)
+    first_disarm = next(i for i in range(1, len(ticks)) if armed[i - 1] and not armed[i])
+    assert arms == 2 and ticks[first_disarm]["landed"]
+    assert ticks[first_disarm + 1]["time_usec"] - ticks[first_disarm]["time_usec"] == 10_000  # no idle ticks between
+    assert not armed[-1] and ticks[-1]["landed"] and armed[-2]  # the log ends on the second landed disarm
+
+
 def test_a_held_start_flies_the_same_flight_however_long_the_ground_tool_takes(tmp_path):
-    """--hold-start (campaigns use it): simulated time waits at the first frame until the mission
+    """--hold-on-ground (campaigns use it): simulated time waits at the first frame until the mission
     starts, so a seeded flight is the same flight in simulated time whether the tool is quick or slow."""
     items = load_mission(MISSIONS / "hover.plan").items
     flights = []
     for run, pause_s in (("quick", 0.0), ("slow", 1.0)):
         processes = launch(tmp_path / run, "tiltrotor", estimator="sensors", sitl_args=["--sensor-noise", "typical",
-                           "--duration", "6"], autopilot_args=["--hold-start"])
+                           "--duration", "6"], autopilot_args=["--hold-on-ground"])
         try:
             link = GroundStation(f"udpin:127.0.0.1:{processes.gcs_port}")
             link.wait_armable()

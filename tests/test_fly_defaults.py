@@ -52,7 +52,8 @@ def test_the_autopilot_process_flies_on_its_sensor_estimator_by_default():
 
 def test_a_lockstep_flight_with_the_same_seed_is_the_same_flight_however_long_the_ground_side_took(tmp_path):
     # The second flight's ground side is slowed by a busy machine or not: simulated time waits
-    # for the mission to start, so both logs hold the same ticks, to the bit.
+    # for the mission to start and again after the landed disarm (while `fly` stops the
+    # processes), so both logs hold the same ticks, to the bit, up to the same last one.
     flights = [fly(tmp_path / name, "--seed", "3")[2] for name in ("first", "second")]
     ticks = [[(t["time_usec"], t["state"]["position_m"], t["command"]["thrust_n"]) for t in log.topic("/tick")]
              for log in flights]

@@ -5,7 +5,7 @@ suites are run, and a table of their outcomes.
 Each case is one job on one CPU: `flight_bench.fly`, a lockstep `sitl` and `autopilot` pair on
 free loopback ports of the worker that runs it (the two processes take turns and sleep while
 the other works, `--spin-us 0`, so one CPU serves both), seeded by `sitl --seed`, with simulated time held from the moment the vehicle is ready to arm until the
-mission starts (`fly` passes `autopilot --hold-start` in lockstep), so its outcome depends neither on the number of
+mission starts and after its landed disarm (`fly` passes `autopilot --hold-on-ground` in lockstep), so its outcome depends neither on the number of
 workers or where they run nor on how long the ground side took to set the flight up. A job carries what it flies as text (the mission, the fault file,
 a vehicle file), flies in a scratch folder of its worker and returns plain data: its row and,
 for a failing case (not completed, a failsafe, a process that died) or with `keep_logs`, the

@@ -10,9 +10,9 @@ sensor noise, as a real vehicle flies; `--estimator truth` flies on the simulato
 (the paper's assumption, and its experiments'), without noise unless `--sensor-noise` asks.
 
 In lockstep (the default) simulated time stands still from the moment the vehicle is ready
-to arm (its estimator settled) until the mission starts (`autopilot --hold-start`): however
-long the upload and the arming took on the wall clock, the same seed flies the same flight,
-to the bit.
+to arm (its estimator settled) until the mission starts, and again once it has landed and
+disarmed (`autopilot --hold-on-ground`): however long the upload, the arming and the stop took
+on the wall clock, the same seed flies the same flight, to the bit, and ends on the same tick.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
           f"sensor noise {noise}; logs in {out}", flush=True)
     live = ["--foxglove", str(args.foxglove)] if args.foxglove is not None else []
     lockstep = "--realtime" not in (*args.sitl_arg, *args.autopilot_arg)
-    held = ["--hold-start"] if lockstep else []
+    held = ["--hold-on-ground"] if lockstep else []
     processes = launch(out, args.vehicle, controller=args.controller, policy=args.policy, seed=args.seed,
                        estimator=args.estimator, sitl_args=["--sensor-noise", noise, *args.sitl_arg],
                        autopilot_args=[*held, *args.autopilot_arg, *live])
