@@ -10,8 +10,8 @@
 # (+-75 deg of error): from further round the quadcopter's weak yaw authority lost a third
 # of the starts (the supervisor's heading envelope, 90 deg, hands those to the PID). The
 # goal bonus is smaller and a smooth precision bonus added: with the bonus ball alone the
-# policy settled at its rim, 19 cm above the goal. Trains quadcopters (seeds 0, 2 and 3 of 4:
-# results/flight_task.md). Its tilt-rotor stage does not learn (the std decays too fast for it,
+# policy settled at its rim, 19 cm above the goal. Trains quadcopters that meet the hover
+# target on seeds 0, 2 and 3 of 0-9; 1, 4 and 7 settle 0.35-1.1 m above the goal (results/flight_task.md). Its tilt-rotor stage does not learn (the std decays too fast for it,
 # and the 8-action history and 0-8 periods of delay each stall it): flight_tiltrotor.yaml
 # trains the tilt-rotor.
 total_steps: 3000000
