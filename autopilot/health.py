@@ -88,7 +88,7 @@ class ActuatorHealth:
         self._sent = None            # (tilt at the command, the rate the servos were sent)
         self._previous_rate = None
         self._servo_ticks = [collections.deque(maxlen=SERVO_WINDOW) for _ in ROTORS]
-        self._servo_ignored = [0] * 4    # the True ticks in each window, kept as they come and go
+        self._servo_ignored = [0] * len(ROTORS)    # the True ticks in each window, kept as they come and go
 
     def update(self, command: ActuatorCommand, state: VehicleState, dt: float, *, armed: bool,
                airborne: bool) -> list[Finding]:
