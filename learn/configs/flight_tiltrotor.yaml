@@ -1,21 +1,20 @@
 # The flight task for the tilt-rotor, trained from scratch (Conventional-NN): flight.yaml's
-# reward, starts, noise, disturbance, dynamics spread and ground episodes, with three changes
-# that the tilt-rotor needs (results/flight_task.md, the table of runs):
-# - the std decays to 0.1 over 6M steps (flight.yaml: to 0.03 over 3M). A faster decay ends
-#   the tilt-rotor's exploration before it has learned to fly: every such run stalled at a
-#   mean episode of about 1 s, whatever else was on or off;
-# - a control delay of 0-4 periods, what a 30 ms sim link gives (flight.yaml: 0-8); at 0-8
-#   the tilt-rotor stalls with only the ground episodes besides;
-# - only the previous action in the observation (RAPTOR's; flight.yaml: the last 8): the
-#   longer history stalls the tilt-rotor with nothing else on;
+# reward, starts, noise, disturbance, dynamics spread, ground episodes and flight section,
+# with the std decaying to 0.1 over 6M steps (flight.yaml: to 0.03 over 3M). A faster decay
+# ends the tilt-rotor's exploration before it has learned to fly: every such run stalled at a
+# mean episode of about 1 s, whatever else was on or off (results/flight_task.md, the table
+# of runs). The flight section was found here and is now flight.yaml's too:
+# - a control delay of 0-4 periods, what a 30 ms sim link gives; at 0-8 the tilt-rotor
+#   stalls with only the ground episodes besides;
+# - only the previous action in the observation (RAPTOR's): the last 8 stall the tilt-rotor
+#   with nothing else on;
 # - moving goals in the takeoff and landing episodes (goal_speed_mps): the goal starts at the
 #   vehicle and moves as the navigator's carrot does. With the goal standing 0.3-1.5 m above,
 #   drifting aside while climbing cost almost nothing (a second-order term of the distance),
 #   and the policy drifted 0.3-0.5 m aside on every lift-off (cross-track p95 0.46-0.52 m in
 #   the square); with the moving goal, 0.21-0.28 m. Adding airborne legs with moving goals as
 #   well (20% of episodes) loosened the heading to 7-14 deg p95 at the holds, and was left out.
-# Its layout differs from flight.yaml's quadcopter, so there is no developmental stage from
-# that quadcopter: `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor`.
+# `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor`.
 total_steps: 6000000
 num_envs: 64
 num_steps: 128
