@@ -14,7 +14,9 @@
 #   and the policy drifted 0.3-0.5 m aside on every lift-off (cross-track p95 0.46-0.52 m in
 #   the square); with the moving goal, 0.21-0.28 m. Adding airborne legs with moving goals as
 #   well (20% of episodes) loosened the heading to 7-14 deg p95 at the holds, and was left out.
-# `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor`.
+# `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor`. With the layouts now the
+# same, `--from-quadcopter` trains a developmental one from flight.yaml's quadcopter; on one
+# seed it was no better (results/flight_task.md, 2026-12-19).
 total_steps: 6000000
 num_envs: 64
 num_steps: 128
