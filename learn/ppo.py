@@ -25,7 +25,7 @@ from torch import nn
 from learn.envs import HoverVecEnv
 from learn.networks import Critic, make_actor
 from learn.task import FlightConditions, HoverTask
-from vectorpilot.config import ConfigError, from_mapping, load_yaml, param
+from vectorpilot.config import ConfigError, from_mapping, param, read_yaml
 from vectorpilot.vehicle import VehicleParams
 
 CONFIG_DIR = Path(__file__).parent / "configs"
@@ -76,9 +76,32 @@ class PPOConfig:
         return self.flight.layout
 
 
-def load_config(name_or_path: str) -> PPOConfig:
-    path = CONFIG_DIR / f"{name_or_path}.yaml" if (CONFIG_DIR / f"{name_or_path}.yaml").exists() else Path(name_or_path)
-    return load_yaml(PPOConfig, path)
+def bundled_recipes() -> str:
+    """The names `--config` and `base:` take without a path, for error messages."""
+    return ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
+
+
+def find_recipe(name: str, folder: Path | None = None) -> Path | None:
+    """A bundled recipe by name (`flight`), else a YAML file relative to `folder`, else a path."""
+    candidates = [CONFIG_DIR / f"{name}.yaml"] + ([folder / name] if folder is not None else []) + [Path(name)]
+    return next((path for path in candidates if path.is_file()), None)
+
+
+def load_config(name_or_path: str, _seen: tuple[Path, ...] = ()) -> PPOConfig:
+    """A PPO recipe. `base: NAME` in it starts from that recipe and changes only the keys it
+    writes (a `flight:` section is replaced whole), so a variant states just its differences."""
+    path = find_recipe(name_or_path) or Path(name_or_path)
+    raw = read_yaml(path)
+    if not (isinstance(raw, dict) and "base" in raw):
+        return from_mapping(PPOConfig, raw, str(path))
+    changes = {k: v for k, v in raw.items() if k != "base"}
+    base_path = find_recipe(str(raw["base"]), path.parent)
+    if base_path is None:
+        raise ConfigError(f"{path}: base: no recipe {raw['base']!r} (bundled: {bundled_recipes()}; or a PPO YAML file)")
+    if base_path.resolve() in _seen + (path.resolve(),):
+        raise ConfigError(f"{path}: base: {raw['base']!r} leads back to a recipe already on the way")
+    base = load_config(str(base_path), _seen + (path.resolve(),))
+    return from_mapping(PPOConfig, {**dataclasses.asdict(base), **changes}, str(path))
 
 
 class RunningStats:

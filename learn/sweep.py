@@ -44,7 +44,7 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
-from learn.ppo import CONFIG_DIR, PPOConfig, load_checkpoint, load_config, save_checkpoint, train, training_task
+from learn.ppo import PPOConfig, bundled_recipes, find_recipe, load_checkpoint, load_config, save_checkpoint, train, training_task
 from vectorpilot.config import ConfigError, from_mapping, read_yaml
 from vectorpilot.vehicle import VEHICLES
 
@@ -169,13 +169,10 @@ def load_spec(name_or_path: str | Path, steps: int | None = None) -> SweepSpec:
 
 
 def _base_recipe(name: str, spec_path: Path) -> PPOConfig:
-    if (CONFIG_DIR / f"{name}.yaml").exists():
-        return load_config(name)
-    for candidate in (spec_path.parent / name, Path(name)):
-        if candidate.is_file():
-            return load_config(str(candidate))
-    bundled = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
-    raise SweepError(f"{spec_path}: base: no recipe {name!r} (bundled: {bundled}; or a PPO YAML file)")
+    path = find_recipe(name, spec_path.parent)
+    if path is not None:
+        return load_config(str(path))
+    raise SweepError(f"{spec_path}: base: no recipe {name!r} (bundled: {bundled_recipes()}; or a PPO YAML file)")
 
 
 def _string(value: Any, where: str) -> str:

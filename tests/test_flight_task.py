@@ -16,6 +16,7 @@ from learn.networks import QuadActor, TiltActor
 from learn.ppo import load_config
 from learn.task import FlightConditions, HoverTask, reward_terms
 from sitl.faults import FaultConfig, Randomisation
+from vectorpilot.config import ConfigError
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.observation import ObservationLayout, build_observation, heading_error_rad
 from vectorpilot.rotations import euler_to_quat, quat_multiply
@@ -140,6 +141,21 @@ def test_the_flight_recipe_trains_the_flight_layout_with_every_condition_on():
     assert cfg.layout.heading_frame and cfg.layout.action_history == cfg.flight.action_history > 0
     assert cfg.flight.ground and cfg.flight.delay_steps_max > 0 and cfg.alpha_yaw > 0
     assert not load_config("fast").layout.heading_frame
+
+
+def test_a_recipe_with_a_base_changes_only_the_keys_it_writes(tmp_path):
+    tilt, flight = load_config("flight_tiltrotor"), load_config("flight")
+    assert (tilt.total_steps, tilt.final_sigma) == (6_000_000, 0.1)
+    assert dataclasses.replace(tilt, total_steps=flight.total_steps, final_sigma=flight.final_sigma) == flight
+    (tmp_path / "shorter.yaml").write_text("base: flight_tiltrotor\ntotal_steps: 1000\n")
+    assert load_config(str(tmp_path / "shorter.yaml")) == dataclasses.replace(tilt, total_steps=1000)
+    (tmp_path / "unknown.yaml").write_text("base: no_such_recipe\n")
+    with pytest.raises(ConfigError, match="base: no recipe 'no_such_recipe'"):
+        load_config(str(tmp_path / "unknown.yaml"))
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\n")
+    with pytest.raises(ConfigError, match="leads back"):
+        load_config(str(tmp_path / "a.yaml"))
 
 
 @pytest.mark.parametrize("actor_cls", [QuadActor, TiltActor])

@@ -1,9 +1,8 @@
-# The flight task for the tilt-rotor, trained from scratch (Conventional-NN): flight.yaml's
-# reward, starts, noise, disturbance, dynamics spread, ground episodes and flight section,
-# with the std decaying to 0.1 over 6M steps (flight.yaml: to 0.03 over 3M). A faster decay
-# ends the tilt-rotor's exploration before it has learned to fly: every such run stalled at a
-# mean episode of about 1 s, whatever else was on or off (results/flight_task.md, the table
-# of runs). The flight section was found here and is now flight.yaml's too:
+# The flight task for the tilt-rotor, trained from scratch (Conventional-NN): flight.yaml
+# (`base: flight`, every key but the two below), with the std decaying to 0.1 over 6M steps
+# (flight.yaml: to 0.03 over 3M). A faster decay ends the tilt-rotor's exploration before it
+# has learned to fly: every such run stalled at a mean episode of about 1 s, whatever else was
+# on or off (results/flight_task.md, the table of runs). The flight section was found here and is now flight.yaml's too:
 # - a control delay of 0-4 periods, what a 30 ms sim link gives; at 0-8 the tilt-rotor
 #   stalls with only the ground episodes besides;
 # - only the previous action in the observation (RAPTOR's): the last 8 stall the tilt-rotor
@@ -17,45 +16,6 @@
 # `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor`. With the layouts now the
 # same, `--from-quadcopter` trains a developmental one from flight.yaml's quadcopter; on one
 # seed it was no better (results/flight_task.md, 2026-12-19).
+base: flight
 total_steps: 6000000
-num_envs: 64
-num_steps: 128
-learning_rate: 0.0003
-anneal_lr: true
-adam_betas: [0.9, 0.999]
-gamma: 0.99
-gae_lambda: 0.95
-update_epochs: 10
-minibatch_size: 4096
-clip_coef: 0.2
-vf_coef: 0.5
-ent_coef: 0.0
-max_grad_norm: 0.5
-sigma: scheduled
-init_sigma: 0.4
 final_sigma: 0.1
-reward_scale: 0.1
-control_substeps: 1
-so3_episodes: 500
-train_attitude_max_rad: 1.309
-hidden: 64
-checkpoint_every: 50
-goal_bonus: 2.0
-goal_bonus_radius_m: 0.2
-train_max_steps: 300
-alpha_yaw: 0.5
-precision_bonus: 4.0
-precision_scale_m: 0.08
-flight:
-  action_history: 1
-  delay_steps_max: 4
-  position_noise_m: 0.06
-  velocity_noise_mps: 0.02
-  attitude_noise_rad: 0.01
-  rate_noise_rads: 0.01
-  tilt_noise_rad: 0.005
-  disturbance_force_g: 0.05
-  dynamics_spread: 0.1
-  takeoff_fraction: 0.1
-  landing_fraction: 0.1
-  goal_speed_mps: 1.5
