@@ -4,7 +4,9 @@ Upload: MISSION_COUNT -> we request each item in order (MISSION_REQUEST_INT), re
 after `timeout_s` up to `retries` times, then give up with OPERATION_CANCELLED. Items out of
 order are dropped and the expected one requested again. Each item is checked as it arrives
 and the first bad one ends the upload with its MAV_MISSION_RESULT code; the old mission
-stays until a complete new one is accepted (and stored) - then MISSION_ACK(ACCEPTED).
+stays until a complete new one is accepted (and stored) - then MISSION_ACK(ACCEPTED). The
+uploading ground tool may cancel with MISSION_ACK(OPERATION_CANCELLED) (as PX4 takes MAVSDK's
+cancel_mission_upload); another tool's count or clear meanwhile is DENIED (PX4: busy).
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT, then the items the ground tool requests.
 MISSION_CLEAR_ALL and a count of 0 clear the mission. Only the plain mission type is
 supported: the geofence is a radius and a ceiling around home in parameters (GF_MAX_HOR_DIST,
@@ -81,12 +83,20 @@ class MissionProtocol:
             return [(item_message(self.mav, items[msg.seq], msg.seq, self.current(), peer[1:],
                                   as_int=kind == "MISSION_REQUEST_INT"), peer[0])]
         if kind == "MISSION_ACK":
-            if self.download is not None and self.download.peer[0] == peer[0] and mission_type == MISSION:
+            if mission_type != MISSION:
+                return []
+            if self.download is not None and self.download.peer[0] == peer[0]:
                 self.download = None
+            if (self.upload is not None and self.upload.peer[0] == peer[0]
+                    and msg.type == mavlink.MAV_MISSION_OPERATION_CANCELLED):
+                self.upload = None
+                self.notes.append("mission upload cancelled by the ground tool; old mission kept")
             return []
         if kind == "MISSION_CLEAR_ALL":
             if mission_type != MISSION:
                 return [self._ack(peer, mavlink.MAV_MISSION_UNSUPPORTED, mission_type)]
+            if self.upload is not None and self.upload.peer[0] != peer[0]:
+                return [self._ack(peer, mavlink.MAV_MISSION_DENIED)]  # another ground tool is uploading
             self.upload = None
             problem = self.accept([])
             return [self._ack(peer, mavlink.MAV_MISSION_ERROR if problem else mavlink.MAV_MISSION_ACCEPTED)]

@@ -93,6 +93,20 @@ def test_a_silent_ground_tool_gets_re_requests_then_a_cancel_and_the_old_mission
     assert vehicle.mission == old and vehicle.protocol.upload is None
 
 
+def test_the_uploading_ground_tool_may_cancel_and_the_old_mission_stays():
+    old = [item(east=9.0)]
+    vehicle = Vehicle(old)
+    new = [item(NAV_TAKEOFF), item(east=3.0)]
+    vehicle.send(vehicle.gcs.mission_count_encode(1, 1, 2, 0))
+    vehicle.send(item_message(vehicle.gcs, new[0], 0, 0, (1, 1)))
+    vehicle.send(vehicle.gcs.mission_ack_encode(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0), OTHER)
+    assert vehicle.protocol.upload is not None, "only the uploading tool may cancel"
+    vehicle.send(vehicle.gcs.mission_ack_encode(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0))
+    assert vehicle.protocol.upload is None and "cancelled" in vehicle.protocol.notes[-1]
+    assert vehicle.send(item_message(vehicle.gcs, new[1], 1, 0, (1, 1))) == []
+    assert vehicle.mission == old and not vehicle.accepted
+
+
 def test_count_zero_and_clear_all_clear_the_mission():
     vehicle = Vehicle([item()])
     ack = vehicle.send(vehicle.gcs.mission_count_encode(1, 1, 0, 0))[-1]
@@ -125,5 +139,7 @@ def test_fences_are_unsupported_and_a_second_uploader_is_denied():
     vehicle.send(vehicle.gcs.mission_count_encode(1, 1, 2, 0), GCS)
     other = vehicle.send(vehicle.gcs.mission_count_encode(1, 1, 2, 0), OTHER)[-1]
     assert other.type == mavlink.MAV_MISSION_DENIED
+    other_clear = vehicle.send(vehicle.gcs.mission_clear_all_encode(1, 1, 0), OTHER)[-1]
+    assert other_clear.type == mavlink.MAV_MISSION_DENIED and vehicle.protocol.upload is not None
     too_many = Vehicle().send(vehicle.gcs.mission_count_encode(1, 1, 5000, 0))[-1]
     assert too_many.type == mavlink.MAV_MISSION_NO_SPACE

@@ -1,9 +1,14 @@
 """Property: whatever the ground tools do and the link loses, duplicates or delays, the vehicle
-holds either the old mission or a complete new one, never a mix (hypothesis)."""
+holds either the old mission or a complete new one, never a mix (hypothesis).
+
+A tool may re-announce, cancel, clear, download and send stray items at any time, but it moves
+on to a different mission only once its open upload has ended (the vehicle's final MISSION_ACK,
+or its own timeout), as QGroundControl and MAVSDK do: items carry no mission identity, so if the
+new count is lost, no vehicle can tell the new mission's first items from the old count's."""
 
 import math
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -23,7 +28,7 @@ def mission(tag: int, length: int) -> list[MissionItem]:
 
 
 actions = st.lists(st.tuples(
-    st.sampled_from(["count", "item", "stale_item", "request_list", "request", "clear", "wait", "ack"]),
+    st.sampled_from(["count", "item", "stale_item", "request_list", "request", "clear", "wait", "ack", "cancel"]),
     st.integers(0, 1),                 # which ground tool
     st.integers(0, 3),                 # which candidate mission
     st.integers(0, 6),                 # an item index
@@ -32,6 +37,8 @@ actions = st.lists(st.tuples(
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(actions)
+@example([("count", 0, 0, 0, "deliver"), ("count", 0, 2, 0, "deliver"), ("count", 0, 0, 0, "lose"),
+          ("item", 0, 0, 0, "deliver")])
 def test_the_vehicle_holds_the_old_or_a_complete_new_mission_never_a_mix(script):
     candidates = [mission(10 * (k + 1), n) for k, n in enumerate((3, 5, 1, 6))]
     stored = {"items": mission(0, 4)}
@@ -48,7 +55,8 @@ def test_the_vehicle_holds_the_old_or_a_complete_new_mission_never_a_mix(script)
     announced = {0: candidates[0], 1: candidates[1]}  # each tool sends items of the mission it last announced
     for kind, tool, which, index, fate in script:
         peer = TOOLS[tool]
-        if kind == "count":
+        upload_open = protocol.upload is not None and protocol.upload.peer == peer
+        if kind == "count" and not upload_open:
             announced[tool] = candidates[which]
         items = announced[tool]
         if kind == "wait":
@@ -66,6 +74,8 @@ def test_the_vehicle_holds_the_old_or_a_complete_new_mission_never_a_mix(script)
             msg = gcs.mission_request_int_encode(1, 1, index, 0)
         elif kind == "ack":
             msg = gcs.mission_ack_encode(1, 1, mavlink.MAV_MISSION_ACCEPTED, 0)
+        elif kind == "cancel":
+            msg = gcs.mission_ack_encode(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0)
         else:
             msg = gcs.mission_clear_all_encode(1, 1, 0)
         copies = {"deliver": 1, "lose": 0, "duplicate": 2}[fate]

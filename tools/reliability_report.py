@@ -22,7 +22,7 @@ ROWS = {
     "tests/test_ground_link.py::test_unknown_and_malformed_commands_get_an_answer_and_the_link_stays_up":
         ("unknown commands, NaN parameters, unflown modes, junk datagrams", "8", "an ACK for each; the link answers after", "nothing"),
     "tests/test_mission_protocol_properties.py::test_the_vehicle_holds_the_old_or_a_complete_new_mission_never_a_mix":
-        ("random interleavings of uploads, downloads, clears, stale items, lost and duplicated messages, timeouts, two tools",
+        ("random interleavings of uploads, downloads, clears, cancels, stale items, lost and duplicated messages, timeouts, two tools",
          "300 scripts of up to 80 steps", "the old mission or a complete new one after every step", "nothing"),
     "tests/test_mission_files.py::test_item_checks_name_the_parameter_at_fault":
         ("items with bad frames, negative or NaN hold times, longitudes, distances, altitudes", "6", "the specific MAV_MISSION_RESULT each", "nothing"),
