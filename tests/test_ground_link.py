@@ -116,6 +116,29 @@ def test_a_bad_mission_is_refused_with_its_code_and_the_old_one_kept(vehicle):
     link.set_parameter("GF_MAX_VER_DIST", 0.0)
 
 
+def test_an_interrupted_upload_is_cancelled_on_the_vehicle_and_the_old_mission_kept(vehicle, monkeypatch):
+    _, link = vehicle
+    old = load_mission(MISSIONS / "hover.plan").items
+    link.upload(old)
+    new = load_mission(MISSIONS / "square.plan").items
+    send = link.mav.send
+
+    def interrupted_at_item_1(msg, *args, **kwargs):
+        if msg.get_type() == "MISSION_ITEM_INT" and msg.seq == 1:
+            raise KeyboardInterrupt   # Ctrl-C in the middle of `vectorpilot gcs upload`
+        return send(msg, *args, **kwargs)
+
+    monkeypatch.setattr(link.mav, "send", interrupted_at_item_1)
+    with pytest.raises(KeyboardInterrupt):
+        link.upload(new)
+    monkeypatch.undo()
+    deadline = time.monotonic() + 3   # well inside the vehicle's own 0.5 s x 5 retries
+    while time.monotonic() < deadline and not any("cancelled by the ground tool" in t for t in link.statustext):
+        link.recv(["STATUSTEXT"], 0.2)
+    assert any("cancelled by the ground tool" in t for t in link.statustext)
+    assert [i.command for i in link.download()] == [i.command for i in old]
+
+
 def test_takeoff_needs_arming_disarming_in_the_air_is_refused_and_land_disarms(vehicle):
     _, link = vehicle
     link.set_parameter("MIS_TAKEOFF_ALT", 2.0)

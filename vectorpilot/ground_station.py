@@ -128,26 +128,35 @@ class GroundStation:
 
     # -- missions ------------------------------------------------------------------
     def upload(self, items: list[MissionItem], timeout_s: float = 1.5, retries: int = 5) -> None:
-        """The mission protocol's upload; raises with the vehicle's MISSION_ACK result unless ACCEPTED."""
+        """The mission protocol's upload; raises with the vehicle's MISSION_ACK result unless ACCEPTED.
+        Giving up (no answer, a bad request, Ctrl-C) cancels it on the vehicle with
+        MISSION_ACK(OPERATION_CANCELLED), as MAVSDK's cancel_mission_upload, so the vehicle does
+        not wait out its retries before another tool may upload."""
         self.mav.mission_count_send(*self.target, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
-        tries, heard = 0, len(self.statustext)
-        while True:
-            msg = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], timeout_s)
-            if msg is None:
-                tries += 1
-                if tries > retries:
-                    raise GroundError(f"mission upload: no answer after {retries} retries")
-                self.mav.mission_count_send(*self.target, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
-                continue
-            if msg.get_type() == "MISSION_ACK":
-                if msg.type == mavlink.MAV_MISSION_ACCEPTED:
-                    return
-                reason = f" ({self.statustext[-1]})" if len(self.statustext) > heard else ""
-                raise GroundError(f"mission upload refused: {mission_result_name(msg.type)}{reason}")
-            if not 0 <= msg.seq < len(items):
-                raise GroundError(f"mission upload: the vehicle asked for item {msg.seq} of {len(items)}")
-            self.mav.send(item_message(self.mav, items[msg.seq], msg.seq, 0, self.target,
-                                       as_int=msg.get_type() == "MISSION_REQUEST_INT"))
+        tries, heard, ended = 0, len(self.statustext), False
+        try:
+            while True:
+                msg = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], timeout_s)
+                if msg is None:
+                    tries += 1
+                    if tries > retries:
+                        raise GroundError(f"mission upload: no answer after {retries} retries")
+                    self.mav.mission_count_send(*self.target, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+                    continue
+                if msg.get_type() == "MISSION_ACK":
+                    ended = True
+                    if msg.type == mavlink.MAV_MISSION_ACCEPTED:
+                        return
+                    reason = f" ({self.statustext[-1]})" if len(self.statustext) > heard else ""
+                    raise GroundError(f"mission upload refused: {mission_result_name(msg.type)}{reason}")
+                if not 0 <= msg.seq < len(items):
+                    raise GroundError(f"mission upload: the vehicle asked for item {msg.seq} of {len(items)}")
+                self.mav.send(item_message(self.mav, items[msg.seq], msg.seq, 0, self.target,
+                                           as_int=msg.get_type() == "MISSION_REQUEST_INT"))
+        finally:
+            if not ended:
+                self.mav.mission_ack_send(*self.target, mavlink.MAV_MISSION_OPERATION_CANCELLED,
+                                          mavlink.MAV_MISSION_TYPE_MISSION)
 
     def download(self, timeout_s: float = 1.5, retries: int = 5) -> list[MissionItem]:
         count = None
