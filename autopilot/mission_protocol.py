@@ -54,6 +54,13 @@ class MissionProtocol:
         self.download: _Transfer | None = None
         self.notes: list[str] = []   # what the operator should read (STATUSTEXT), drained by the caller
 
+    def uploading_from(self, peer) -> bool:
+        """Whether an upload from this ground tool (its address) is open."""
+        return self.upload is not None and self.upload.peer[0] == peer[0]
+
+    def _another_tool_uploading(self, peer) -> bool:
+        return self.upload is not None and not self.uploading_from(peer)
+
     def _ack(self, peer, result: int, mission_type: int = MISSION):
         return self.mav.mission_ack_encode(peer[1], peer[2], result, mission_type), peer[0]
 
@@ -87,16 +94,15 @@ class MissionProtocol:
                 return []
             if self.download is not None and self.download.peer[0] == peer[0]:
                 self.download = None
-            if (self.upload is not None and self.upload.peer[0] == peer[0]
-                    and msg.type == mavlink.MAV_MISSION_OPERATION_CANCELLED):
+            if self.uploading_from(peer) and msg.type == mavlink.MAV_MISSION_OPERATION_CANCELLED:
                 self.upload = None
                 self.notes.append("mission upload cancelled by the ground tool; old mission kept")
             return []
         if kind == "MISSION_CLEAR_ALL":
             if mission_type != MISSION:
                 return [self._ack(peer, mavlink.MAV_MISSION_UNSUPPORTED, mission_type)]
-            if self.upload is not None and self.upload.peer[0] != peer[0]:
-                return [self._ack(peer, mavlink.MAV_MISSION_DENIED)]  # another ground tool is uploading
+            if self._another_tool_uploading(peer):
+                return [self._ack(peer, mavlink.MAV_MISSION_DENIED)]
             self.upload = None
             problem = self.accept([])
             return [self._ack(peer, mavlink.MAV_MISSION_ERROR if problem else mavlink.MAV_MISSION_ACCEPTED)]
@@ -108,8 +114,8 @@ class MissionProtocol:
                 return [self._ack(peer, mavlink.MAV_MISSION_ACCEPTED, mission_type)]
             self.notes.append(f"mission type {mission_type} (fence/rally) is not supported")
             return [self._ack(peer, mavlink.MAV_MISSION_UNSUPPORTED, mission_type)]
-        if self.upload is not None and self.upload.peer[0] != peer[0]:
-            return [self._ack(peer, mavlink.MAV_MISSION_DENIED)]  # another ground tool is uploading
+        if self._another_tool_uploading(peer):
+            return [self._ack(peer, mavlink.MAV_MISSION_DENIED)]
         if msg.count > MAX_ITEMS:
             self.notes.append(f"mission of {msg.count} items refused: at most {MAX_ITEMS}")
             return [self._ack(peer, mavlink.MAV_MISSION_NO_SPACE)]
@@ -127,7 +133,7 @@ class MissionProtocol:
 
     def _item(self, msg, peer, now: float) -> list:
         up = self.upload
-        if up is None or up.peer[0] != peer[0] or getattr(msg, "mission_type", MISSION) != MISSION:
+        if not self.uploading_from(peer) or getattr(msg, "mission_type", MISSION) != MISSION:
             return []  # a late duplicate of an upload that already ended
         if msg.seq != up.next_seq:
             return [self._request(now)]

@@ -55,8 +55,7 @@ def test_the_vehicle_holds_the_old_or_a_complete_new_mission_never_a_mix(script)
     announced = {0: candidates[0], 1: candidates[1]}  # each tool sends items of the mission it last announced
     for kind, tool, which, index, fate in script:
         peer = TOOLS[tool]
-        upload_open = protocol.upload is not None and protocol.upload.peer == peer
-        if kind == "count" and not upload_open:
+        if kind == "count" and not protocol.uploading_from(peer):
             announced[tool] = candidates[which]
         items = announced[tool]
         if kind == "wait":
