@@ -30,6 +30,7 @@ from autopilot.battery import Battery, BatterySettings
 from autopilot.control.pid import CascadedPID
 from autopilot.control.policy import PolicyController, PolicyError, load_actor, shipped_policy
 from autopilot.control.trim import TrimSettings
+from autopilot.link_delay import LinkDelay
 from autopilot.estimator import SensorEstimator
 from autopilot.failsafe import Failsafe
 from autopilot.health import ActuatorHealth
@@ -84,6 +85,7 @@ class FlightCore:
         self.events: list[Event] = []
         self.pid = CascadedPID(params)
         self.trim = TrimSettings()  # a flight-task policy's setpoint trim (ground parameters whether or not one flies)
+        self.link_delay = LinkDelay()  # the delay a delay-input policy is told (ground parameter POL_DELAY_MS)
         self.policy = self._load_policy(controller, policy_path)
         self.supervisor = Supervisor(self.policy, self.pid, Envelope(), clock=deadline_clock)
         self.navigator = Navigator(NavigatorSettings(), self.origin, weight_n=4 * params.hover_thrust_n)
@@ -226,6 +228,8 @@ class FlightCore:
             self.navigator.goto(self.scripted_hover)
         guidance = self.navigator.update(state, dt)
         self.setpoint = guidance.setpoint
+        if self.policy is not None and self.policy.layout.delay_input:
+            self._tell_delay()
         switched = False
         if self.armed and guidance.setpoint is not None:
             decision = self.supervisor.update(state, guidance.setpoint, dt, self.navigator.home_m[2])
@@ -238,6 +242,13 @@ class FlightCore:
             self.arm(False)
         self.ticks += 1
         return ControlStep(command, guidance, dt, switched)
+
+    def _tell_delay(self) -> None:
+        periods = self.link_delay.periods(self.params.timestep_s)
+        if periods != self.policy.delay_periods:
+            self.policy.delay_periods = float(periods)
+            self._emit(EventKind.NOTE, f"policy told a control delay of {periods} periods "
+                       f"({self.link_delay.delay_s() * 1e3:.0f} ms)", delay_periods=periods)
 
     def conclude(self, control: ControlStep, now_s: float, ground_heard_s: float | None = None,
                  record: bool = True) -> TickRecord | None:

@@ -147,6 +147,7 @@ def flight_parameters(core, state_folder: str | Path | None = None) -> Parameter
     table.add_settings(lambda: core.supervisor.envelope)
     table.add_settings(lambda: core.supervisor.settings)
     table.add_settings(lambda: core.trim)
+    table.add_settings(lambda: core.link_delay.settings)
 
     def inject(value: float) -> None:
         try:

@@ -31,6 +31,7 @@ import numpy as np
 
 from autopilot.battery import BatterySettings
 from autopilot.flight_core import ControlStep, FlightCore
+from autopilot.link_delay import REQUEST_EVERY_S
 from autopilot.ground_port import GCS_BIND_PORT, GroundPort
 from autopilot.ground_service import MISSION_TIMEOUT_POLL_S, GroundService
 from autopilot.live_view import LiveView
@@ -111,6 +112,7 @@ class AutopilotProcess:
         self.last_frame_wall: float | None = None
         self._speed = 1.0   # observed simulated seconds per wall second
         self._last_hello_wall = 0.0
+        self._last_timesync_wall = 0.0
         self._awaiting_frames_since = time.monotonic()
 
     def say(self, text: str, severity: Severity, **fields) -> None:
@@ -201,11 +203,26 @@ class AutopilotProcess:
             sim.send(frame.time_usec, control.command, core.armed)
             self.deadlines.command_sent(sim.arrival_s, sent)
             just_answered = True
+            self._measure_link_delay(sent)
             self._after_tick(control, frame.state.time_s)
             if ground.backlog_due(time.monotonic()):
                 ground.serve(time.monotonic())  # between frames, within the ground link's time budget
             if stop_after_s is not None and frame.state.time_s >= stop_after_s:
                 return 0
+
+    def _measure_link_delay(self, now: float) -> None:
+        """Real time: a TIMESYNC request every REQUEST_EVERY_S, and the round trips answered so far
+        to the flight core's link delay (in lockstep the simulator waits for every answer: no delay)."""
+        sim = self.sim
+        if not self.options.realtime:
+            return
+        if now - self._last_timesync_wall >= REQUEST_EVERY_S:
+            sim.request_timesync()
+            self._last_timesync_wall = now
+        if sim.round_trips_s:
+            for seconds in sim.round_trips_s:
+                self.core.link_delay.add_round_trip(seconds)
+            sim.round_trips_s.clear()
 
     def _waits_on_ground(self, flown: bool) -> bool:
         """Before the first flight: ready to arm. After one: landed and disarmed (a disarm in the air

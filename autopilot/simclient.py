@@ -41,6 +41,7 @@ class SimClient:
         self.arrival_s = 0.0        # when the datagram of the frame last returned arrived (monotonic)
         self.first_arrival_s = 0.0  # when the first frame of that poll arrived: later ones passed it over
         self.passed_over = 0
+        self.round_trips_s: list[float] = []  # TIMESYNC round trips measured since the shell last took them
         stamp_arrivals(self.sock)
 
     def hello(self) -> None:
@@ -48,6 +49,10 @@ class SimClient:
         heartbeat = self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0,
                                               mavlink.MAV_STATE_STANDBY)
         self.sock.sendto(pack_object(self.mav, heartbeat), self.sim)
+
+    def request_timesync(self) -> None:
+        """A MAVLink TIMESYNC request stamped with our clock: the simulator's answer gives the link's round trip."""
+        self.sock.sendto(pack_object(self.mav, self.mav.timesync_encode(0, time.monotonic_ns())), self.sim)
 
     def connect(self, timeout_s: float, retry_s: float = 0.5) -> SensorFrame | None:
         """Say hello every `retry_s` until the first frame arrives (the simulator may start later)."""
@@ -68,7 +73,7 @@ class SimClient:
                 data, _, arrival = recv_stamped(self.sock)
             except socket.timeout:
                 return None
-            frame = self._parse(data)
+            frame = self._parse(data, arrival)
             if frame is not None:
                 self.arrival_s = self.first_arrival_s = arrival
                 self.passed_over = 0
@@ -83,7 +88,7 @@ class SimClient:
         newest, count = None, 0
         give_up = time.perf_counter() + spin_s
         while (received := poll_stamped(self.sock, 0.0 if newest is not None else give_up - time.perf_counter())) is not None:
-            frame = self._parse(received[0])
+            frame = self._parse(received[0], received[2])
             if frame is not None:
                 if newest is None:
                     self.first_arrival_s = received[2]
@@ -91,11 +96,15 @@ class SimClient:
         self.passed_over = max(count - 1, 0)
         return newest
 
-    def _parse(self, data: bytes) -> SensorFrame | None:
+    def _parse(self, data: bytes, arrival_s: float) -> SensorFrame | None:
         frame = None
         for name, body in decode_datagram(self.rx, data):
             if name == "BAD_DATA":
                 self.malformed += 1
+                continue
+            if name == "TIMESYNC":
+                if body.tc1 != 0:   # an answer to one of our requests
+                    self.round_trips_s.append(arrival_s - body.ts1 * 1e-9)
                 continue
             if name == "HIL_GPS":
                 self.gps = decode_gps(body)

@@ -122,7 +122,7 @@ class HoverBatch:
         history = self.history[:, :self.conditions.action_history]
         build_observation(v.position_m, v.velocity_mps, v.quaternion_wxyz, v.angular_velocity_rads,
                           tilt, self.goal, out=self.true_obs, layout=self.layout, goal_yaw_rad=self.goal_yaw,
-                          action_history=history)
+                          action_history=history, delay_periods=self.delay)
         if not self._flight:
             np.copyto(self.obs, self.true_obs)
             return self.obs
@@ -130,7 +130,7 @@ class HoverBatch:
         seen = sensed_state(self.conditions, self.bias, white, v.position_m, v.velocity_mps, v.quaternion_wxyz,
                             v.angular_velocity_rads, tilt)
         return build_observation(*seen, self.goal, out=self.obs, layout=self.layout, goal_yaw_rad=self.goal_yaw,
-                                 action_history=history)
+                                 action_history=history, delay_periods=self.delay)
 
     def step(self, action: np.ndarray):
         a = check_action(action, self.params.n_actuators).reshape(self.n, self.params.n_actuators)

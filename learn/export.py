@@ -17,6 +17,8 @@ def actor_arrays(actor: nn.Module, ground: bool = False) -> dict[str, np.ndarray
     if actor.layout.heading_frame:
         arrays["observation"] = np.array(actor.layout.name)
         arrays["action_history"] = np.array(actor.layout.action_history)
+        if actor.layout.delay_input:
+            arrays["delay_input"] = np.array(True)
     if ground:
         arrays["ground"] = np.array(True)
     return arrays

@@ -108,7 +108,9 @@ def export_onnx(policy: str | Path, out: str | Path) -> tuple[Path, float]:
     obs = reference_observations(actor)
     action = np.array([actor(o) for o in obs])
     metadata = {"architecture": actor.architecture, "observation": actor.layout.name,
-                "action_history": str(actor.layout.action_history), "ground": "true" if actor.ground else "false", "reference_obs": json.dumps(obs.tolist()),
+                "action_history": str(actor.layout.action_history),
+                "delay_input": "true" if actor.layout.delay_input else "false",
+                "ground": "true" if actor.ground else "false", "reference_obs": json.dumps(obs.tolist()),
                 "reference_action": json.dumps(action.tolist()), "source": policy.name,
                 "source_sha256": hashlib.sha256(policy.read_bytes()).hexdigest()}
     helper.set_model_props(model, {META_PREFIX + k: v for k, v in metadata.items()})

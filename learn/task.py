@@ -143,6 +143,8 @@ class FlightConditions:
 
     action_history: int = param(0, lo=0, hi=64, doc="previous actions in the observation (the flight layout)")
     delay_steps_max: int = param(0, lo=0, hi=64, doc="actions reach the rotors after 0..this control periods, drawn per episode")
+    delay_input: bool = param(False, doc="the episode's delay in the observation (the flight layout's delay input): the "
+                              "autopilot fills it from the link it measures")
     position_noise_m: float = param(0.0, unit="m", lo=0.0, hi=10.0, doc="observed position error: bias and white noise std")
     velocity_noise_mps: float = param(0.0, unit="m/s", lo=0.0, hi=10.0, doc="observed velocity: bias and white noise std")
     attitude_noise_rad: float = param(0.0, unit="rad", lo=0.0, hi=1.0, doc="observed attitude: small-rotation bias and white noise std")
@@ -163,7 +165,8 @@ class FlightConditions:
 
     @property
     def layout(self) -> ObservationLayout:
-        return ObservationLayout(heading_frame=True, action_history=self.action_history) if self.enabled else PAPER
+        return (ObservationLayout(heading_frame=True, action_history=self.action_history, delay_input=self.delay_input)
+                if self.enabled else PAPER)
 
     @property
     def enabled(self) -> bool:

@@ -77,6 +77,8 @@ def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, se
     batch.episodes[0] = task.so3_episodes  # evaluation starts are the +-pi/3 attitudes, not SO(3)
     obs = batch.reset_envs([0])
     controller.reset()
+    if hasattr(controller, "delay_periods"):   # a policy told the delay it flies through (the PID needs not be)
+        controller.delay_periods = float(conditions.delay_steps)
     setpoint = Setpoint(position_m=np.asarray(task.goal_m, dtype=float))
     dt = task.control_substeps * params.timestep_s
     log = {k: [] for k in ("time_s", "position_m", "quaternion_wxyz", "tilt_rad", "thrust_n", "tilt_rate_rads")}

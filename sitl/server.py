@@ -16,6 +16,9 @@ against its wall-clock due time is recorded, and an answer is on time or late by
 stamp of its arrival, not by when this process got round to reading it. After 0.5 s of simulated time without a
 command the autopilot is taken for gone and the motors are cut.
 
+It answers MAVLink TIMESYNC requests over the same link, so the autopilot can measure the
+frames' delay (`autopilot.link_delay`).
+
 Link faults (`LinkFaults`, seeded from `[seed, 2]` of the world's seed): datagrams lost in
 both directions, frames duplicated or delayed on the way out. A frame and its GPS fix, when
 one is due, go out in one datagram.
@@ -34,7 +37,7 @@ from sitl.faults import LinkFaults
 from sitl.world import SimWorld
 from vectorpilot.simlink import (LOCKSTEP_SPIN_S, SIM_HOST, SIM_PORT, SimLinkError, decode_command, encode_gps,
                                  encode_sensor_frame, new_mavlink)
-from vectorpilot.simlink_codec import decode_datagram
+from vectorpilot.simlink_codec import decode_datagram, pack_object
 from vectorpilot.timing import DurationHistogram, poll_stamped, stamp_arrivals
 
 SIM_SYSTEM_ID = 1
@@ -123,6 +126,12 @@ class SimServer:
                 self.sock.sendto(data, self.peer)
         self.sock.sendto(data, self.peer)
 
+    def _answer_timesync(self, request) -> None:
+        """MAVLink TIMESYNC: our clock in tc1, the request's ts1 echoed, over the link the frames take
+        (delayed and lost as they are), so the autopilot measures the frames' delay."""
+        answer = self.mav.timesync_encode(time.monotonic_ns(), request.ts1)
+        self._transmit(pack_object(self.mav, answer))
+
     def _release_delayed(self) -> float:
         """Send the delayed datagrams that are due; the seconds until the next one (or inf)."""
         now = time.monotonic()
@@ -173,6 +182,10 @@ class SimServer:
                     self.peer = sender  # a (re)started autopilot says hello: frames go to it from now on
                     self.counters.peer_changes += 1
                     self._send_frame()
+                    continue
+                if name == "TIMESYNC":
+                    if sender == self.peer and body.tc1 == 0:
+                        self._answer_timesync(body)
                     continue
                 if name != "HIL_ACTUATOR_CONTROLS" or sender != self.peer:
                     continue

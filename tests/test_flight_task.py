@@ -53,21 +53,25 @@ def test_the_flight_observation_is_the_same_whatever_heading_the_scene_is_turned
     np.testing.assert_array_equal(base[34:46], history[:, 4:].ravel())
 
 
-@pytest.mark.parametrize("tilts, history_len", [(4, 3), (0, 2), (4, 0)])
-def test_the_autopilot_sees_the_observation_training_builds_for_a_batch(tilts, history_len):
+@pytest.mark.parametrize("tilts, history_len, delay_input", [(4, 3, False), (0, 2, False), (4, 0, False), (4, 1, True),
+                                                             (0, 1, True)])
+def test_the_autopilot_sees_the_observation_training_builds_for_a_batch(tilts, history_len, delay_input):
     """The autopilot's one-vehicle observation (built in floats) is the batched one, row for row."""
     rng = np.random.default_rng(11)
-    layout = ObservationLayout(heading_frame=True, action_history=history_len)
+    layout = ObservationLayout(heading_frame=True, action_history=history_len, delay_input=delay_input)
     for _ in range(50):
         position, velocity, rates, goal = rng.normal(size=(4, 3))
         quat = euler_to_quat(rng.normal(size=3))
         tilt, yaw = rng.normal(size=tilts), rng.uniform(-4.0, 4.0)
         history = rng.uniform(-1, 1, (history_len, 4 + tilts))
+        delay = float(rng.integers(0, 5))
         one = build_observation(position, velocity, quat, rates, tilt, goal, layout=layout, goal_yaw_rad=yaw,
-                                action_history=history)
+                                action_history=history, delay_periods=delay)
         batch = build_observation(position[None], velocity[None], quat[None], rates[None], tilt[None], goal, layout=layout,
-                                  goal_yaw_rad=np.array([yaw]), action_history=history[None])
+                                  goal_yaw_rad=np.array([yaw]), action_history=history[None], delay_periods=np.array([delay]))
         np.testing.assert_allclose(one, batch[0], rtol=0.0, atol=1e-14)
+        if delay_input:
+            assert one[layout.delay_index] == delay and layout.delay_index == 18 + 4 * history_len
 
 
 def test_the_heading_error_is_what_the_vehicle_faces_minus_the_setpoint_heading():
@@ -92,6 +96,41 @@ def test_an_action_reaches_the_rotors_only_after_the_episode_delay():
         assert all(v == pytest.approx(hover) for k, v in enumerate(column) if k != delay)
     np.testing.assert_array_equal(observed[2][:, 18:26], 0.0)    # the two latest actions
     np.testing.assert_array_equal(observed[2][:, 26:30], 1.0)    # three steps back: the full-thrust one
+
+
+def test_with_the_delay_input_each_episode_sees_the_delay_its_actions_fly_through():
+    b = batch("tiltrotor", n=8, delay_steps_max=4, delay_input=True)
+    layout = b.layout
+    assert layout.delay_input and layout.base_dim == 18 + 3 * 4 + 1 and layout.dim(True) == layout.base_dim + 4 + 3 * 4
+    assert len(set(b.delay.tolist())) > 1                      # drawn per episode
+    obs = b.step(np.zeros((8, 8)))[0]
+    np.testing.assert_array_equal(obs[:, layout.delay_index], b.delay)
+    np.testing.assert_array_equal(b.true_obs[:, layout.delay_index], b.delay)   # the critic knows it too
+    thrust, tilt = layout.history_slices(True)
+    assert thrust.stop == layout.delay_index and tilt.start == layout.delay_index + 1 + 4
+
+
+def test_a_delay_input_policy_file_says_so_and_trials_tell_it_the_delay_they_fly_through(tmp_path):
+    from autopilot.control.policy import load_actor
+    from learn.onnx_export import export_onnx
+    from learn.trials import TrialConditions, run_trial
+
+    layout = ObservationLayout(heading_frame=True, action_history=1, delay_input=True)
+    path = export_policy(TiltActor(layout=layout), tmp_path / "policy.npz", ground=True)
+    onnx_path, _error = export_onnx(path, tmp_path / "policy.onnx")
+    params = load_vehicle("tiltrotor")
+    for actor in (NumpyActor.load(path), load_actor(onnx_path)):
+        assert actor.layout == layout
+        controller = PolicyController(params, actor)
+        run_trial(params, dataclasses.replace(HoverTask(), max_steps=3), controller, 0,
+                  conditions=TrialConditions.flight(delay_ms=30.0))
+        assert controller.last_observation[layout.delay_index] == 4.0
+    paper_layout_with_delay = dict(np.load(path))
+    paper_layout_with_delay["observation"] = np.array("paper")
+    del paper_layout_with_delay["action_history"]
+    np.savez(tmp_path / "bad.npz", **paper_layout_with_delay)
+    with pytest.raises(PolicyError, match="the paper's layout has no delay input"):
+        NumpyActor.load(tmp_path / "bad.npz")
 
 
 def test_observation_noise_reaches_the_policy_but_reward_and_termination_see_the_truth():

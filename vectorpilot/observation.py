@@ -14,10 +14,12 @@ The flight layout (`ObservationLayout(heading_frame=True, action_history=H)`): e
 and R are expressed in the setpoint's heading frame (the world turned by the setpoint's
 yaw about z, as PX4's RAPTOR does), so the heading error is part of R and one policy
 tracks any heading; and the last H actions follow, so a policy flying through a delayed
-link can tell what it has already commanded. The base part (what the quadcopter sees,
-and what the tilt-rotor's transferred layers see) is e_p, e_v, R, e_omega, then the H
-previous thrust actions (most recent first); the tilt-rotor's tilt part is e_tilt, then
-the H previous tilt-rate actions.
+link can tell what it has already commanded. With `delay_input`, the control delay the
+policy flies through (in control periods: how many periods late its command reaches the
+rotors) follows them, so one policy can be firm on a fast link and gentle on a slow one.
+The base part (what the quadcopter sees, and what the tilt-rotor's transferred layers see)
+is e_p, e_v, R, e_omega, then the H previous thrust actions (most recent first), then the
+delay; the tilt-rotor's tilt part is e_tilt, then the H previous tilt-rate actions.
 """
 
 from __future__ import annotations
@@ -43,30 +45,33 @@ ROTORS = 4                # thrust actions, and tilt-rate actions of a tilt-roto
 
 @dataclasses.dataclass(frozen=True)
 class ObservationLayout:
-    """What a policy observes; a policy file records it (`name`, `action_history`)."""
+    """What a policy observes; a policy file records it (`name`, `action_history`, `delay_input`)."""
 
     heading_frame: bool = False
     action_history: int = 0
+    delay_input: bool = False
 
     def __post_init__(self) -> None:
         if self.action_history < 0 or (self.action_history and not self.heading_frame):
             raise ValueError(f"the paper's layout has no action history (got {self.action_history})")
+        if self.delay_input and not self.heading_frame:
+            raise ValueError("the paper's layout has no delay input")
 
     @property
     def name(self) -> str:
         return "flight" if self.heading_frame else "paper"
 
     @classmethod
-    def named(cls, name: str, action_history: int = 0) -> "ObservationLayout":
+    def named(cls, name: str, action_history: int = 0, delay_input: bool = False) -> "ObservationLayout":
         if name == "paper":
-            return cls()
+            return cls(False, action_history, delay_input)   # refuses what the paper's layout has not
         if name == "flight":
-            return cls(True, action_history)
+            return cls(True, action_history, delay_input)
         raise ValueError(f"unknown observation layout {name!r} (known: paper, flight)")
 
     @property
     def base_dim(self) -> int:
-        return STATE_DIM + ROTORS * self.action_history
+        return STATE_DIM + ROTORS * self.action_history + (1 if self.delay_input else 0)
 
     @property
     def tilt_dim(self) -> int:
@@ -80,9 +85,14 @@ class ObservationLayout:
 
     def history_slices(self, has_tilt: bool) -> tuple[slice, slice | None]:
         """Where the previous thrust actions and (tilt-rotor) tilt-rate actions sit."""
-        thrust = slice(STATE_DIM, self.base_dim)
+        thrust = slice(STATE_DIM, STATE_DIM + ROTORS * self.action_history)
         tilt = slice(self.base_dim + ROTORS, self.dim(True)) if has_tilt else None
         return thrust, tilt
+
+    @property
+    def delay_index(self) -> int:
+        """Where the delay input sits (the base part's last value); only with `delay_input`."""
+        return self.base_dim - 1
 
 
 PAPER = ObservationLayout()
@@ -108,12 +118,13 @@ def into_heading_frame(cos_yaw: float, sin_yaw: float, x: float, y: float) -> tu
 
 def build_observation(position_m, velocity_mps, quaternion_wxyz, angular_velocity_rads,
                       tilt_rad, goal_m, out: np.ndarray | None = None, *, layout: ObservationLayout = PAPER,
-                      goal_yaw_rad=0.0, action_history=None) -> np.ndarray:
+                      goal_yaw_rad=0.0, action_history=None, delay_periods=0.0) -> np.ndarray:
     """Observation(s) from state arrays; every argument may carry a leading batch dimension.
 
     `tilt_rad` of last dimension 0 gives a quadcopter's observation, 4 a tilt-rotor's.
     The flight layout also takes the setpoint's yaw and the previous actions, shape
-    (..., action_history, n_actuators), most recent first.
+    (..., action_history, n_actuators), most recent first, and with `delay_input` the control
+    delay in periods (a scalar or one per vehicle).
     """
     position_m = np.asarray(position_m)
     if position_m.ndim == 1 and out is None and not layout.heading_frame and not layout.action_history:
@@ -122,7 +133,7 @@ def build_observation(position_m, velocity_mps, quaternion_wxyz, angular_velocit
                                angular_velocity_rads, tilt_rad))
     if position_m.ndim == 1 and out is None:
         return _one_flight_observation(position_m, velocity_mps, quaternion_wxyz, angular_velocity_rads, tilt_rad,
-                                       goal_m, layout, float(goal_yaw_rad), action_history)
+                                       goal_m, layout, float(goal_yaw_rad), action_history, float(delay_periods))
     has_tilt = np.shape(tilt_rad)[-1] == ROTORS
     shape = position_m.shape[:-1] + (layout.dim(has_tilt),)
     if out is None:
@@ -146,11 +157,14 @@ def build_observation(position_m, velocity_mps, quaternion_wxyz, angular_velocit
         out[..., thrust] = history[..., :ROTORS].reshape(shape[:-1] + (-1,))
         if has_tilt:
             out[..., tilt] = history[..., ROTORS:].reshape(shape[:-1] + (-1,))
+    if layout.delay_input:
+        out[..., layout.delay_index] = delay_periods
     return out
 
 
 def _one_flight_observation(position_m, velocity_mps, quaternion_wxyz, angular_velocity_rads, tilt_rad, goal_m,
-                            layout: ObservationLayout, goal_yaw_rad: float, action_history) -> np.ndarray:
+                            layout: ObservationLayout, goal_yaw_rad: float, action_history,
+                            delay_periods: float) -> np.ndarray:
     """build_observation of one vehicle in the flight layout, in Python floats: the same values
     as the batched path (to rounding), at a fifth of its cost, since the autopilot builds one
     every tick."""
@@ -164,6 +178,8 @@ def _one_flight_observation(position_m, velocity_mps, quaternion_wxyz, angular_v
     history = np.asarray(action_history, dtype=float) if layout.action_history else None
     if history is not None:
         values += history[:, :ROTORS].ravel().tolist()
+    if layout.delay_input:
+        values.append(delay_periods)
     if np.shape(tilt_rad)[-1] == ROTORS:
         values += np.asarray(tilt_rad, dtype=float).tolist()
         if history is not None:
@@ -177,9 +193,9 @@ def heading_error_rad(obs: np.ndarray) -> np.ndarray:
 
 
 def observe(state: VehicleState, setpoint: Setpoint, layout: ObservationLayout = PAPER,
-            action_history=None) -> np.ndarray:
+            action_history=None, delay_periods: float = 0.0) -> np.ndarray:
     """The policy's observation of one vehicle state relative to a setpoint."""
     return build_observation(state.position_m, state.velocity_mps - setpoint.velocity_mps,
                              state.quaternion_wxyz, state.angular_velocity_rads, state.tilt_rad,
                              setpoint.position_m, layout=layout, goal_yaw_rad=setpoint.yaw_rad,
-                             action_history=action_history)
+                             action_history=action_history, delay_periods=delay_periods)

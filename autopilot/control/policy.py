@@ -10,7 +10,8 @@ holds the actor's weights as float64 arrays plus `architecture` and `obs_mean`, 
 autopilot needs no torch.
 
 A policy file also says what its actor observes (`observation`: 'paper', the default, or
-'flight' with `action_history` previous actions; `vectorpilot.observation`) and whether it
+'flight' with `action_history` previous actions and, with `delay_input`, the control delay;
+`vectorpilot.observation`) and whether it
 trained taking off and landing (`ground`): the supervisor lets a ground-trained policy fly
 down to the ground.
 
@@ -44,7 +45,7 @@ SQUASHES = ("tanh", "clip")
 
 REFERENCE_TOLERANCE = 1e-5
 META_PREFIX = "vectorpilot."  # the ONNX metadata keys: reference_obs, reference_action, architecture, source,
-#                               observation, action_history, ground
+#                               observation, action_history, delay_input, ground
 
 
 class PolicyError(ValueError):
@@ -59,10 +60,10 @@ def mlp_layers(weights: dict[str, np.ndarray]) -> list[str]:
     return [f"mlp.{i}" for i in range(count)]
 
 
-def layout_of(observation: str, action_history: int) -> ObservationLayout:
+def layout_of(observation: str, action_history: int, delay_input: bool = False) -> ObservationLayout:
     """The observation layout a policy file names, or a PolicyError."""
     try:
-        return ObservationLayout.named(observation, action_history)
+        return ObservationLayout.named(observation, action_history, delay_input)
     except ValueError as exc:
         raise PolicyError(str(exc)) from None
 
@@ -144,7 +145,8 @@ class NumpyActor:
         obs_mean = arrays.pop("obs_mean", None)
         options = {key: str(arrays.pop(key)) for key in ("activation", "squash") if key in arrays}
         try:
-            layout = layout_of(str(arrays.pop("observation", "paper")), int(arrays.pop("action_history", 0)))
+            layout = layout_of(str(arrays.pop("observation", "paper")), int(arrays.pop("action_history", 0)),
+                               bool(arrays.pop("delay_input", False)))
             ground = bool(arrays.pop("ground", False))
             return cls(architecture, arrays, obs_scale, obs_mean, layout=layout, ground=ground, **options)
         except PolicyError as exc:
@@ -210,7 +212,8 @@ class OnnxActor:
             raise PolicyError(f"{path}: not an ONNX model ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
         meta = session.get_modelmeta().custom_metadata_map
         try:
-            layout = layout_of(meta.get(META_PREFIX + "observation", "paper"), int(meta.get(META_PREFIX + "action_history", "0")))
+            layout = layout_of(meta.get(META_PREFIX + "observation", "paper"), int(meta.get(META_PREFIX + "action_history", "0")),
+                               meta.get(META_PREFIX + "delay_input", "false") == "true")
             actor = cls(session, meta.get(META_PREFIX + "architecture", "onnx"), layout,
                         meta.get(META_PREFIX + "ground", "false") == "true")
             actor.self_test_error = actor.self_test(meta)
@@ -280,6 +283,7 @@ class PolicyController:
         self.last_observation = np.zeros(actor.obs_dim)
         self.last_action = np.zeros(actor.act_dim)
         self.history = np.zeros((layout.action_history, actor.act_dim))
+        self.delay_periods = 0.0  # the control delay it flies through, for a delay-input layout: set by who knows the link
         self.trim = SetpointTrim(trim) if layout.heading_frame else None
 
     def reset(self) -> None:
@@ -290,7 +294,7 @@ class PolicyController:
     def update(self, state: VehicleState, setpoint: Setpoint, dt: float) -> ActuatorCommand:
         if self.trim is not None:
             setpoint = self.trim.update(state, setpoint, dt)
-        self.last_observation = observe(state, setpoint, self.layout, self.history)
+        self.last_observation = observe(state, setpoint, self.layout, self.history, self.delay_periods)
         self.last_action = self.actor(self.last_observation)
         if self.layout.action_history:
             self.history[1:] = self.history[:-1]

@@ -1,0 +1,79 @@
+"""The control delay a delay-input policy is told: measured on the sim link with MAVLink
+TIMESYNC in real time, 0 in lockstep, or declared with POL_DELAY_MS."""
+
+import numpy as np
+import pytest
+
+from autopilot.flight_core import FlightCore
+from autopilot.link_delay import LinkDelay, LinkDelaySettings, control_delay_periods
+from autopilot.parameters import flight_parameters
+from learn.export import export_policy
+from learn.networks import TiltActor
+from sitl.world import SimWorld
+from vectorpilot.flight_log import read_messages
+from vectorpilot.messages import Setpoint
+from vectorpilot.observation import ObservationLayout
+from vectorpilot.vehicle import load_vehicle
+from vectorpilot_cli.harness import launch
+
+DELAY_INPUT = ObservationLayout(heading_frame=True, action_history=1, delay_input=True)
+
+
+@pytest.fixture
+def delay_input_policy(tmp_path):
+    return export_policy(TiltActor(layout=DELAY_INPUT), tmp_path / "delay_input.npz", ground=True)
+
+
+def test_a_command_answering_an_old_frame_acts_whole_periods_late():
+    assert [control_delay_periods(ms * 1e-3, 0.01) for ms in (0.0, 4.0, 9.9, 10.0, 31.5, 45.0)] == [0, 0, 0, 1, 3, 4]
+
+
+def test_the_smallest_recent_round_trip_is_the_link_delay_and_a_declared_delay_overrides_it():
+    delay = LinkDelay()
+    assert delay.delay_s() == 0.0                       # nothing measured yet
+    for seconds in (0.038, 0.031, 0.036, 0.040):        # waits in the simulator's loop only ever add
+        assert delay.add_round_trip(seconds)
+    assert delay.delay_s() == 0.031 and delay.periods(0.01) == 3
+    for seconds in [0.012] * 10:                        # the link got faster: the window forgets
+        delay.add_round_trip(seconds)
+    assert delay.periods(0.01) == 1
+    delay.settings = LinkDelaySettings(delay_ms=20.0)
+    assert delay.periods(0.01) == 2
+
+
+@pytest.mark.parametrize("seconds", [-0.001, float("nan"), float("inf"), 5.0])
+def test_a_round_trip_that_cannot_be_the_links_is_ignored(seconds):
+    delay = LinkDelay()
+    assert not delay.add_round_trip(seconds)
+    assert delay.delay_s() == 0.0
+
+
+def test_the_flight_core_tells_a_delay_input_policy_the_delay_and_the_operator_hears_it(delay_input_policy):
+    params = load_vehicle("tiltrotor")
+    world = SimWorld(params)
+    core = FlightCore(params, policy_path=str(delay_input_policy))
+    core.control(world.frame())
+    assert core.policy.delay_periods == 0 and not core.take_events()   # lockstep: nothing to tell
+    core.link_delay.add_round_trip(0.0312)
+    core.control(world.frame())
+    assert core.policy.delay_periods == 3
+    assert [e.text for e in core.take_events()] == ["policy told a control delay of 3 periods (31 ms)"]
+    core.policy.update(core.state, Setpoint(position_m=np.array([0.0, 0.0, 1.0])), 0.01)
+    assert core.policy.last_observation[DELAY_INPUT.delay_index] == 3.0
+    table = flight_parameters(core)
+    table.get("POL_DELAY_MS").set(0.0)                  # declared: overrides the measurement
+    core.control(world.frame())
+    assert core.policy.delay_periods == 0 and core.take_events()
+
+
+def test_a_real_time_autopilot_measures_a_30_ms_sim_link_and_tells_the_policy(tmp_path, delay_input_policy):
+    processes = launch(tmp_path, "tiltrotor", policy=str(delay_input_policy),
+                       sitl_args=["--realtime", "--delay-ms", "30"],
+                       autopilot_args=["--realtime", "--hover", "0", "0", "1", "--duration", "1.5"])
+    try:
+        assert processes.autopilot.wait(timeout=60) == 0
+    finally:
+        processes.stop()
+    told = [m["message"] for topic, _, m in read_messages(processes.log_path, ["/events"])
+            if "control delay" in m["message"]]
+    assert told and told[0].startswith("policy told a control delay of 3 periods (3"), told
