@@ -138,10 +138,12 @@ def hover_score(params: VehicleParams, make_controller, seeds, fanout: FanOut | 
                 conditions: TrialConditions = TrialConditions()) -> dict:
     """The hover target on `seeds` of the paper's training start distribution (goal (0, 0, 5)):
     starts reached within 0.2 m inside 1500 steps, starts that left the cube, and the median
-    and 95th percentile final distance of the rest. `make_controller` must be picklable."""
+    and 95th percentile final distance of the rest, and the seeds of the starts not reached
+    (`lost`). `make_controller` must be picklable."""
     results = run_trials(params, HoverTask(), make_controller, seeds, fanout=fanout, conditions=conditions)
     finals = [r.final_distance_m for r in results if not r.left_bounds]
     return {"reached": sum(r.reached for r in results), "of": len(results),
+            "lost": [r.seed for r in results if not r.reached],
             "left_cube": sum(r.left_bounds for r in results),
             "median_final_m": float(np.median(finals)) if finals else float("nan"),
             "p95_final_m": float(np.percentile(finals, 95)) if finals else float("nan")}

@@ -52,6 +52,21 @@ def test_a_hover_score_through_the_flight_conditions_says_the_delay_and_the_p95_
     assert "reached 0.2 m in 2/2 training starts" in result.stdout and "p95" in result.stdout
 
 
+def test_a_hover_score_lists_the_starts_it_lost_and_whether_the_pid_keeps_them(tmp_path):
+    from learn.export import export_policy
+    from learn.networks import QuadActor
+
+    untrained = export_policy(QuadActor(), tmp_path / "untrained.npz")
+    result = run([*VECTORPILOT, "hover", "--vehicle", "quadcopter", "--controller", "policy", "--policy", str(untrained),
+                  "--trials", "2", "--workers", "1", "--lost"])
+    assert result.returncode == 0, result.stderr
+    assert "reached 0.2 m in 0/2 training starts" in result.stdout
+    lost = [line for line in result.stdout.splitlines() if line.startswith("  start ")]
+    assert [line.split(":")[0].split()[-1] for line in lost] == ["0", "1"], result.stdout
+    assert all("m from the goal" in line and "deg from level" in line and line.endswith("the PID reaches it")
+               for line in lost), lost
+
+
 def test_bench_env_prints_rates_beside_raw_mj_step():
     result = run([*VECTORPILOT, "bench", "env", "--repeats", "1", "--seconds", "0.2", "--vehicle", "tiltrotor"])
     assert result.returncode == 0, result.stderr

@@ -28,6 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=int, metavar="N", help="score N seeded training starts (seeds 0..N-1) instead")
     parser.add_argument("--delay-ms", type=float, metavar="MS", help="with --trials: fly through a sim link delaying the "
                         "state by MS in real time, on the sensor estimator's noise (the flight conditions)")
+    parser.add_argument("--lost", action="store_true", help="with --trials: list the starts not reached (where each "
+                        "began, and whether the PID reaches it)")
     fanout.add_arguments(parser.add_argument_group("with --trials: where the trials run (vectorpilot.fanout)"))
 
 
@@ -102,4 +104,29 @@ def score(params, args: argparse.Namespace) -> int:
     print(f"{params.kind} {args.controller} {args.policy or '(shipped)'}{where}: reached {HoverTask().success_radius_m} m in "
           f"{result['reached']}/{result['of']} training starts; left the cube {result['left_cube']}; final distance "
           f"median {result['median_final_m'] * 100:.1f} cm, p95 {result['p95_final_m'] * 100:.1f} cm")
+    if args.lost:
+        for seed in result["lost"]:
+            print(describe_lost_start(params, factory, seed, conditions))
     return 0
+
+
+def describe_lost_start(params, make_controller, seed: int, conditions) -> str:
+    """Where a start the controller lost began, how it ended, and whether the PID reaches it."""
+    from autopilot.control import make_controller as controller_named
+    from learn.task import HoverTask
+    from learn.trials import run_trial
+    from vectorpilot.rotations import quat_to_matrix
+
+    task = HoverTask()
+    flown = run_trial(params, task, make_controller(), seed, record=True, conditions=conditions)
+    pid = run_trial(params, task, controller_named(params, "pid"), seed, conditions=conditions, stop_when_reached=True)
+    trajectory = flown.trajectory
+    offset = trajectory["position_m"][0] - np.asarray(task.goal_m)
+    from_level = np.degrees(np.arccos(np.clip(quat_to_matrix(trajectory["quaternion_wxyz"][0])[2, 2], -1.0, 1.0)))
+    line = (f"  start {seed:4d}: {np.linalg.norm(offset):.2f} m from the goal (largest axis {np.abs(offset).max():.2f} m), "
+            f"{from_level:.0f} deg from level")
+    if params.has_tilt:
+        line += f", servo tilts {' '.join(f'{v:+.0f}' for v in np.degrees(trajectory['tilt_rad'][0]))} deg"
+    ended = (f"left the cube after {len(trajectory['time_s']) * params.timestep_s * task.control_substeps:.2f} s"
+             if flown.left_bounds else f"ended {flown.final_distance_m:.2f} m away")
+    return line + f"; {ended}; the PID " + ("reaches it" if pid.reached else "loses it too")
