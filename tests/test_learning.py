@@ -170,6 +170,11 @@ def test_developmental_training_from_the_command_line(tmp_path):
     wrong = subprocess.run(common + ["--vehicle", "tiltrotor", "--from-quadcopter", str(tilt_out / "checkpoint.pt")],
                            capture_output=True, text=True, timeout=300)
     assert wrong.returncode == 2 and "a tiltrotor checkpoint, expected quadcopter" in wrong.stderr
+    recipe = tmp_path / "delay_input.yaml"
+    recipe.write_text("base: fast\nflight:\n  delay_input: true\n")
+    other_layout = subprocess.run(common + ["--vehicle", "tiltrotor", "--config", str(recipe), "--from-quadcopter",
+                                            str(quad_out / "checkpoint.pt")], capture_output=True, text=True, timeout=300)
+    assert other_layout.returncode == 2 and "the quadcopter observes 18 values" in other_layout.stderr, other_layout.stderr
 
 
 def test_a_seed_draws_the_same_new_layers_whatever_ran_before_it():

@@ -71,6 +71,11 @@ def run(args: argparse.Namespace) -> int:
         if params.kind != "tiltrotor":
             raise ConfigError("--from-quadcopter: developmental transfer trains the tiltrotor")
         quad_ckpt = _load_checkpoint(args.from_quadcopter, "quadcopter")
+        observes = quad_ckpt["agent"]["actor.a1.weight"].shape[1]
+        if observes != cfg.layout.base_dim:
+            raise ConfigError(f"--from-quadcopter: the quadcopter observes {observes} values, this recipe's tilt-rotor "
+                              f"passes {cfg.layout.base_dim} to its transferred layers: train the quadcopter with the "
+                              "recipe's flight section (action_history, delay_input)")
         quad = Agent(False, cfg)
         quad.load_state_dict(quad_ckpt["agent"], strict=False)
         agent = developmental_agent(quad, cfg, seed)
