@@ -89,7 +89,7 @@ def find_recipe(name: str, folder: Path | None = None) -> Path | None:
 
 def load_config(name_or_path: str, _seen: tuple[Path, ...] = ()) -> PPOConfig:
     """A PPO recipe. `base: NAME` in it starts from that recipe and changes only the keys it
-    writes (a `flight:` section is replaced whole), so a variant states just its differences."""
+    writes, inside a `flight:` section too, so a variant states just its differences."""
     path = find_recipe(name_or_path) or Path(name_or_path)
     raw = read_yaml(path)
     if not (isinstance(raw, dict) and "base" in raw):
@@ -100,8 +100,10 @@ def load_config(name_or_path: str, _seen: tuple[Path, ...] = ()) -> PPOConfig:
         raise ConfigError(f"{path}: base: no recipe {raw['base']!r} (bundled: {bundled_recipes()}; or a PPO YAML file)")
     if base_path.resolve() in _seen + (path.resolve(),):
         raise ConfigError(f"{path}: base: {raw['base']!r} leads back to a recipe already on the way")
-    base = load_config(str(base_path), _seen + (path.resolve(),))
-    return from_mapping(PPOConfig, {**dataclasses.asdict(base), **changes}, str(path))
+    base = dataclasses.asdict(load_config(str(base_path), _seen + (path.resolve(),)))
+    for key, value in changes.items():
+        base[key] = {**base[key], **value} if isinstance(value, dict) and isinstance(base.get(key), dict) else value
+    return from_mapping(PPOConfig, base, str(path))
 
 
 class RunningStats:

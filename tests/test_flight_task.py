@@ -188,6 +188,9 @@ def test_a_recipe_with_a_base_changes_only_the_keys_it_writes(tmp_path):
     assert dataclasses.replace(tilt, total_steps=flight.total_steps, final_sigma=flight.final_sigma) == flight
     (tmp_path / "shorter.yaml").write_text("base: flight_tiltrotor\ntotal_steps: 1000\n")
     assert load_config(str(tmp_path / "shorter.yaml")) == dataclasses.replace(tilt, total_steps=1000)
+    (tmp_path / "faster_link.yaml").write_text("base: flight_tiltrotor\nflight:\n  delay_steps_max: 2\n")
+    assert load_config(str(tmp_path / "faster_link.yaml")) == dataclasses.replace(
+        tilt, flight=dataclasses.replace(tilt.flight, delay_steps_max=2))   # the section's other keys stay
     (tmp_path / "unknown.yaml").write_text("base: no_such_recipe\n")
     with pytest.raises(ConfigError, match="base: no recipe 'no_such_recipe'"):
         load_config(str(tmp_path / "unknown.yaml"))
