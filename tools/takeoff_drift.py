@@ -37,7 +37,9 @@ def main() -> None:
     parser.add_argument("--standing", action="store_true", help="goals stand at their end")
     args = parser.parse_args()
     cfg = load_config(args.config or ("flight_tiltrotor" if args.vehicle == "tiltrotor" else "flight"))
-    changes = dict(takeoff_fraction=1.0, landing_fraction=0.0, **({} if args.noisy else QUIET))
+    actor = NumpyActor.load(args.policy or shipped_policy(args.vehicle))
+    changes = dict(takeoff_fraction=1.0, landing_fraction=0.0, action_history=actor.layout.action_history,
+                   delay_input=actor.layout.delay_input, **({} if args.noisy else QUIET))   # the policy's own layout
     if args.standing:
         changes["goal_speed_mps"] = 0.0
     conditions = dataclasses.replace(cfg.flight, **changes)
@@ -45,7 +47,6 @@ def main() -> None:
     for i in range(args.episodes):
         batch.seed(i, 1 + i)
     obs = batch.reset_envs(range(args.episodes))
-    actor = NumpyActor.load(args.policy or shipped_policy(args.vehicle))
     start, end = batch.vehicles.position_m.copy(), batch.goal_end.copy()
     line = end - start
     drift, flying = np.zeros(args.episodes), np.ones(args.episodes, dtype=bool)
