@@ -10,7 +10,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from vectorpilot.messages import ActuatorCommand
 from vectorpilot.timing import poll_stamped, recv_stamped, stamp_arrivals
 from vectorpilot.simlink import (SIM_HOST, SIM_PORT, GpsFix, SensorFrame, SensorFrameAssembler, SimLinkError, decode_gps,
-                                 encode_command, new_mavlink)
+                                 encode_command, encode_timesync_request, is_timesync_request, new_mavlink,
+                                 timesync_round_trip_s)
 from vectorpilot.simlink_codec import decode_datagram, pack_object
 from vectorpilot.vehicle import VehicleParams
 
@@ -52,7 +53,7 @@ class SimClient:
 
     def request_timesync(self) -> None:
         """A MAVLink TIMESYNC request stamped with our clock: the simulator's answer gives the link's round trip."""
-        self.sock.sendto(pack_object(self.mav, self.mav.timesync_encode(0, time.monotonic_ns())), self.sim)
+        self.sock.sendto(encode_timesync_request(self.mav, time.monotonic_ns()), self.sim)
 
     def connect(self, timeout_s: float, retry_s: float = 0.5) -> SensorFrame | None:
         """Say hello every `retry_s` until the first frame arrives (the simulator may start later)."""
@@ -103,8 +104,8 @@ class SimClient:
                 self.malformed += 1
                 continue
             if name == "TIMESYNC":
-                if body.tc1 != 0:   # an answer to one of our requests
-                    self.round_trips_s.append(arrival_s - body.ts1 * 1e-9)
+                if not is_timesync_request(body):   # an answer to one of ours
+                    self.round_trips_s.append(timesync_round_trip_s(body, arrival_s))
                 continue
             if name == "HIL_GPS":
                 self.gps = decode_gps(body)

@@ -36,8 +36,8 @@ import numpy as np
 from sitl.faults import LinkFaults
 from sitl.world import SimWorld
 from vectorpilot.simlink import (LOCKSTEP_SPIN_S, SIM_HOST, SIM_PORT, SimLinkError, decode_command, encode_gps,
-                                 encode_sensor_frame, new_mavlink)
-from vectorpilot.simlink_codec import decode_datagram, pack_object
+                                 encode_sensor_frame, encode_timesync_answer, is_timesync_request, new_mavlink)
+from vectorpilot.simlink_codec import decode_datagram
 from vectorpilot.timing import DurationHistogram, poll_stamped, stamp_arrivals
 
 SIM_SYSTEM_ID = 1
@@ -129,8 +129,7 @@ class SimServer:
     def _answer_timesync(self, request) -> None:
         """MAVLink TIMESYNC: our clock in tc1, the request's ts1 echoed, over the link the frames take
         (delayed and lost as they are), so the autopilot measures the frames' delay."""
-        answer = self.mav.timesync_encode(time.monotonic_ns(), request.ts1)
-        self._transmit(pack_object(self.mav, answer))
+        self._transmit(encode_timesync_answer(self.mav, time.monotonic_ns(), request))
 
     def _release_delayed(self) -> float:
         """Send the delayed datagrams that are due; the seconds until the next one (or inf)."""
@@ -184,7 +183,7 @@ class SimServer:
                     self._send_frame()
                     continue
                 if name == "TIMESYNC":
-                    if sender == self.peer and body.tc1 == 0:
+                    if sender == self.peer and is_timesync_request(body):
                         self._answer_timesync(body)
                     continue
                 if name != "HIL_ACTUATOR_CONTROLS" or sender != self.peer:

@@ -14,6 +14,10 @@ autopilot -> sitl:
   HIL_ACTUATOR_CONTROLS (93)   controls 0-3 thrust / F_max in [0, 1], 4-7 tilt rate / rate_max in
                                [-1, 1]; time_usec echoes the sensor frame it answers (lockstep);
                                mode carries the armed flag, flags bit 0 the lockstep request
+both ways, the link's round trip (`autopilot.link_delay`):
+  TIMESYNC (111)               the autopilot's request: tc1 = 0, ts1 = its monotonic clock (ns);
+                               the simulator's answer over the link its frames take: tc1 = its
+                               clock, ts1 echoed (MAVLink's time synchronisation protocol)
 
 Internal values are ENU/FLU (`vectorpilot.frames` converts at this boundary only). The packets
 are packed and parsed by `vectorpilot.simlink_codec` (pymavlink's wire format, byte for byte,
@@ -226,6 +230,23 @@ _NO_CONTROLS = (0.0,) * 16
 _CONTROLS = codec.HIL_ACTUATOR_CONTROLS.index["controls"]
 _CONTROLS_USED = slice(_CONTROLS.start, _CONTROLS.start + 8)
 _MODE = codec.HIL_ACTUATOR_CONTROLS.at("mode")
+
+
+def encode_timesync_request(mav: mavlink.MAVLink, now_ns: int) -> bytes:
+    return codec.pack_object(mav, mav.timesync_encode(0, now_ns))
+
+
+def encode_timesync_answer(mav: mavlink.MAVLink, now_ns: int, request) -> bytes:
+    return codec.pack_object(mav, mav.timesync_encode(now_ns, request.ts1))
+
+
+def is_timesync_request(msg) -> bool:
+    return msg.tc1 == 0
+
+
+def timesync_round_trip_s(answer, arrival_s: float) -> float:
+    """The round trip an answer to our request measured: it arrived at `arrival_s` (monotonic)."""
+    return arrival_s - answer.ts1 * 1e-9
 
 
 def encode_command(mav: mavlink.MAVLink, time_usec: int, command: ActuatorCommand, params: VehicleParams,
