@@ -60,6 +60,10 @@ class LinkDelay:
             return self.settings.delay_ms * 1e-3
         return min(self.round_trips) if self.round_trips else 0.0
 
+    def smallest_round_trip_ms(self) -> float | None:
+        """What the link measured, whatever is declared; None before the first answer."""
+        return min(self.round_trips) * 1e3 if self.round_trips else None
+
     def periods(self, period_s: float) -> int:
         return control_delay_periods(self.delay_s(), period_s)
 

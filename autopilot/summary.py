@@ -35,6 +35,7 @@ class SimLinkCounts:
     rejected: int                     # whole frames refused (non-finite values, not a unit quaternion)
     duplicates: int                   # frames seen again (the simulator resends one it has no answer to)
     resets: int                       # the simulator's clock went backwards: it restarted
+    round_trip_ms: float | None = None  # real time: the smallest recent TIMESYNC round trip (`autopilot.link_delay`)
 
 
 @dataclasses.dataclass
@@ -78,7 +79,8 @@ class AutopilotSummary:
             ticks_per_s=ticks_per_s,
             control=ControlTiming(d.missed, d.skipped, d.response.as_dict(), list(d.missed_at_s)),
             ground=GroundCounts(port.received, port.malformed, port.incomplete, port.rejected_unsigned, port.shed),
-            sim_link=SimLinkCounts(sim.malformed, sim.rejected, sim.duplicates, sim.resets),
+            sim_link=SimLinkCounts(sim.malformed, sim.rejected, sim.duplicates, sim.resets,
+                                   core.link_delay.smallest_round_trip_ms()),
             hover_setpoint_m=[float(v) for v in hover_m] if hover_m is not None else None,
             hover_error_m=float(np.linalg.norm(position - hover_m)) if hover_m is not None and position is not None else None,
             log=str(process.log.path) if process.log and process.log.path else None)
@@ -120,6 +122,8 @@ class AutopilotSummary:
         s = self.sim_link
         text += (f"; sim link: {s.malformed} malformed and {s.rejected} refused frames dropped, {s.duplicates} "
                  f"duplicates, {s.resets} simulator restarts")
+        if s.round_trip_ms is not None:
+            text += f", round trip {s.round_trip_ms:.1f} ms (TIMESYNC)"
         if self.log:
             text += f"; log {self.log}"
         return text

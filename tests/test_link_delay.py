@@ -7,6 +7,7 @@ import pytest
 from autopilot.flight_core import FlightCore
 from autopilot.link_delay import LinkDelay, LinkDelaySettings, control_delay_periods
 from autopilot.parameters import flight_parameters
+from autopilot.summary import AutopilotSummary
 from learn.export import export_policy
 from learn.networks import TiltActor
 from sitl.world import SimWorld
@@ -77,3 +78,5 @@ def test_a_real_time_autopilot_measures_a_30_ms_sim_link_and_tells_the_policy(tm
     told = [m["message"] for topic, _, m in read_messages(processes.log_path, ["/events"])
             if "control delay" in m["message"]]
     assert told and told[0].startswith("policy told a control delay of 3 periods (3"), told
+    summary = AutopilotSummary.read(processes.autopilot_summary)
+    assert 30.0 <= summary.sim_link.round_trip_ms < 40.0 and "ms (TIMESYNC)" in summary.describe()
