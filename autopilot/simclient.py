@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import socket
 import time
 
@@ -18,6 +19,7 @@ from vectorpilot.vehicle import VehicleParams
 AUTOPILOT_SYSTEM_ID = 1
 AUTOPILOT_COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
 RESET_BACKWARDS_USEC = 500_000
+ASKED_KEPT = 20   # TIMESYNC requests awaiting an answer (4 s at 5 a second): older answers are not the link's now
 
 
 class SimClient:
@@ -43,6 +45,7 @@ class SimClient:
         self.first_arrival_s = 0.0  # when the first frame of that poll arrived: later ones passed it over
         self.passed_over = 0
         self.round_trips_s: list[float] = []  # TIMESYNC round trips measured since the shell last took them
+        self._asked_ns: collections.deque[int] = collections.deque(maxlen=ASKED_KEPT)  # our requests' stamps
         stamp_arrivals(self.sock)
 
     def hello(self) -> None:
@@ -53,7 +56,9 @@ class SimClient:
 
     def request_timesync(self) -> None:
         """A MAVLink TIMESYNC request stamped with our clock: the simulator's answer gives the link's round trip."""
-        self.sock.sendto(encode_timesync_request(self.mav, time.monotonic_ns()), self.sim)
+        now_ns = time.monotonic_ns()
+        self._asked_ns.append(now_ns)
+        self.sock.sendto(encode_timesync_request(self.mav, now_ns), self.sim)
 
     def connect(self, timeout_s: float, retry_s: float = 0.5) -> SensorFrame | None:
         """Say hello every `retry_s` until the first frame arrives (the simulator may start later)."""
@@ -104,7 +109,8 @@ class SimClient:
                 self.malformed += 1
                 continue
             if name == "TIMESYNC":
-                if not is_timesync_request(body):   # an answer to one of ours
+                if not is_timesync_request(body) and body.ts1 in self._asked_ns:   # an answer to one of ours, once
+                    self._asked_ns.remove(body.ts1)
                     self.round_trips_s.append(timesync_round_trip_s(body, arrival_s))
                 continue
             if name == "HIL_GPS":

@@ -80,3 +80,33 @@ def test_a_real_time_autopilot_measures_a_30_ms_sim_link_and_tells_the_policy(tm
     assert told and told[0].startswith("policy told a control delay of 3 periods (3"), told
     summary = AutopilotSummary.read(processes.autopilot_summary)
     assert 30.0 <= summary.sim_link.round_trip_ms < 40.0 and "ms (TIMESYNC)" in summary.describe()
+
+
+def test_only_answers_to_the_autopilots_own_timesync_requests_are_measured_and_each_once():
+    import socket
+    import time
+
+    from autopilot.simclient import SimClient
+    from vectorpilot.simlink import encode_timesync_answer, new_mavlink
+
+    simulator = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    simulator.bind(("127.0.0.1", 0))
+    simulator.settimeout(5.0)
+    client = SimClient(load_vehicle("quadcopter"), sim_port=simulator.getsockname()[1])
+    try:
+        client.request_timesync()
+        data, autopilot = simulator.recvfrom(1024)
+        request = new_mavlink(1, 154).parse_buffer(data)[0]
+        assert request.get_type() == "TIMESYNC" and request.tc1 == 0
+        mav = new_mavlink(1, 154)
+        forged = type("Forged", (), {"ts1": request.ts1 + 1})()
+        for answer in (forged, request, request):        # a stamp we never sent, ours, ours again (duplicated)
+            simulator.sendto(encode_timesync_answer(mav, time.monotonic_ns(), answer), autopilot)
+        deadline = time.monotonic() + 5.0
+        while len(client.round_trips_s) < 1 and time.monotonic() < deadline:
+            client.poll_frame(0.05)
+        client.poll_frame(0.2)
+        assert len(client.round_trips_s) == 1 and 0.0 <= client.round_trips_s[0] < 1.0
+    finally:
+        client.close()
+        simulator.close()
