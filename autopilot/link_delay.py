@@ -58,14 +58,12 @@ class LinkDelay:
         """The declared delay, or the smallest round trip of the window (0 before the first)."""
         if self.settings.delay_ms >= 0.0:
             return self.settings.delay_ms * 1e-3
-        return min(self.round_trips) if self.round_trips else 0.0
+        measured = self.smallest_round_trip_s()
+        return 0.0 if measured is None else measured
 
-    def smallest_round_trip_ms(self) -> float | None:
+    def smallest_round_trip_s(self) -> float | None:
         """What the link measured, whatever is declared; None before the first answer."""
-        return min(self.round_trips) * 1e3 if self.round_trips else None
+        return min(self.round_trips) if self.round_trips else None
 
     def periods(self, period_s: float) -> int:
         return control_delay_periods(self.delay_s(), period_s)
-
-    def reset(self) -> None:
-        self.round_trips.clear()

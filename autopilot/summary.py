@@ -64,6 +64,8 @@ class AutopilotSummary:
     def of(cls, process, hover_m: np.ndarray | None = None) -> "AutopilotSummary":
         """From an `autopilot.process.AutopilotProcess` after its run."""
         core, port, d, sim = process.core, process.port, process.deadlines, process.sim
+        round_trip_s = core.link_delay.smallest_round_trip_s()
+        round_trip_ms = None if round_trip_s is None else round_trip_s * 1e3
         frame = core.frame
         position = frame.state.position_m if frame is not None else None
         wall = ticks_per_s = None
@@ -79,8 +81,7 @@ class AutopilotSummary:
             ticks_per_s=ticks_per_s,
             control=ControlTiming(d.missed, d.skipped, d.response.as_dict(), list(d.missed_at_s)),
             ground=GroundCounts(port.received, port.malformed, port.incomplete, port.rejected_unsigned, port.shed),
-            sim_link=SimLinkCounts(sim.malformed, sim.rejected, sim.duplicates, sim.resets,
-                                   core.link_delay.smallest_round_trip_ms()),
+            sim_link=SimLinkCounts(sim.malformed, sim.rejected, sim.duplicates, sim.resets, round_trip_ms),
             hover_setpoint_m=[float(v) for v in hover_m] if hover_m is not None else None,
             hover_error_m=float(np.linalg.norm(position - hover_m)) if hover_m is not None and position is not None else None,
             log=str(process.log.path) if process.log and process.log.path else None)

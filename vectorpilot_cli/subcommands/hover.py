@@ -115,14 +115,14 @@ def describe_lost_start(params, make_controller, seed: int, conditions) -> str:
     from autopilot.control import make_controller as controller_named
     from learn.task import HoverTask
     from learn.trials import run_trial
-    from vectorpilot.rotations import quat_to_matrix
+    from vectorpilot.rotations import tilt_cosine
 
     task = HoverTask()
     flown = run_trial(params, task, make_controller(), seed, record=True, conditions=conditions)
     pid = run_trial(params, task, controller_named(params, "pid"), seed, conditions=conditions, stop_when_reached=True)
     trajectory = flown.trajectory
     offset = trajectory["position_m"][0] - np.asarray(task.goal_m)
-    from_level = np.degrees(np.arccos(np.clip(quat_to_matrix(trajectory["quaternion_wxyz"][0])[2, 2], -1.0, 1.0)))
+    from_level = np.degrees(np.arccos(np.clip(tilt_cosine(trajectory["quaternion_wxyz"][0]), -1.0, 1.0)))
     line = (f"  start {seed:4d}: {np.linalg.norm(offset):.2f} m from the goal (largest axis {np.abs(offset).max():.2f} m), "
             f"{from_level:.0f} deg from level")
     if params.has_tilt:
