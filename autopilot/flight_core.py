@@ -87,6 +87,7 @@ class FlightCore:
         self.trim = TrimSettings()  # a flight-task policy's setpoint trim (ground parameters whether or not one flies)
         self.link_delay = LinkDelay()  # the delay a delay-input policy is told (ground parameter POL_DELAY_MS)
         self.policy = self._load_policy(controller, policy_path)
+        self._link_periods = 0  # the link's delay in periods, last told to the policy (it starts told 0)
         self.supervisor = Supervisor(self.policy, self.pid, Envelope(), clock=deadline_clock)
         self.navigator = Navigator(NavigatorSettings(), self.origin, weight_n=4 * params.hover_thrust_n)
         self.failsafe = Failsafe()
@@ -245,10 +246,16 @@ class FlightCore:
 
     def _tell_delay(self) -> None:
         periods = self.link_delay.periods(self.params.timestep_s)
-        if periods != self.policy.delay_periods:
-            self.policy.delay_periods = float(periods)
-            self._emit(EventKind.NOTE, f"policy told a control delay of {periods} periods "
-                       f"({self.link_delay.delay_s() * 1e3:.0f} ms)", delay_periods=periods)
+        if periods == self._link_periods:
+            return
+        self._link_periods = periods
+        told = self.policy.tell_delay(periods)
+        link = f"{periods} periods ({self.link_delay.delay_s() * 1e3:.0f} ms)"
+        if told == periods:
+            self._emit(EventKind.NOTE, f"policy told a control delay of {link}", delay_periods=told)
+        else:
+            self._emit(EventKind.NOTE, f"policy told a control delay of {told} periods, the most it trained on: "
+                       f"the link's is {link}", delay_periods=told)
 
     def conclude(self, control: ControlStep, now_s: float, ground_heard_s: float | None = None,
                  record: bool = True) -> TickRecord | None:

@@ -21,6 +21,7 @@ import dataclasses
 import math
 
 from vectorpilot.config import param
+from vectorpilot.simlink import control_delay_periods
 
 MEASURED = -1.0
 WINDOW = 10            # round trips kept; at 5 requests a second, the last 2 s
@@ -33,11 +34,6 @@ class LinkDelaySettings:
     delay_ms: float = param(MEASURED, unit="ms", lo=-1.0, hi=1000.0, ground="POL_DELAY_MS",
                             doc="delay-input policy: the control delay it is told; -1 = measured on the sim link "
                                 "(TIMESYNC round trip in real time, 0 in lockstep)")
-
-
-def control_delay_periods(delay_s: float, period_s: float) -> int:
-    """The periods a command answering a `delay_s`-old frame acts late: the simulator flies it from the step it arrives in."""
-    return max(0, math.floor(delay_s / period_s + 1e-9))
 
 
 class LinkDelay:

@@ -10,8 +10,10 @@ from torch import nn
 from autopilot.control.policy import NumpyActor
 
 
-def actor_arrays(actor: nn.Module, ground: bool = False) -> dict[str, np.ndarray]:
-    """The weights, plus what the actor observes and (`ground`) whether it trained on the ground."""
+def actor_arrays(actor: nn.Module, ground: bool = False, delay_max: int | None = None) -> dict[str, np.ndarray]:
+    """The weights, plus what the actor observes, (`ground`) whether it trained on the ground and,
+    with a delay input, the most control periods of delay it trained on (`delay_max`): the
+    autopilot tells it no more."""
     arrays = {k: v.detach().cpu().double().numpy() for k, v in actor.state_dict().items()}
     arrays["architecture"] = np.array("tiltrotor" if actor.act_dim == 8 else "quadcopter")
     if actor.layout.heading_frame:
@@ -19,6 +21,8 @@ def actor_arrays(actor: nn.Module, ground: bool = False) -> dict[str, np.ndarray
         arrays["action_history"] = np.array(actor.layout.action_history)
         if actor.layout.delay_input:
             arrays["delay_input"] = np.array(True)
+            if delay_max is not None:
+                arrays["delay_max"] = np.array(int(delay_max))
     if ground:
         arrays["ground"] = np.array(True)
     return arrays
@@ -34,8 +38,8 @@ def write_policy(arrays: dict[str, np.ndarray], path: str | Path) -> Path:
     return path
 
 
-def export_policy(actor: nn.Module, path: str | Path, ground: bool = False) -> Path:
-    return write_policy(actor_arrays(actor, ground), path)
+def export_policy(actor: nn.Module, path: str | Path, ground: bool = False, delay_max: int | None = None) -> Path:
+    return write_policy(actor_arrays(actor, ground, delay_max), path)
 
 
 def numpy_actor(actor: nn.Module) -> NumpyActor:

@@ -17,6 +17,7 @@ from learn.task import FlightConditions, HoverTask, distance_to_goal, out_of_bou
 from sitl.faults import FaultConfig, Randomisation
 from vectorpilot.fanout import FanOut, run_jobs
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
+from vectorpilot.simlink import control_delay_periods
 from vectorpilot.vehicle import ROTORS, VehicleParams
 
 
@@ -54,12 +55,12 @@ class TrialConditions:
     @classmethod
     def flight(cls, delay_ms: float = 30.0, period_s: float = 0.01) -> "TrialConditions":
         """The simulator's link delaying its frames by `delay_ms` in real time (`sitl --delay-ms`),
-        on the flight recipe's sensor noise: the state arrives that late and the command acts
-        from the next physics step, one more period."""
+        on the flight recipe's sensor noise: the state arrives that late, and the simulator flies
+        the answer from the step it arrives in (`control_delay_periods`: 30 ms is 3 periods)."""
         from learn.ppo import load_config
 
         sensing = load_config("flight").flight
-        return cls(int(round(delay_ms * 1e-3 / period_s)) + 1,
+        return cls(control_delay_periods(delay_ms * 1e-3, period_s),
                    FlightConditions(position_noise_m=sensing.position_noise_m, velocity_noise_mps=sensing.velocity_noise_mps,
                                     attitude_noise_rad=sensing.attitude_noise_rad, rate_noise_rads=sensing.rate_noise_rads,
                                     tilt_noise_rad=sensing.tilt_noise_rad))
@@ -77,8 +78,8 @@ def run_trial(params: VehicleParams, task: HoverTask, controller: Controller, se
     batch.episodes[0] = task.so3_episodes  # evaluation starts are the +-pi/3 attitudes, not SO(3)
     obs = batch.reset_envs([0])
     controller.reset()
-    if hasattr(controller, "delay_periods"):   # a policy told the delay it flies through (the PID needs not be)
-        controller.delay_periods = float(conditions.delay_steps)
+    if hasattr(controller, "tell_delay"):   # a policy told the delay it flies through (the PID needs not be)
+        controller.tell_delay(conditions.delay_steps)
     setpoint = Setpoint(position_m=np.asarray(task.goal_m, dtype=float))
     dt = task.control_substeps * params.timestep_s
     log = {k: [] for k in ("time_s", "position_m", "quaternion_wxyz", "tilt_rad", "thrust_n", "tilt_rate_rads")}

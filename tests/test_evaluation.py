@@ -59,7 +59,7 @@ class FirstSight(CascadedPID):
 def test_the_flight_conditions_table_flies_the_same_starts_through_a_late_link_on_sensor_noise(tmp_path):
     params = load_vehicle("tiltrotor")
     flight = TrialConditions.flight(30.0)
-    assert flight.delay_steps == 4 and flight.sensing.enabled
+    assert flight.delay_steps == 3 and flight.sensing.enabled
     sights = []
     for conditions in (TrialConditions(), flight):
         FirstSight.seen = []

@@ -124,7 +124,7 @@ def test_a_delay_input_policy_file_says_so_and_trials_tell_it_the_delay_they_fly
         controller = PolicyController(params, actor)
         run_trial(params, dataclasses.replace(HoverTask(), max_steps=3), controller, 0,
                   conditions=TrialConditions.flight(delay_ms=30.0))
-        assert controller.last_observation[layout.delay_index] == 4.0
+        assert controller.last_observation[layout.delay_index] == 3.0
     paper_layout_with_delay = dict(np.load(path))
     paper_layout_with_delay["observation"] = np.array("paper")
     del paper_layout_with_delay["action_history"]
@@ -275,12 +275,12 @@ def test_a_trial_through_the_flight_conditions_delays_the_commands_and_shows_a_n
 
     params = load_vehicle("quadcopter")
     conditions = TrialConditions.flight(delay_ms=30.0)
-    assert conditions.delay_steps == 4 and conditions.sensing.position_noise_m > 0
+    assert conditions.delay_steps == 3 and conditions.sensing.position_noise_m > 0
     kick = _Kick(params)
     result = run_trial(params, dataclasses.replace(HoverTask(), max_steps=10), kick, 3, record=True, conditions=conditions)
     applied = result.trajectory["thrust_n"][:, 0]
-    assert applied[4] == pytest.approx(params.thrust_max_n)
-    assert np.allclose(np.delete(applied, 4), params.hover_thrust_n)
+    assert applied[3] == pytest.approx(params.thrust_max_n)
+    assert np.allclose(np.delete(applied, 3), params.hover_thrust_n)
     errors = np.linalg.norm(np.array(kick.seen) - result.trajectory["position_m"], axis=1)
     assert np.all(errors > 1e-4) and np.all(errors < 0.5)
 

@@ -1,19 +1,27 @@
 """The control delay a delay-input policy is told: measured on the sim link with MAVLink
 TIMESYNC in real time, 0 in lockstep, or declared with POL_DELAY_MS."""
 
+import dataclasses
+import threading
+
 import numpy as np
 import pytest
 
 from autopilot.flight_core import FlightCore
-from autopilot.link_delay import LinkDelay, LinkDelaySettings, control_delay_periods
+from autopilot.link_delay import LinkDelay, LinkDelaySettings
+from autopilot.simclient import SimClient
 from autopilot.parameters import flight_parameters
 from autopilot.summary import AutopilotSummary
 from learn.export import export_policy
 from learn.networks import TiltActor
+from learn.trials import TrialConditions
+from sitl.faults import LinkFaults
+from sitl.server import SimServer
 from sitl.world import SimWorld
 from vectorpilot.flight_log import read_messages
-from vectorpilot.messages import Setpoint
+from vectorpilot.messages import ActuatorCommand, Setpoint
 from vectorpilot.observation import ObservationLayout
+from vectorpilot.simlink import control_delay_periods
 from vectorpilot.vehicle import load_vehicle
 from vectorpilot_cli.harness import launch
 
@@ -27,6 +35,36 @@ def delay_input_policy(tmp_path):
 
 def test_a_command_answering_an_old_frame_acts_whole_periods_late():
     assert [control_delay_periods(ms * 1e-3, 0.01) for ms in (0.0, 4.0, 9.9, 10.0, 31.5, 45.0)] == [0, 0, 0, 1, 3, 4]
+
+
+def test_a_30_ms_sim_link_makes_commands_act_as_many_periods_late_as_trials_and_the_autopilot_count():
+    """A real-time simulator through a 30 ms link: each of three one-frame thrust pulses shows in
+    the rotors as many steps late as a 30 ms trial delays its commands and as the autopilot
+    tells its policy."""
+    params = load_vehicle("quadcopter")
+    server = SimServer(SimWorld(params), port=0, lockstep=False, link=LinkFaults(delay_ms=30.0))
+    thread = threading.Thread(target=server.run, args=(1.0,), daemon=True)
+    thread.start()
+    client = SimClient(params, *server.address)
+    pulses, first_thrust = (300_000, 500_000, 700_000), {}
+    idle = ActuatorCommand(thrust_n=np.zeros(4))
+    full = ActuatorCommand(thrust_n=np.full(4, params.thrust_max_n))
+    frame, before = client.connect(10.0), 0.0
+    while frame is not None:
+        thrust = frame.state.rotor_thrust_n.max()
+        for pulse in pulses:  # the frame after the step the pulse was flown in is the first whose thrust rises
+            if thrust > before + 1e-3 and pulse not in first_thrust and frame.time_usec > pulse:
+                first_thrust[pulse] = frame.time_usec
+        before = thrust
+        client.send(frame.time_usec, full if frame.time_usec in pulses else idle)
+        frame = client.receive_frame(0.5)
+    thread.join(5)
+    server.close()
+    late = [(first_thrust[p] - server.world.period_usec - p) // server.world.period_usec for p in pulses if p in first_thrust]
+    expected = control_delay_periods(0.030, server.world.period_usec * 1e-6)
+    assert expected == TrialConditions.flight(30.0).delay_steps == 3
+    assert len(late) == 3 and min(late) == expected        # never sooner, and the rule is not one period short
+    assert late.count(expected) >= 2                       # a descheduled test process may make one pulse later
 
 
 def test_the_smallest_recent_round_trip_is_the_link_delay_and_a_declared_delay_overrides_it():
@@ -65,6 +103,32 @@ def test_the_flight_core_tells_a_delay_input_policy_the_delay_and_the_operator_h
     table.get("POL_DELAY_MS").set(0.0)                  # declared: overrides the measurement
     core.control(world.frame())
     assert core.policy.delay_periods == 0 and core.take_events()
+
+
+def test_a_policy_is_told_no_more_delay_than_it_trained_on_and_the_operator_hears_the_links(tmp_path):
+    from learn.onnx_export import export_onnx
+    from learn.trials import run_trial
+    from learn.task import HoverTask
+
+    trained = export_policy(TiltActor(layout=DELAY_INPUT), tmp_path / "trained_on_2.npz", ground=True, delay_max=2)
+    onnx_path, _error = export_onnx(trained, tmp_path / "trained_on_2.onnx")
+    params = load_vehicle("tiltrotor")
+    for path in (trained, onnx_path):
+        core = FlightCore(params, policy_path=str(path))
+        assert core.policy.delay_max == 2
+        flight_parameters(core).get("POL_DELAY_MS").set(50.0)
+        core.control(SimWorld(params).frame())
+        assert core.policy.delay_periods == 2
+        assert [e.text for e in core.take_events()] == [
+            "policy told a control delay of 2 periods, the most it trained on: the link's is 5 periods (50 ms)"]
+        run_trial(params, dataclasses.replace(HoverTask(), max_steps=2), core.policy, 0,
+                  conditions=TrialConditions.flight(delay_ms=40.0))
+        assert core.policy.delay_periods == 2                       # a trial tells it no more either
+    unrecorded = FlightCore(params, policy_path=str(export_policy(TiltActor(layout=DELAY_INPUT), tmp_path / "old.npz")))
+    assert unrecorded.policy.delay_max is None                      # a file from before the record: told what the link is
+    flight_parameters(unrecorded).get("POL_DELAY_MS").set(50.0)
+    unrecorded.control(SimWorld(params).frame())
+    assert unrecorded.policy.delay_periods == 5
 
 
 def test_a_real_time_autopilot_measures_a_30_ms_sim_link_and_tells_the_policy(tmp_path, delay_input_policy):

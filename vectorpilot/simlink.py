@@ -232,6 +232,13 @@ _CONTROLS_USED = slice(_CONTROLS.start, _CONTROLS.start + 8)
 _MODE = codec.HIL_ACTUATOR_CONTROLS.at("mode")
 
 
+def control_delay_periods(delay_s: float, period_s: float) -> int:
+    """The whole periods a command answering a `delay_s`-old frame acts late: the simulator flies an
+    answer from the step during which it arrives (`sitl.server`), so a 30 ms link at 100 Hz is 3.
+    Training's delay, a trial's and the one the autopilot tells its policy are all this."""
+    return max(0, math.floor(delay_s / period_s + 1e-9))
+
+
 def encode_timesync_request(mav: mavlink.MAVLink, now_ns: int) -> bytes:
     return codec.pack_object(mav, mav.timesync_encode(0, now_ns))
 

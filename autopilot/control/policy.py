@@ -45,7 +45,7 @@ SQUASHES = ("tanh", "clip")
 
 REFERENCE_TOLERANCE = 1e-5
 META_PREFIX = "vectorpilot."  # the ONNX metadata keys: reference_obs, reference_action, architecture, source,
-#                               observation, action_history, delay_input, ground
+#                               observation, action_history, delay_input, delay_max, ground
 
 
 class PolicyError(ValueError):
@@ -68,12 +68,26 @@ def layout_of(observation: str, action_history: int, delay_input: bool = False) 
         raise PolicyError(str(exc)) from None
 
 
+def trained_delay_max(layout: ObservationLayout, delay_max) -> int | None:
+    """The most control periods a delay-input policy trained on, as its file records it (None: not
+    recorded, as in files written before it was, or no delay input)."""
+    if delay_max is None or not layout.delay_input:
+        return None
+    try:
+        periods = int(str(delay_max))
+    except ValueError:
+        raise PolicyError(f"delay_max {delay_max!r} is not a whole number of periods") from None
+    if periods < 0:
+        raise PolicyError(f"a policy cannot have trained on {periods} periods of delay")
+    return periods
+
+
 class NumpyActor:
     """The deterministic actor mean(obs) in float64 numpy."""
 
     def __init__(self, architecture: str, weights: dict[str, np.ndarray], obs_scale: np.ndarray,
                  obs_mean: np.ndarray | None = None, *, activation: str = "tanh", squash: str = "tanh",
-                 layout: ObservationLayout = PAPER, ground: bool = False):
+                 layout: ObservationLayout = PAPER, ground: bool = False, delay_max: int | None = None):
         if architecture == "mlp":
             layers = mlp_layers(weights)
             if not layers:
@@ -95,6 +109,7 @@ class NumpyActor:
         self.architecture, self.layers = architecture, tuple(layers)
         self.activation, self.squash = activation, squash
         self.layout, self.ground = layout, ground
+        self.delay_max = trained_delay_max(layout, delay_max)
         self.inv_scale = 1.0 / np.asarray(obs_scale, dtype=np.float64)
         self.mean = np.zeros_like(self.inv_scale) if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
         self._w = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in weights.items()}
@@ -148,7 +163,9 @@ class NumpyActor:
             layout = layout_of(str(arrays.pop("observation", "paper")), int(arrays.pop("action_history", 0)),
                                bool(arrays.pop("delay_input", False)))
             ground = bool(arrays.pop("ground", False))
-            return cls(architecture, arrays, obs_scale, obs_mean, layout=layout, ground=ground, **options)
+            delay_max = arrays.pop("delay_max", None)
+            return cls(architecture, arrays, obs_scale, obs_mean, layout=layout, ground=ground, delay_max=delay_max,
+                       **options)
         except PolicyError as exc:
             raise PolicyError(f"{path}: {exc}") from None
 
@@ -182,7 +199,8 @@ class OnnxActor:
     (float64); the graph itself computes in float32.
     """
 
-    def __init__(self, session, architecture: str = "onnx", layout: ObservationLayout = PAPER, ground: bool = False):
+    def __init__(self, session, architecture: str = "onnx", layout: ObservationLayout = PAPER, ground: bool = False,
+                 delay_max: int | None = None):
         inputs, outputs = session.get_inputs(), session.get_outputs()
         if len(inputs) != 1 or len(outputs) != 1:
             raise PolicyError(f"the graph has {len(inputs)} inputs and {len(outputs)} outputs, a policy has one each")
@@ -192,6 +210,7 @@ class OnnxActor:
         self._session, self._input, self._output = session, inputs[0].name, [outputs[0].name]
         self.obs_dim, self.act_dim, self.architecture = obs_dim, act_dim, architecture
         self.layout, self.ground = layout, ground
+        self.delay_max = trained_delay_max(layout, delay_max)
         self.self_test_error: float | None = None  # the largest difference the load's self-test found
 
     @classmethod
@@ -214,8 +233,9 @@ class OnnxActor:
         try:
             layout = layout_of(meta.get(META_PREFIX + "observation", "paper"), int(meta.get(META_PREFIX + "action_history", "0")),
                                meta.get(META_PREFIX + "delay_input", "false") == "true")
+            delay_max = meta.get(META_PREFIX + "delay_max")
             actor = cls(session, meta.get(META_PREFIX + "architecture", "onnx"), layout,
-                        meta.get(META_PREFIX + "ground", "false") == "true")
+                        meta.get(META_PREFIX + "ground", "false") == "true", delay_max)
             actor.self_test_error = actor.self_test(meta)
         except PolicyError as exc:
             raise PolicyError(f"{path}: {exc}") from None
@@ -283,8 +303,16 @@ class PolicyController:
         self.last_observation = np.zeros(actor.obs_dim)
         self.last_action = np.zeros(actor.act_dim)
         self.history = np.zeros((layout.action_history, actor.act_dim))
-        self.delay_periods = 0.0  # the control delay it flies through, for a delay-input layout: set by who knows the link
+        self.delay_periods = 0.0  # the control delay it is told (`tell_delay`), for a delay-input layout
+        self.delay_max = actor.delay_max
         self.trim = SetpointTrim(trim) if layout.heading_frame else None
+
+    def tell_delay(self, periods: int) -> int:
+        """Tell a delay-input policy the control delay it flies through, by whoever knows the link;
+        no more than the most it trained on, where its file records that. Returns what it was told."""
+        told = periods if self.delay_max is None else min(periods, self.delay_max)
+        self.delay_periods = float(told)
+        return told
 
     def reset(self) -> None:
         self.history[:] = 0.0

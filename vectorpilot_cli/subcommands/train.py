@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     result = train(params, cfg, seed=seed, agent=agent, out_dir=out, resume=resume, on_update=show)
     if bar is not None:
         bar.close()
-    policy = export_policy(result.agent.actor, out / "policy.npz", cfg.flight.ground)
+    policy = export_policy(result.agent.actor, out / "policy.npz", cfg.flight.ground, cfg.flight.delay_steps_max)
     print(f"trained {params.kind} for {result.global_step:,} steps in {result.seconds:.0f} s "
           f"({result.global_step / max(result.seconds, 1e-9):,.0f} steps/s)")
     print(f"checkpoint {out / 'checkpoint.pt'}\nmetrics    {result.metrics_csv}\npolicy     {policy}")
