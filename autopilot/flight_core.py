@@ -44,7 +44,7 @@ from vectorpilot.mission import MissionItem
 from vectorpilot.modes import FlightMode
 from vectorpilot.rotations import tilt_cosine
 from vectorpilot.small_vectors import norm
-from vectorpilot.simlink import GpsFix, SensorFrame
+from vectorpilot.simlink import GpsFix, SensorFrame, periods_text
 from vectorpilot.tick_record import (CommandRecord, EstimateRecord, MissionProgress, SensorRecord, SetpointRecord,
                                      StateRecord, TickRecord)
 from vectorpilot.vehicle import VehicleParams
@@ -250,11 +250,11 @@ class FlightCore:
             return
         self._link_periods = periods
         told = self.policy.tell_delay(periods)
-        link = f"{periods} periods ({self.link_delay.delay_s() * 1e3:.0f} ms)"
+        link = f"{periods_text(periods)} ({self.link_delay.delay_s() * 1e3:.0f} ms)"
         if told == periods:
             self._emit(EventKind.NOTE, f"policy told a control delay of {link}", delay_periods=told)
         else:
-            self._emit(EventKind.NOTE, f"policy told a control delay of {told} periods, the most it trained on: "
+            self._emit(EventKind.NOTE, f"policy told a control delay of {periods_text(told)}, the most it trained on: "
                        f"the link's is {link}", delay_periods=told)
 
     def conclude(self, control: ControlStep, now_s: float, ground_heard_s: float | None = None,

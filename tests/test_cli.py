@@ -48,7 +48,7 @@ def test_a_hover_score_through_the_flight_conditions_says_the_delay_and_the_p95_
     result = run([*VECTORPILOT, "hover", "--vehicle", "quadcopter", "--controller", "pid", "--trials", "2",
                   "--workers", "1", "--delay-ms", "10"])
     assert result.returncode == 0, result.stderr
-    assert "through a 10 ms link (2 periods) on sensor noise" in result.stdout
+    assert "through a 10 ms link (1 period) on sensor noise" in result.stdout
     assert "reached 0.2 m in 2/2 training starts" in result.stdout and "p95" in result.stdout
 
 
@@ -61,6 +61,7 @@ def test_a_hover_score_lists_the_starts_it_lost_and_whether_the_pid_keeps_them(t
                   "--trials", "2", "--workers", "1", "--lost"])
     assert result.returncode == 0, result.stderr
     assert "reached 0.2 m in 0/2 training starts" in result.stdout
+    assert "left the cube 2; no final distance (every start left the cube)" in result.stdout, result.stdout
     lost = [line for line in result.stdout.splitlines() if line.startswith("  start ")]
     assert [line.split(":")[0].split()[-1] for line in lost] == ["0", "1"], result.stdout
     assert all("m from the goal" in line and "deg from level" in line and line.endswith("the PID reaches it")

@@ -6,6 +6,7 @@ alternating, medians of several runs; and the throughput from one worker to two.
                                                                # (pool / embedded Ray / a Ray started once)
     python tools/fanout_bench.py scaling --repeats 3           # evaluation trials on 1 and 2 workers
     python tools/fanout_bench.py tasks                         # Ray's start-up and cost per task
+    python tools/fanout_bench.py timeline --repeats 2          # where a hover score's extra time goes
 
 The baseline pool lives here only, as the yardstick: the project fans out through Ray alone.
 Each job is the project's own job function with the project's own arguments, so both sides
@@ -162,15 +163,44 @@ def tasks(args) -> None:
               f"({count} trivial tasks on 2 workers), shut-down {stopped - done:.2f} s", flush=True)
 
 
+def timed_trial_chunk(*args) -> tuple[int, float, float, float]:
+    """`run_trial_chunk`, reporting where and when it ran: (pid, start, end, CPU seconds)."""
+    start, cpu = time.time(), time.process_time()
+    run_trial_chunk(*args)
+    return os.getpid(), start, time.time(), time.process_time() - cpu
+
+
+def timeline(args) -> None:
+    """The same hover score on the pool and on the embedded Ray, alternating: when the first job
+    started (the workers' start and imports), when each worker finished, and each worker's CPU
+    time (what Ray's threads in a worker add)."""
+    sides = {"pool": lambda: _starmap_pool(timed_trial_chunk, hover_jobs(args.trials, 1), 2, max(1, args.trials // 8)),
+             "embedded Ray": lambda: _ray(timed_trial_chunk, hover_jobs(args.trials, ray_chunk(args.trials, 2)), 2)}
+    for _ in range(args.repeats):
+        for name, run in sides.items():
+            start = time.time()
+            jobs = run()
+            total = time.time() - start
+            workers: dict[int, list] = {}
+            for pid, began, ended, cpu in jobs:
+                workers.setdefault(pid, []).append((began, ended, cpu))
+            first = min(began for _, began, _, _ in jobs) - start
+            ends = sorted(max(e for _, e, _ in runs) - start for runs in workers.values())
+            cpus = [sum(c for _, _, c in runs) for runs in workers.values()]
+            print(f"{name}: {total:.1f} s; first job started at {first:.1f} s; workers done at "
+                  f"{', '.join(f'{e:.1f}' for e in ends)} s; CPU per worker {', '.join(f'{c:.1f}' for c in cpus)} s",
+                  flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=["overhead", "scaling", "tasks"])
+    parser.add_argument("what", choices=["overhead", "scaling", "tasks", "timeline"])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--trials", type=int, default=200, help="hover starts per score (default 200)")
     parser.add_argument("--steps", type=int, default=100_000, help="overhead: steps per training stage (default 100k)")
     parser.add_argument("--hover-only", action="store_true", help="overhead: the hover score alone")
     args = parser.parse_args()
-    {"overhead": overhead, "scaling": scaling, "tasks": tasks}[args.what](args)
+    {"overhead": overhead, "scaling": scaling, "tasks": tasks, "timeline": timeline}[args.what](args)
 
 
 if __name__ == "__main__":

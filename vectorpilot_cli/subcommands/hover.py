@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from vectorpilot import fanout
+from vectorpilot.simlink import periods_text
 from vectorpilot.vehicle import VEHICLES, load_vehicle
 
 
@@ -99,15 +100,21 @@ def score(params, args: argparse.Namespace) -> int:
     factory = functools.partial(make_controller, params, args.controller, args.policy)
     with fanout.from_arguments(args) as jobs:
         result = hover_score(params, factory, range(args.trials), jobs, conditions)
-    where = "" if args.delay_ms is None else (f" through a {args.delay_ms:g} ms link ({conditions.delay_steps} periods) "
+    where = "" if args.delay_ms is None else (f" through a {args.delay_ms:g} ms link ({periods_text(conditions.delay_steps)}) "
                                               "on sensor noise")
     print(f"{params.kind} {args.controller} {args.policy or '(shipped)'}{where}: reached {HoverTask().success_radius_m} m in "
-          f"{result['reached']}/{result['of']} training starts; left the cube {result['left_cube']}; final distance "
-          f"median {result['median_final_m'] * 100:.1f} cm, p95 {result['p95_final_m'] * 100:.1f} cm")
+          f"{result['reached']}/{result['of']} training starts; left the cube {result['left_cube']}; {_final_distance(result)}")
     if args.lost:
         for seed in result["lost"]:
             print(describe_lost_start(params, factory, seed, conditions))
     return 0
+
+
+def _final_distance(result: dict) -> str:
+    """The final distance of the starts that stayed in the cube (none may have)."""
+    if result["left_cube"] == result["of"]:
+        return "no final distance (every start left the cube)"
+    return f"final distance median {result['median_final_m'] * 100:.1f} cm, p95 {result['p95_final_m'] * 100:.1f} cm"
 
 
 def describe_lost_start(params, make_controller, seed: int, conditions) -> str:
