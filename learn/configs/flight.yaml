@@ -10,7 +10,7 @@
 # goal bonus is smaller and a smooth precision bonus added: with the bonus ball alone the
 # policy settled at its rim, 19 cm above the goal.
 # The flight section is the tilt-rotor's (flight_tiltrotor.yaml): a delay of 0-4 periods
-# (what a 30 ms sim link gives), only the previous action in the observation, and moving
+# (a 30 ms sim link gives 3), only the previous action in the observation, and moving
 # goals on takeoff and landing. With 0-8 periods and the last 8 actions, 3 of 10 seeds met
 # the hover target and 3 settled 0.35-1.1 m off the goal; with this section, 10 of 10 meet
 # it (198-199 of 200, median and p95 at most 0.2 cm), and seed 5, shipped, meets every

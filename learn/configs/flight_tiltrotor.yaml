@@ -3,8 +3,9 @@
 # (flight.yaml: to 0.03 over 3M). A faster decay ends the tilt-rotor's exploration before it
 # has learned to fly: every such run stalled at a mean episode of about 1 s, whatever else was
 # on or off (results/flight_task.md, the table of runs). The flight section was found here and is now flight.yaml's too:
-# - a control delay of 0-4 periods, what a 30 ms sim link gives; at 0-8 the tilt-rotor
-#   stalls with only the ground episodes besides;
+# - a control delay of 0-4 periods: a 30 ms sim link gives 3 (vectorpilot.simlink.control_delay_periods),
+#   and the range leaves one for jitter; at 0-8 the tilt-rotor stalls with only the ground
+#   episodes besides;
 # - only the previous action in the observation (RAPTOR's): the last 8 stall the tilt-rotor
 #   with nothing else on;
 # - moving goals in the takeoff and landing episodes (goal_speed_mps): the goal starts at the
