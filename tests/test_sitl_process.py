@@ -1,6 +1,7 @@
 """`python -m sitl` as a process: its JSON summary, its printed lines, and what it imports."""
 
 import json
+import socket
 import subprocess
 import sys
 
@@ -86,3 +87,15 @@ def test_the_summary_reads_back_and_prints_the_lines_sitl_always_printed(tmp_pat
         f"frame sent to answer arrived {counters.answer_delay.describe_ms()}",
         "sitl: the autopilot went silent: motors cut at t = 3.00 s",
         "sitl: late frames at t = 1.25 s (sent +2.1 ms, answer after 13.4 ms), 2.50 s (sent -0.4 ms, no answer)"]
+
+
+def test_the_harness_picks_ports_below_the_range_the_kernel_hands_to_unbound_sockets():
+    from vectorpilot_cli.harness import EPHEMERAL_RANGE, LOWEST_PORT
+
+    first_ephemeral = int(EPHEMERAL_RANGE.read_text().split()[0])
+    ports = {free_port() for _ in range(20)}
+    assert all(LOWEST_PORT <= port < first_ephemeral for port in ports), ports
+    assert len(ports) > 1                                    # drawn, not one fixed port
+    for port in ports:                                       # and free on loopback
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", port))
