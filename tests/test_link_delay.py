@@ -9,8 +9,8 @@ import pytest
 
 from autopilot.flight_core import FlightCore
 from autopilot.link_delay import LinkDelay, LinkDelaySettings
-from autopilot.simclient import SimClient
 from autopilot.parameters import flight_parameters
+from autopilot.simclient import SimClient
 from autopilot.summary import AutopilotSummary
 from learn.export import export_policy
 from learn.networks import TiltActor

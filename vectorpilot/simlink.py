@@ -239,8 +239,8 @@ def control_delay_periods(delay_s: float, period_s: float) -> int:
     return max(0, math.floor(delay_s / period_s + 1e-9))
 
 
-def periods_text(periods: int) -> str:
-    return f"{periods} period" if periods == 1 else f"{periods} periods"
+def periods_text(periods: int, unit: str = "period") -> str:
+    return f"{periods} {unit}" if periods == 1 else f"{periods} {unit}s"
 
 
 def encode_timesync_request(mav: mavlink.MAVLink, now_ns: int) -> bytes:

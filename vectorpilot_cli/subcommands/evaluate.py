@@ -113,7 +113,7 @@ def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
     _print_ablation(table, args.trials)
     # The same starts and faulty servos under flight conditions, with the flight-task policy beside them.
     flight = TrialConditions.flight(args.flight_delay_ms)
-    through = f"through a {args.flight_delay_ms:g} ms link ({periods_text(flight.delay_steps)} late) on sensor noise"
+    through = f"through a {args.flight_delay_ms:g} ms link ({periods_text(flight.delay_steps, 'control period')} late) on sensor noise"
     flight_controllers = {**controllers, FLIGHT_TASK: functools.partial(make_controller, tilt, "policy")}
     flight_table = fault_ablation(tilt, flight_controllers, trials=args.trials, fanout=jobs, conditions=flight)
     write_ablation(flight_table, args.trials, out, name="ablation_flight", conditions=through)
