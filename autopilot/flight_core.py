@@ -78,8 +78,9 @@ class FlightCore:
     def __init__(self, params: VehicleParams, *, controller: str = "policy", policy_path: str | None = None,
                  estimator: str = "truth", deadline_clock: Callable[[], float] | None = None,
                  origin: GeodeticOrigin | None = None, battery: BatterySettings | None = None):
-        """`deadline_clock`: the clock the policy's compute deadline is measured with (real time only;
-        in lockstep the simulator waits for every answer and no deadline can be missed)."""
+        """`deadline_clock`: the clock the policy's compute deadline is measured with (real time only,
+        `supervisor.COMPUTE_CLOCK`; in lockstep the simulator waits for every answer and no deadline
+        can be missed)."""
         self.params = params
         self.origin = origin or GeodeticOrigin()
         self.events: list[Event] = []

@@ -40,6 +40,7 @@ from autopilot.mission_store import MissionStore, StoreError
 from autopilot.parameters import flight_parameters
 from autopilot.simclient import AUTOPILOT_COMPONENT_ID, AUTOPILOT_SYSTEM_ID, SimClient
 from autopilot.summary import AutopilotSummary
+from autopilot.supervisor import COMPUTE_CLOCK
 from vectorpilot.events import Event, EventKind, Severity
 from vectorpilot.modes import FlightMode
 from vectorpilot.simlink import LOCKSTEP_SPIN_S, SIM_HOST, SIM_PORT
@@ -82,7 +83,7 @@ class AutopilotProcess:
         self.params = params
         self.options = opts = options or AutopilotOptions()
         self.core = core = FlightCore(params, controller=opts.controller, policy_path=opts.policy_path,
-                                      estimator=opts.estimator, deadline_clock=time.perf_counter if opts.realtime else None,
+                                      estimator=opts.estimator, deadline_clock=COMPUTE_CLOCK if opts.realtime else None,
                                       battery=opts.battery)
         metadata = {"vehicle": params.kind, "controller": opts.controller, "policy": str(opts.policy_path or "shipped"),
                     "estimator": opts.estimator, "realtime": str(opts.realtime), **opts.log_metadata}

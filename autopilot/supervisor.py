@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from typing import Callable
 
 import numpy as np
@@ -28,6 +29,13 @@ from vectorpilot.rotations import tilt_cosine, yaw_error_rad
 from vectorpilot.small_vectors import max_abs_difference, norm
 
 POLICY, PID = "policy", "pid"
+
+COMPUTE_CLOCK = time.thread_time
+"""The clock a real-time autopilot measures the policy's compute deadline with: the CPU time of
+the thread that runs it. A wall clock also counts the time the OS gave the process's core to
+another one; that delays the PID as much, and on a shared machine one such pause handed a
+whole second of a mission to the PID (the hysteresis). The tick's own deadline is kept apart,
+on the wall clock (vectorpilot.timing.TickDeadlines)."""
 STARTING = "starting"   # the PID's reason before the policy first flies: a ground-trained policy lifts off at once
 
 

@@ -1,11 +1,13 @@
 """The supervisor's choice of controller, tick by tick, with the shipped policy and the PID."""
 
+import time
+
 import numpy as np
 import pytest
 
 from autopilot.control.pid import CascadedPID
 from autopilot.control.policy import NumpyActor, PolicyController, paper_policy
-from autopilot.supervisor import PID, POLICY, Envelope, Supervisor
+from autopilot.supervisor import COMPUTE_CLOCK, PID, POLICY, Envelope, Supervisor
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.vehicle import load_vehicle
 
@@ -92,6 +94,37 @@ def test_an_operator_request_and_a_missed_deadline_switch_to_the_pid():
     decisions = run(slow, 100)
     assert all(d.controller == PID for d in decisions[60:])
     assert "missed its deadline" in decisions[-1].reason
+
+
+class _Paused:
+    """A policy whose update takes `seconds` of wall time, asleep (the OS gave its core away) or computing."""
+
+    def __init__(self, policy, seconds, busy):
+        self.policy, self.seconds, self.busy = policy, seconds, busy
+
+    def __getattr__(self, name):
+        return getattr(self.policy, name)
+
+    def update(self, state, setpoint, dt):
+        end = time.perf_counter() + self.seconds
+        if not self.busy:
+            time.sleep(self.seconds)
+        while time.perf_counter() < end:
+            pass
+        return self.policy.update(state, setpoint, dt)
+
+
+@pytest.mark.parametrize("busy", [False, True], ids=["descheduled", "computing"])
+def test_the_policy_misses_its_deadline_by_its_own_compute_not_by_the_time_the_os_takes_away(busy):
+    policy = PolicyController(PARAMS, NumpyActor.load(paper_policy("tiltrotor")))
+    sup = Supervisor(_Paused(policy, 0.012, busy), CascadedPID(PARAMS), Envelope(handback_s=0.0),
+                     deadline_s=0.005, clock=COMPUTE_CLOCK)
+    decisions = run(sup, 5)
+    if busy:
+        assert decisions[-1].controller == PID and "missed its deadline" in decisions[-1].reason
+        assert sup.deadline_misses >= 1
+    else:
+        assert [d.controller for d in decisions] == [POLICY] * 5 and sup.deadline_misses == 0
 
 
 def test_failsafes_act_once_per_loss_and_only_in_the_air():
