@@ -184,8 +184,9 @@ def test_the_flight_recipe_trains_the_flight_layout_with_every_condition_on():
 
 def test_a_recipe_with_a_base_changes_only_the_keys_it_writes(tmp_path):
     tilt, flight = load_config("flight_tiltrotor"), load_config("flight")
-    assert (tilt.total_steps, tilt.final_sigma) == (6_000_000, 0.1)
-    assert dataclasses.replace(tilt, total_steps=flight.total_steps, final_sigma=flight.final_sigma) == flight
+    assert (tilt.total_steps, tilt.final_sigma, tilt.flight.delay_steps_max) == (6_000_000, 0.1, 3)
+    assert dataclasses.replace(tilt, total_steps=flight.total_steps, final_sigma=flight.final_sigma,
+                               flight=dataclasses.replace(tilt.flight, delay_steps_max=4)) == flight
     (tmp_path / "shorter.yaml").write_text("base: flight_tiltrotor\ntotal_steps: 1000\n")
     assert load_config(str(tmp_path / "shorter.yaml")) == dataclasses.replace(tilt, total_steps=1000)
     (tmp_path / "faster_link.yaml").write_text("base: flight_tiltrotor\nflight:\n  delay_steps_max: 2\n")

@@ -1,11 +1,14 @@
 # The flight task for the tilt-rotor, trained from scratch (Conventional-NN): flight.yaml
-# (`base: flight`, every key but the two below), with the std decaying to 0.1 over 6M steps
+# (`base: flight`, every key but the three below), with the std decaying to 0.1 over 6M steps
 # (flight.yaml: to 0.03 over 3M). A faster decay ends the tilt-rotor's exploration before it
 # has learned to fly: every such run stalled at a mean episode of about 1 s, whatever else was
 # on or off (results/flight_task.md, the table of runs). The flight section was found here and is now flight.yaml's too:
-# - a control delay of 0-4 periods: a 30 ms sim link gives 3 (vectorpilot.simlink.control_delay_periods),
-#   and the range leaves one for jitter; at 0-8 the tilt-rotor stalls with only the ground
-#   episodes besides;
+# - a control delay of 0-4 periods (flight.yaml's; at 0-8 the tilt-rotor stalls with only the
+#   ground episodes besides), which this file cuts to 0-3, what a 30 ms sim link gives
+#   (vectorpilot.simlink.control_delay_periods): trained for a delay it never meets, the
+#   tilt-rotor is too gentle for a thrown start. Seeds 0 / 1 / 2 / 8 reached 190 / 189 / 193 / 195
+#   of the 200 hover starts on 0-4 and 198 / 196 / 195 / 197 on 0-3 (results/flight_task.md,
+#   2026-12-20);
 # - only the previous action in the observation (RAPTOR's): the last 8 stall the tilt-rotor
 #   with nothing else on;
 # - moving goals in the takeoff and landing episodes (goal_speed_mps): the goal starts at the
@@ -20,3 +23,5 @@
 base: flight
 total_steps: 6000000
 final_sigma: 0.1
+flight:
+  delay_steps_max: 3
