@@ -9,8 +9,9 @@
 # of the starts (the supervisor's heading envelope, 90 deg, hands those to the PID). The
 # goal bonus is smaller and a smooth precision bonus added: with the bonus ball alone the
 # policy settled at its rim, 19 cm above the goal.
-# The flight section is the tilt-rotor's (flight_tiltrotor.yaml): a delay of 0-4 periods
-# (a 30 ms sim link gives 3), only the previous action in the observation, and moving
+# The flight section is the tilt-rotor's (flight_tiltrotor.yaml, which has since cut the delay
+# to 0-3; on 0-3 this quadcopter's seeds 0 and 5 reached 199 of 200, as on 0-4): a delay of 0-4
+# periods (a 30 ms sim link gives 3), only the previous action in the observation, and moving
 # goals on takeoff and landing. With 0-8 periods and the last 8 actions, 3 of 10 seeds met
 # the hover target and 3 settled 0.35-1.1 m off the goal; with this section, 10 of 10 meet
 # it (198-199 of 200, median and p95 at most 0.2 cm), and seed 5, shipped, meets every
