@@ -1,5 +1,6 @@
 """The cascaded PID recovers thrown starts and flies waypoints: the autopilot's fallback."""
 
+import dataclasses
 import functools
 import math
 
@@ -10,10 +11,11 @@ from autopilot.control.allocation import Mixer, wrench_matrix
 from autopilot.control.pid import CascadedPID, PIDGains, load_gains
 from learn.envs import HoverBatch
 from learn.task import HoverTask
-from learn.trials import run_trial, run_trials
+from learn.trials import TrialConditions, run_trial, run_trials
 from sitl.faults import FaultConfig, Randomisation
 from vectorpilot.config import ConfigError, load_yaml
 from vectorpilot.messages import Setpoint, VehicleState
+from vectorpilot.rotations import yaw_error_rad
 
 def test_pid_recovers_thrown_starts_in_at_least_98_of_100_trials(params, fanout):
     """The paper's ablation start: within 1 m of (0, 0, 3), attitude and (tilt-rotor) tilts
@@ -54,6 +56,32 @@ def test_pid_flies_a_sequence_of_waypoints(params):
             steps += 1
     assert len(reached) == len(waypoints), f"reached {len(reached)} of {len(waypoints)} waypoints"
     assert steps < 1500  # 15 s for 9 m of legs
+
+
+class _Heading:
+    """The PID asked to face `yaw_rad` at the hover task's goal, as a mission's waypoint asks it."""
+
+    def __init__(self, pid, yaw_rad):
+        self.pid, self.yaw_rad = pid, yaw_rad
+
+    def reset(self):
+        self.pid.reset()
+
+    def update(self, state, setpoint, dt):
+        return self.pid.update(state, dataclasses.replace(setpoint, yaw_rad=self.yaw_rad), dt)
+
+
+def test_the_pid_reaches_the_goal_and_its_heading_through_a_30_ms_link_on_noisy_sensors(params):
+    """The fallback must fly what the policy flies: with the tilts giving 30% of the lateral
+    force, the tilt-rotor's PID spun in yaw through 3 periods of delay (38 deg median error)."""
+    conditions = TrialConditions.flight(30.0)
+    for seed in range(6):
+        yaw = math.radians(110.0) * (1 if seed % 2 else -1)
+        result = run_trial(params, HoverTask(), _Heading(CascadedPID(params), yaw), seed, conditions=conditions,
+                           record=True)
+        heading = [abs(math.degrees(yaw_error_rad(q, yaw))) for q in result.trajectory["quaternion_wxyz"][-100:]]
+        assert result.reached and not result.left_bounds, f"seed {seed}: final {result.final_distance_m:.2f} m"
+        assert max(heading) < 5.0, f"seed {seed}: heading {max(heading):.1f} deg off in the last second"
 
 
 def hovering_state(params, **changes):

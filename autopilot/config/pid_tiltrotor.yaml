@@ -17,5 +17,8 @@ rate_i: [5.0, 5.0, 3.0]
 rate_d: [0.0, 0.0, 0.0]
 rate_integral_limit_rads2: 20.0
 tilt_p: 12.0
-lateral_share: 0.3
+# 0.1, not 0.3: at 0.3 the tilts' lateral force coupled with 3 periods of delay (a 30 ms link)
+# into yaw; the PID spun through commanded headings (38 deg median error) and lost 22 of 200
+# hover starts through 30 ms, against 0 at 0.1 (results/flight_task.md, the PID's lateral share).
+lateral_share: 0.1
 yaw_tilt_share: 0.5
