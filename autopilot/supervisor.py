@@ -86,7 +86,7 @@ class Envelope:
 @dataclasses.dataclass
 class SupervisorSettings:
     deadline_s: float = param(0.005, unit="s", lo=1e-4, hi=1e-2, ground="SUP_DEADLINE_MS", scale=1e3,
-                              doc="policy compute deadline (real time), ms")
+                              doc="policy compute deadline (real time), ms of the CPU time of the thread that runs it")
     operator_pid: bool = param(False, ground="SUP_FORCE_PID", doc="operator request: 1 = PID flies")
 
 
