@@ -22,6 +22,13 @@ def test_embedded_ray_returns_results_in_job_order_from_worker_processes():
     assert os.getpid() not in pids
 
 
+def test_the_embedded_rays_workers_run_at_the_commands_priority_not_below_it():
+    """Ray's default of nice 15 let any other process on the machine starve a command's jobs."""
+    with FanOut(workers=2) as fanout:
+        niceness = fanout.map(os.nice, [(0,)] * 4)
+    assert niceness == [os.nice(0)] * 4
+
+
 def test_closing_the_embedded_ray_leaves_none_of_its_processes_running():
     """The close kills the autoscaler monitor outright before Ray's shutdown: nothing of the
     embedded Ray (its daemons, its workers) may outlive the command."""

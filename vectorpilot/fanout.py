@@ -81,6 +81,11 @@ class FanOut:
             # Ray takes the node address from this before it is imported: 127.0.0.1, not the
             # address other machines would reach it on.
             os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+            # Ray starts its workers at nice 15, to keep a shared head node's daemons responsive.
+            # Here the workers are the command's own compute: at 15, a training beside a hover
+            # score starved its workers to 3% of a core (over 11 minutes for a score of 40 s).
+            # At 0 they run at the command's own priority.
+            os.environ.setdefault("RAY_worker_niceness", "0")
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         import logging
 
