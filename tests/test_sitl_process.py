@@ -90,9 +90,10 @@ def test_the_summary_reads_back_and_prints_the_lines_sitl_always_printed(tmp_pat
 
 
 def test_the_harness_picks_ports_below_the_range_the_kernel_hands_to_unbound_sockets():
-    from vectorpilot_cli.harness import EPHEMERAL_RANGE, LOWEST_PORT
+    from vectorpilot_cli.harness import LOWEST_PORT, first_ephemeral_port
 
-    first_ephemeral = int(EPHEMERAL_RANGE.read_text().split()[0])
+    first_ephemeral = first_ephemeral_port()
+    assert first_ephemeral > LOWEST_PORT                     # the range was read, not the fallback
     ports = {free_port() for _ in range(20)}
     assert all(LOWEST_PORT <= port < first_ephemeral for port in ports), ports
     assert len(ports) > 1                                    # drawn, not one fixed port

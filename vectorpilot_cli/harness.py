@@ -23,17 +23,23 @@ EPHEMERAL_RANGE = Path("/proc/sys/net/ipv4/ip_local_port_range")
 _PORT_CHOICE = random.SystemRandom()  # not the `random` module's generator, which a caller may have seeded
 
 
+def first_ephemeral_port() -> int:
+    """The lowest port the kernel hands to a socket bound to port 0 (LOWEST_PORT where unknown)."""
+    try:
+        return int(EPHEMERAL_RANGE.read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return LOWEST_PORT
+
+
 def free_port() -> int:
     """A UDP port free on loopback now, for a process about to start, and below the kernel's
     ephemeral range: a port there can be handed to any socket bound to port 0 before its
     process binds it (a flight's autopilot once got its simulator's port for its ground link).
     Where that range leaves no room below it, a port the kernel picks."""
-    try:
-        first_ephemeral = int(EPHEMERAL_RANGE.read_text().split()[0])
-    except (OSError, ValueError, IndexError):
-        first_ephemeral = LOWEST_PORT
+    first_ephemeral = first_ephemeral_port()
+    room_below = first_ephemeral > LOWEST_PORT + 100
     for _ in range(100):
-        port = _PORT_CHOICE.randrange(LOWEST_PORT, first_ephemeral) if first_ephemeral > LOWEST_PORT + 100 else 0
+        port = _PORT_CHOICE.randrange(LOWEST_PORT, first_ephemeral) if room_below else 0
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             try:
                 s.bind(("127.0.0.1", port))
