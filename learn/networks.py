@@ -71,6 +71,8 @@ def tanh(x: torch.Tensor) -> torch.Tensor:
     """The networks' activation. torch 2.13's CPU tanh takes about 4 ns an element on float32,
     numpy's 0.5 (the two agree within an ulp): a 4096-sample minibatch spends most of its
     forward pass in tanh, and the rollout's batch of 64 most of its inference."""
+    if x.device.type != "cpu":
+        return torch.tanh(x)
     if torch.is_grad_enabled() and x.requires_grad:
         return _NumpyTanh.apply(x)
     return torch.from_numpy(np.tanh(x.detach().numpy()))
