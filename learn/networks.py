@@ -52,32 +52,6 @@ def xavier_small(layer: nn.Linear) -> nn.Linear:
     return layer
 
 
-class _NumpyTanh(torch.autograd.Function):
-    """tanh with numpy's vectorised kernel forward and torch's own backward (`tanh_backward`)."""
-
-    @staticmethod
-    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
-        y = torch.from_numpy(np.tanh(x.detach().numpy()))
-        ctx.save_for_backward(y)
-        return y
-
-    @staticmethod
-    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
-        (y,) = ctx.saved_tensors
-        return torch.ops.aten.tanh_backward(grad, y)
-
-
-def tanh(x: torch.Tensor) -> torch.Tensor:
-    """The networks' activation. torch 2.13's CPU tanh takes about 4 ns an element on float32,
-    numpy's 0.5 (the two agree within an ulp): a 4096-sample minibatch spends most of its
-    forward pass in tanh, and the rollout's batch of 64 most of its inference."""
-    if x.device.type != "cpu":
-        return torch.tanh(x)
-    if torch.is_grad_enabled() and x.requires_grad:
-        return _NumpyTanh.apply(x)
-    return torch.from_numpy(np.tanh(x.detach().numpy()))
-
-
 def orthogonal(layer: nn.Linear, gain: float = math.sqrt(2)) -> nn.Linear:
     """CleanRL's initialisation for networks trained from scratch."""
     nn.init.orthogonal_(layer.weight, gain)
@@ -112,7 +86,7 @@ class QuadActor(_Scaled):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = self.normalise(obs)
-        return tanh(self.out(tanh(self.a2(tanh(self.a1(x))))))
+        return torch.tanh(self.out(torch.tanh(self.a2(torch.tanh(self.a1(x))))))
 
 
 class TiltActor(_Scaled):
@@ -131,9 +105,9 @@ class TiltActor(_Scaled):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = self.normalise(obs)
-        base = tanh(self.a2(tanh(self.a1(x[..., :self.base_dim]))))
-        tilt = tanh(self.t1(x[..., self.base_dim:]))
-        return tanh(self.out(tanh(self.m1(torch.cat([base, tilt], dim=-1)))))
+        base = torch.tanh(self.a2(torch.tanh(self.a1(x[..., :self.base_dim]))))
+        tilt = torch.tanh(self.t1(x[..., self.base_dim:]))
+        return torch.tanh(self.out(torch.tanh(self.m1(torch.cat([base, tilt], dim=-1)))))
 
 
 class Critic(_Scaled):
@@ -150,7 +124,7 @@ class Critic(_Scaled):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = self.normalise(obs)
-        return self.out(tanh(self.c2(tanh(self.c1(x))))).squeeze(-1)
+        return self.out(torch.tanh(self.c2(torch.tanh(self.c1(x))))).squeeze(-1)
 
 
 def make_actor(has_tilt: bool, hidden: int = HIDDEN, layout: ObservationLayout = PAPER) -> nn.Module:

@@ -11,7 +11,7 @@ import torch
 
 from autopilot.control.policy import NumpyActor, PolicyController, PolicyError
 from learn.export import export_policy, numpy_actor
-from learn.networks import QuadActor, TiltActor, tanh
+from learn.networks import QuadActor, TiltActor
 from learn.ppo import load_config, train
 from learn.transfer import conventional_agent, developmental_agent
 from vectorpilot.vehicle import load_vehicle
@@ -115,19 +115,6 @@ def test_numpy_actor_matches_torch_within_1e_5(actor_cls, tmp_path):
     got = np.array([runtime(o) for o in obs])
     np.testing.assert_allclose(got, expected, atol=1e-5)
     np.testing.assert_array_equal(got[0], numpy_actor(actor)(obs[0]))
-
-
-def test_the_networks_tanh_gives_torchs_values_and_gradients():
-    x = torch.linspace(-12.0, 12.0, 4001).reshape(1, -1).repeat(3, 1)
-    torch.testing.assert_close(tanh(x), torch.tanh(x), rtol=0, atol=2e-7)
-    leaf = x.clone().requires_grad_(True)
-    tanh(leaf).pow(2).sum().backward()
-    expected = x.clone().requires_grad_(True)
-    torch.tanh(expected).pow(2).sum().backward()
-    torch.testing.assert_close(leaf.grad, expected.grad, rtol=0, atol=1e-6)
-    assert torch.autograd.gradcheck(tanh, (torch.randn(4, 5, dtype=torch.float64, requires_grad=True),))
-    with torch.no_grad():
-        assert not tanh(leaf).requires_grad
 
 
 def test_policy_controller_rejects_a_policy_for_the_other_vehicle(tmp_path):

@@ -3,7 +3,12 @@ policy's inference, the buffers) and the update's minibatches, per update of a r
 this thread's CPU time; and the steps per second of wall time.
 
     python tools/train_profile.py [--vehicle tiltrotor] [--config flight_tiltrotor] [--updates 20] [--repeats 3]
-    python tools/train_profile.py --compare-torch-tanh     # the same, alternating with torch.tanh as the activation
+    python tools/train_profile.py --compare-numpy-tanh     # the same, alternating with numpy's tanh as the activation
+
+`--compare-numpy-tanh` runs the networks on numpy's tanh kernel (torch's own backward) in
+place of `torch.tanh`: torch 2.13's CPU tanh takes about 4 ns an element here, numpy's 0.5.
+The training stays on `torch.tanh`: numpy's values differ by an ulp, and a seed then trains
+another policy than the one its results record (results/flight_task.md, *Training time*).
 
 The first two updates of each run are left out (imports, first allocations); runs alternate
 when comparing, and the figures are medians over the repeats, since the machine is shared and noisy.
@@ -16,14 +21,48 @@ import dataclasses
 import statistics
 import time
 
+import numpy as np
 import torch
 
-import learn.networks
 from learn import ppo
 from learn.envs import HoverVecEnv
 from vectorpilot.vehicle import load_vehicle
 
 WARM_UPDATES = 2
+
+
+class _NumpyTanh(torch.autograd.Function):
+    """tanh with numpy's kernel forward and torch's own backward (`tanh_backward`)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        y = torch.from_numpy(np.tanh(x.detach().numpy()))
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)
+
+
+def numpy_tanh(x: torch.Tensor) -> torch.Tensor:
+    if torch.is_grad_enabled() and x.requires_grad:
+        return _NumpyTanh.apply(x)
+    return torch.from_numpy(np.tanh(x.detach().numpy()))
+
+
+def check_numpy_tanh() -> None:
+    """The variant computes what torch.tanh does, to an ulp, values and gradients."""
+    x = torch.linspace(-12.0, 12.0, 4001, requires_grad=True)
+    reference = x.detach().clone().requires_grad_(True)
+    numpy_tanh(x).pow(2).sum().backward()
+    torch_tanh(reference).pow(2).sum().backward()
+    torch.testing.assert_close(numpy_tanh(x.detach()), torch_tanh(x.detach()), rtol=0, atol=2e-7)
+    torch.testing.assert_close(x.grad, reference.grad, rtol=0, atol=1e-6)
+
+
+torch_tanh = torch.tanh
 
 
 def profile_run(vehicle: str, config: str, updates: int) -> dict:
@@ -66,18 +105,21 @@ def main() -> None:
     parser.add_argument("--config", default="flight_tiltrotor")
     parser.add_argument("--updates", type=int, default=20)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--compare-torch-tanh", action="store_true",
-                        help="alternate with torch.tanh as the networks' activation (the baseline before numpy's)")
+    parser.add_argument("--compare-numpy-tanh", action="store_true",
+                        help="alternate with numpy's tanh kernel as the networks' activation")
     args = parser.parse_args()
-    variants = {"numpy tanh": learn.networks.tanh}
-    if args.compare_torch_tanh:
-        variants["torch.tanh"] = torch.tanh
+    variants = {"torch.tanh": torch_tanh}
+    if args.compare_numpy_tanh:
+        check_numpy_tanh()
+        variants["numpy tanh"] = numpy_tanh
     runs = {name: [] for name in variants}
-    for _ in range(args.repeats):
-        for name, activation in variants.items():
-            learn.networks.tanh = activation
-            runs[name].append(profile_run(args.vehicle, args.config, args.updates))
-    learn.networks.tanh = variants["numpy tanh"]
+    try:
+        for _ in range(args.repeats):
+            for name, activation in variants.items():
+                torch.tanh = activation   # the networks call torch.tanh at each forward pass
+                runs[name].append(profile_run(args.vehicle, args.config, args.updates))
+    finally:
+        torch.tanh = torch_tanh
     print(f"{args.vehicle} {args.config}, {args.updates} updates, medians of {args.repeats} (CPU ms per update):")
     for name, results in runs.items():
         med = {k: statistics.median(r[k] for r in results) for k in results[0]}
