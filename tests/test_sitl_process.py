@@ -89,6 +89,18 @@ def test_the_summary_reads_back_and_prints_the_lines_sitl_always_printed(tmp_pat
         "sitl: late frames at t = 1.25 s (sent +2.1 ms, answer after 13.4 ms), 2.50 s (sent -0.4 ms, no answer)"]
 
 
+def test_the_harness_never_hands_one_port_to_two_processes(monkeypatch):
+    """Two draws of one free port (a simulator's and its autopilot's ground link, picked before
+    either binds) once gave the simulator a port the test's ground station had bound first."""
+    from vectorpilot_cli import harness
+
+    first = free_port()
+    draw, forced = harness._PORT_CHOICE.randrange, [first, first]   # the same port, drawn again
+    monkeypatch.setattr(harness._PORT_CHOICE, "randrange", lambda low, high: forced.pop() if forced else draw(low, high))
+    second = free_port()
+    assert not forced and second != first
+
+
 def test_the_harness_picks_ports_below_the_range_the_kernel_hands_to_unbound_sockets():
     from vectorpilot_cli.harness import LOWEST_PORT, first_ephemeral_port
 

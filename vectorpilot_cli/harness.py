@@ -8,11 +8,13 @@ the tests' figures were measured on it); `fly` asks for the sensors, as a real v
 from __future__ import annotations
 
 import argparse
+import collections
 import dataclasses
 import random
 import socket
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 AUTOPILOT_SUMMARY = "autopilot_summary.json"
@@ -21,6 +23,11 @@ AUTOPILOT_SUMMARY = "autopilot_summary.json"
 LOWEST_PORT = 10_000
 EPHEMERAL_RANGE = Path("/proc/sys/net/ipv4/ip_local_port_range")
 _PORT_CHOICE = random.SystemRandom()  # not the `random` module's generator, which a caller may have seeded
+# The ports this process handed out lately: each is free when handed out, not bound until its
+# process starts, so drawing it again would give two processes one port (a simulator and its
+# autopilot's ground link once did, and the simulator could not bind).
+_HANDED_OUT: collections.deque[int] = collections.deque(maxlen=1024)
+_HANDING_OUT = threading.Lock()
 
 
 def first_ephemeral_port() -> int:
@@ -35,17 +42,24 @@ def free_port() -> int:
     """A UDP port free on loopback now, for a process about to start, and below the kernel's
     ephemeral range: a port there can be handed to any socket bound to port 0 before its
     process binds it (a flight's autopilot once got its simulator's port for its ground link).
-    Where that range leaves no room below it, a port the kernel picks."""
+    Where that range leaves no room below it, a port the kernel picks. Never one of the last
+    1,024 this process handed out."""
     first_ephemeral = first_ephemeral_port()
     room_below = first_ephemeral > LOWEST_PORT + 100
-    for _ in range(100):
-        port = _PORT_CHOICE.randrange(LOWEST_PORT, first_ephemeral) if room_below else 0
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
+    with _HANDING_OUT:
+        for _ in range(100):
+            port = _PORT_CHOICE.randrange(LOWEST_PORT, first_ephemeral) if room_below else 0
+            if port in _HANDED_OUT:
                 continue
-            return s.getsockname()[1]
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                try:
+                    s.bind(("127.0.0.1", port))
+                except OSError:
+                    continue
+                port = s.getsockname()[1]
+            if port not in _HANDED_OUT:
+                _HANDED_OUT.append(port)
+                return port
     raise OSError("no free UDP port on 127.0.0.1")
 
 
