@@ -97,7 +97,8 @@ def test_an_operator_request_and_a_missed_deadline_switch_to_the_pid():
 
 
 class _Paused:
-    """A policy whose update takes `seconds` of wall time, asleep (the OS gave its core away) or computing."""
+    """A policy whose update takes `seconds`: asleep (the OS gave its core away) or computing
+    (`seconds` of its own CPU time, however busy the machine is)."""
 
     def __init__(self, policy, seconds, busy):
         self.policy, self.seconds, self.busy = policy, seconds, busy
@@ -106,11 +107,12 @@ class _Paused:
         return getattr(self.policy, name)
 
     def update(self, state, setpoint, dt):
-        end = time.perf_counter() + self.seconds
-        if not self.busy:
+        if self.busy:
+            end = time.thread_time() + self.seconds
+            while time.thread_time() < end:
+                pass
+        else:
             time.sleep(self.seconds)
-        while time.perf_counter() < end:
-            pass
         return self.policy.update(state, setpoint, dt)
 
 
