@@ -29,6 +29,11 @@ from learn.envs import HoverVecEnv
 from vectorpilot.vehicle import load_vehicle
 
 WARM_UPDATES = 2
+torch_tanh = torch.tanh   # the training's activation, kept while --compare-numpy-tanh swaps torch.tanh
+
+
+def _numpy_tanh_values(x: torch.Tensor) -> torch.Tensor:
+    return torch.from_numpy(np.tanh(x.detach().numpy()))
 
 
 class _NumpyTanh(torch.autograd.Function):
@@ -36,7 +41,7 @@ class _NumpyTanh(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x: torch.Tensor) -> torch.Tensor:
-        y = torch.from_numpy(np.tanh(x.detach().numpy()))
+        y = _numpy_tanh_values(x)
         ctx.save_for_backward(y)
         return y
 
@@ -49,7 +54,7 @@ class _NumpyTanh(torch.autograd.Function):
 def numpy_tanh(x: torch.Tensor) -> torch.Tensor:
     if torch.is_grad_enabled() and x.requires_grad:
         return _NumpyTanh.apply(x)
-    return torch.from_numpy(np.tanh(x.detach().numpy()))
+    return _numpy_tanh_values(x)
 
 
 def check_numpy_tanh() -> None:
@@ -60,9 +65,6 @@ def check_numpy_tanh() -> None:
     torch_tanh(reference).pow(2).sum().backward()
     torch.testing.assert_close(numpy_tanh(x.detach()), torch_tanh(x.detach()), rtol=0, atol=2e-7)
     torch.testing.assert_close(x.grad, reference.grad, rtol=0, atol=1e-6)
-
-
-torch_tanh = torch.tanh
 
 
 def profile_run(vehicle: str, config: str, updates: int) -> dict:

@@ -49,8 +49,6 @@ def free_port() -> int:
     with _HANDING_OUT:
         for _ in range(100):
             port = _PORT_CHOICE.randrange(LOWEST_PORT, first_ephemeral) if room_below else 0
-            if port in _HANDED_OUT:
-                continue
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
                 try:
                     s.bind(("127.0.0.1", port))
