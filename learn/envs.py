@@ -20,6 +20,8 @@ observation, reward and termination the true one.
 
 from __future__ import annotations
 
+import collections
+
 import gymnasium
 import numpy as np
 from gymnasium.utils import seeding
@@ -76,6 +78,11 @@ class HoverBatch:
         self.pipeline = np.zeros((n, conditions.delay_steps_max + 1, act))    # commanded actions on their way to the rotors
         self.delay = np.zeros(n, dtype=np.int64)
         self.bias = np.zeros((n, 4, 3))    # position, velocity, attitude (rotation vector), rates
+        self.dynamics = np.zeros((n, 4))   # the episode's mass, inertia, motor lag and thrust gain scales, minus 1
+        self._pending = np.arange(conditions.delay_steps_max)[None, :]
+        self._replay = conditions.failed_start_replay > 0
+        self.starts: list[dict | None] = [None] * n      # each episode's airborne start, while it may be replayed
+        self.failed_starts: collections.deque[dict] = collections.deque(maxlen=FAILED_STARTS_KEPT)
         self.noise_rng = np.random.default_rng()  # the per-step noise of the whole batch (one draw a step)
         self._rows = np.arange(n)
 
@@ -94,6 +101,8 @@ class HoverBatch:
             goal, self.goal_step_m[i] = self._task_goal, 0.0
             if self._flight:
                 ground = sample_ground_start(c, self.task, rng, self.rest_height_m, start) if self._ground else None
+                if self._replay:
+                    start = self._replayed_start(i, rng, start, ground is None)
                 if ground is not None:
                     start, goal, kind = ground
                     if self._moving:   # a landing descends at about the navigator's landing speed
@@ -110,6 +119,8 @@ class HoverBatch:
             self.goal_end[i] = goal
             self.goal[i] = start["position_m"] if self.goal_step_m[i] else goal
             self.vehicles.reset(i, **start)
+            if self._flight:
+                self.dynamics[i] = self._dynamics_scales(i)
             self.history[i] = 0.0
             self.pipeline[i] = 0.0
             self.steps[i] = 0
@@ -131,6 +142,46 @@ class HoverBatch:
                             v.angular_velocity_rads, tilt)
         return build_observation(*seen, self.goal, out=self.obs, layout=self.layout, goal_yaw_rad=self.goal_yaw,
                                  action_history=history, delay_periods=self.delay)
+
+    def _replayed_start(self, i: int, rng: np.random.Generator, start: dict, airborne: bool) -> dict:
+        """`start`, or for a share of airborne episodes one a recent episode left the cube from;
+        remembers an airborne start past the SO(3) episodes in case this episode fails too."""
+        if airborne and self.failed_starts and rng.random() < self.conditions.failed_start_replay:
+            start = dict(self.failed_starts[rng.integers(len(self.failed_starts))])
+        replayable = airborne and self.episodes[i] >= self.task.so3_episodes
+        self.starts[i] = dict(start) if replayable else None
+        return start
+
+    def _remember_failed_starts(self, failed: np.ndarray) -> None:
+        for i in np.flatnonzero(failed):
+            if self.starts[i] is not None:
+                self.failed_starts.append(self.starts[i])
+
+    def _dynamics_scales(self, i: int) -> np.ndarray:
+        """Vehicle i's drawn dynamics as scales of the nominal airframe's, minus 1 (0: nominal)."""
+        v, model = self.vehicles, self.vehicles.models[i]
+        mass = model.body_mass.sum() / v._nominal_mass.sum()
+        inertia = model.body_inertia.sum() / v._nominal_inertia.sum() / mass
+        tau = model.actuator_dynprm[0, 0] / v._nominal_tau[0]
+        return np.array([mass, inertia, tau, v.thrust_gain[i, 0]]) - 1.0
+
+    def privileged(self) -> np.ndarray:
+        """What a privileged critic sees beyond the true observation (`PPOConfig.privileged_critic`),
+        which the policy cannot: the commanded actions still on their way to the rotors (zero
+        past the episode's delay), the delay one-hot, the disturbance force in units of its
+        std, and the airframe's drawn dynamics. The value of a state through a delay depends
+        on them; a critic blind to them gives the actor noisier advantages."""
+        c = self.conditions
+        pending = self.pipeline[:, :c.delay_steps_max] * (self._pending < self.delay[:, None])[..., None]
+        delay = np.zeros((self.n, c.delay_steps_max + 1))
+        delay[self._rows, self.delay] = 1.0
+        force_std = max(c.disturbance_force_g, 1e-3) * self.params.mass_kg * 9.81
+        return np.concatenate([pending.reshape(self.n, -1), delay, self.vehicles.push_n / force_std,
+                               self.dynamics / max(c.dynamics_spread, 1e-3)], axis=1)
+
+    def critic_observation(self) -> np.ndarray:
+        """The privileged critic's input: the true observation, then `privileged()`."""
+        return np.concatenate([self.true_obs, self.privileged()], axis=1)
 
     def step(self, action: np.ndarray):
         a = check_action(action, self.params.n_actuators).reshape(self.n, self.params.n_actuators)
@@ -156,6 +207,8 @@ class HoverBatch:
         if self._ground:
             terminated |= _capsized(truth, self.vehicles.position_m[:, 2] - self.rest_height_m)
         truncated = (self.steps >= self.task.max_steps) & ~terminated
+        if self._replay and terminated.any():
+            self._remember_failed_starts(terminated)
         info = {f"reward_{k}": v for k, v in terms.items()}
         info["distance_m"] = distance
         return obs, reward, terminated, truncated, info
@@ -167,6 +220,14 @@ class HoverBatch:
         if rows.any():
             moved = carrots(self.goal[rows], self.goal_end[rows], self.goal_step_m[rows])
             self.goal[rows] = carrots(self.vehicles.position_m[rows], moved, self.goal_lead_m)
+
+
+FAILED_STARTS_KEPT = 256   # the latest starts episodes left the cube from (`FlightConditions.failed_start_replay`)
+
+
+def privileged_dim(conditions: FlightConditions, n_actuators: int) -> int:
+    """The width of `HoverBatch.privileged()`."""
+    return conditions.delay_steps_max * (n_actuators + 1) + 1 + 3 + 4
 
 
 def _capsized(obs: np.ndarray, height_m: np.ndarray) -> np.ndarray:
@@ -246,10 +307,15 @@ class HoverVecEnv(gymnasium.vector.VectorEnv):
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
         self.dt = self.task.control_substeps * self.params.timestep_s
+        self.privileged_critic = False   # set by PPO: also put the last critic observation of finished episodes in `info`
 
     @property
     def vehicles(self) -> VehicleBatch:
         return self.core.vehicles
+
+    def critic_observation(self) -> np.ndarray:
+        """The privileged critic's input for the current observation (`HoverBatch.critic_observation`)."""
+        return self.core.critic_observation()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         for i in range(self.num_envs):
@@ -264,6 +330,8 @@ class HoverVecEnv(gymnasium.vector.VectorEnv):
         if done.any():
             info["final_obs"] = obs.copy()
             info["_final_obs"] = done.copy()
+            if self.privileged_critic:
+                info["final_critic_obs"] = self.core.critic_observation()
             self.core.reset_envs(np.flatnonzero(done))
         return self.core.obs.copy(), reward, terminated, truncated, info
 

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from learn.envs import HoverVecEnv
+from learn.envs import HoverVecEnv, privileged_dim
 from learn.networks import Critic, make_actor
 from learn.task import FlightConditions, HoverTask
 from vectorpilot.config import ConfigError, from_mapping, param, read_yaml
@@ -68,12 +68,28 @@ class PPOConfig:
     alpha_yaw: float = param(0.0, lo=0.0, hi=1e6, doc="HoverTask.alpha_yaw during training (the flight task's heading reward)")
     precision_bonus: float = param(0.0, lo=0.0, hi=1e6, doc="HoverTask.precision_bonus during training")
     precision_scale_m: float = param(0.05, unit="m", lo=1e-3, hi=10.0, doc="HoverTask.precision_scale_m during training")
+    alpha_attitude: float = param(0.1, lo=0.0, hi=1e6, doc="HoverTask.alpha_phi and alpha_theta during training (0.1: the "
+                                   "paper's weight of |roll| and of |pitch|)")
     flight: FlightConditions = param(FlightConditions(), doc="the flight task's conditions (none: the paper's hover task)")
+    privileged_critic: bool = param(False, doc="the critic sees the true state, the actions still on their way to the "
+                                    "rotors, the delay, the disturbance and the dynamics (flight task; the policy still sees what it flies on)")
+
+    def __post_init__(self) -> None:
+        if self.privileged_critic and not self.flight.enabled:
+            raise ConfigError("privileged_critic needs flight conditions: without them the critic sees what the policy sees")
+        if self.privileged_critic and self.normalize_obs:
+            raise ConfigError("privileged_critic and normalize_obs do not go together (the statistics are the policy's input)")
 
     @property
     def layout(self):
         """The observation layout the policy trains on (the flight layout when any condition is set)."""
         return self.flight.layout
+
+
+def critic_dim(has_tilt: bool, cfg: PPOConfig) -> int:
+    """The critic's input width: the policy's observation, or the privileged critic's."""
+    dim = cfg.layout.dim(has_tilt)
+    return dim + privileged_dim(cfg.flight, 8 if has_tilt else 4) if cfg.privileged_critic else dim
 
 
 def bundled_recipes() -> str:
@@ -133,7 +149,7 @@ class Agent(nn.Module):
     def __init__(self, has_tilt: bool, cfg: PPOConfig, actor: nn.Module | None = None, critic: nn.Module | None = None):
         super().__init__()
         self.actor = actor if actor is not None else make_actor(has_tilt, cfg.hidden, cfg.layout)
-        self.critic = critic if critic is not None else Critic(self.actor.obs_dim, cfg.hidden)
+        self.critic = critic if critic is not None else Critic(critic_dim(has_tilt, cfg), cfg.hidden)
         log_std = torch.full((self.actor.act_dim,), math.log(cfg.init_sigma))
         if cfg.sigma == "learned":
             self.log_std = nn.Parameter(log_std)
@@ -161,7 +177,7 @@ def training_task(cfg: PPOConfig) -> HoverTask:
                      goal_bonus=cfg.goal_bonus, goal_bonus_radius_m=cfg.goal_bonus_radius_m, bound_half_width_m=cfg.train_bound_m,
                      start_attitude_max_rad=cfg.train_attitude_max_rad, start_half_width_m=cfg.train_start_half_width_m,
                      max_steps=cfg.train_max_steps, alpha_yaw=cfg.alpha_yaw, precision_bonus=cfg.precision_bonus,
-                     precision_scale_m=cfg.precision_scale_m)
+                     precision_scale_m=cfg.precision_scale_m, alpha_phi=cfg.alpha_attitude, alpha_theta=cfg.alpha_attitude)
 
 
 def save_checkpoint(path: Path, state: dict) -> None:
@@ -222,6 +238,7 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
     rng = np.random.default_rng(seed)
     envs = HoverVecEnv(cfg.num_envs, params, task=training_task(cfg), conditions=cfg.flight) if resume is None \
         else pickle.loads(resume["envs"])
+    envs.privileged_critic = cfg.privileged_critic
     agent = agent if agent is not None else Agent(params.has_tilt, cfg)
     if resume is not None:
         agent.load_state_dict(resume["agent"])
@@ -234,6 +251,13 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
     batch = n * t_len
     num_updates = max(1, cfg.total_steps // batch)
     obs_buf = torch.zeros((t_len, n, dim))
+    critic_obs_buf = torch.zeros((t_len, n, agent.critic.obs_dim)) if cfg.privileged_critic else obs_buf
+
+    def critic_input(policy_obs: torch.Tensor) -> torch.Tensor:
+        """What the critic values: the policy's observation, or the privileged one of the same step."""
+        if not cfg.privileged_critic:
+            return policy_obs
+        return torch.as_tensor(envs.critic_observation(), dtype=torch.float32)
     act_buf = torch.zeros((t_len, n, act_dim))
     logp_buf = torch.zeros((t_len, n))
     rew_buf = torch.zeros((t_len, n))
@@ -291,18 +315,20 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
             agent.log_std.fill_(math.log(cfg.init_sigma) + progress * math.log(cfg.final_sigma / cfg.init_sigma))
         for step in range(t_len):
             obs_buf[step] = next_obs
+            critic_obs_buf[step] = critic_input(next_obs)
             done_buf[step] = next_done
             with torch.no_grad():
                 dist = agent.distribution(next_obs)
                 action = dist.sample()
                 logp_buf[step] = dist.log_prob(action).sum(-1)
-                val_buf[step] = agent.critic(next_obs)
+                val_buf[step] = agent.critic(critic_obs_buf[step])
             act_buf[step] = action
             obs_np, reward, terminated, truncated, info = envs.step(action.numpy().astype(np.float64))
             reward = reward * cfg.reward_scale
             if truncated.any():
                 # Bootstrap time-limit endings: the episode did not fail, it was cut.
-                final = torch.as_tensor(info["final_obs"][truncated], dtype=torch.float32)
+                final = torch.as_tensor(info["final_critic_obs" if cfg.privileged_critic else "final_obs"][truncated],
+                                        dtype=torch.float32)
                 with torch.no_grad():
                     reward[truncated] += cfg.gamma * agent.critic(final).numpy()
             rew_buf[step] = torch.as_tensor(reward, dtype=torch.float32)
@@ -319,7 +345,7 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
             next_done = torch.as_tensor(done, dtype=torch.float32)
         global_step += batch
         with torch.no_grad():
-            next_value = agent.critic(next_obs)
+            next_value = agent.critic(critic_input(next_obs))
             advantages = torch.zeros_like(rew_buf)
             last = torch.zeros(n)
             for step in reversed(range(t_len)):
@@ -332,6 +358,7 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
                 advantages[step] = last
             returns = advantages + val_buf
         b_obs, b_act = obs_buf.reshape(batch, dim), act_buf.reshape(batch, act_dim)
+        b_critic_obs = critic_obs_buf.reshape(batch, -1)
         if cfg.normalize_obs:
             stats.update(b_obs.double().numpy())
         b_logp, b_adv, b_ret = logp_buf.reshape(batch), advantages.reshape(batch), returns.reshape(batch)
@@ -349,7 +376,7 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
                 adv = b_adv[idx]
                 adv = (adv - adv.mean()) / (adv.std() + 1e-8)
                 policy_loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
-                value_loss = 0.5 * ((agent.critic(b_obs[idx]) - b_ret[idx]) ** 2).mean()
+                value_loss = 0.5 * ((agent.critic(b_critic_obs[idx]) - b_ret[idx]) ** 2).mean()
                 entropy = dist.entropy().sum(-1).mean()
                 loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
                 optimizer.zero_grad()

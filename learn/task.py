@@ -158,6 +158,8 @@ class FlightConditions:
     goal_speed_mps: float = param(0.0, unit="m/s", lo=0.0, hi=10.0, doc="takeoff and landing episodes: the goal starts at "
                                   "the vehicle and moves toward its end as the navigator's carrot does, at 0.3-1 x this "
                                   "drawn per episode (0: the goal stands at its end)")
+    failed_start_replay: float = param(0.0, lo=0.0, hi=1.0, doc="airborne episodes that start again from where a recent "
+                                       "one left the cube (the thrown starts a policy loses are rare among uniform ones)")
 
     def __post_init__(self) -> None:
         if self.takeoff_fraction + self.landing_fraction > 1.0:

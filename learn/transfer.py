@@ -19,7 +19,7 @@ import contextlib
 import torch
 
 from learn.networks import Critic, QuadActor, TiltActor, xavier_small
-from learn.ppo import Agent, PPOConfig
+from learn.ppo import Agent, PPOConfig, critic_dim
 
 
 @contextlib.contextmanager
@@ -36,7 +36,7 @@ def developmental_agent(quad: Agent, cfg: PPOConfig, seed: int) -> Agent:
     with _seeded(seed):
         layout = quad.actor.layout
         actor = TiltActor(hidden=quad.actor.a1.out_features, layout=layout)
-        critic = Critic(layout.dim(True), hidden=quad.critic.c1.out_features)
+        critic = Critic(critic_dim(True, cfg), hidden=quad.critic.c1.out_features)
         for layer in (actor.t1, actor.m1, actor.out, critic.c1):
             xavier_small(layer)
     with torch.no_grad():

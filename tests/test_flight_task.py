@@ -13,7 +13,7 @@ from autopilot.supervisor import PID, POLICY, Envelope, Supervisor
 from learn.envs import HoverBatch
 from learn.export import export_policy
 from learn.networks import QuadActor, TiltActor
-from learn.ppo import load_config
+from learn.ppo import load_config, training_task
 from learn.task import FlightConditions, HoverTask, reward_terms
 from sitl.faults import FaultConfig, Randomisation
 from vectorpilot.config import ConfigError
@@ -325,3 +325,38 @@ def test_the_trim_belongs_to_flight_task_policies_and_its_gain_is_a_ground_param
     table.set("POL_TRIM_GAIN", 0.25)
     assert core.policy.trim.settings.gain_per_s == 0.25
     assert len(flight_parameters(FlightCore(load_vehicle("quadcopter"), controller="pid"))) == len(table)
+
+
+def test_episodes_start_again_from_where_recent_ones_left_the_cube():
+    conditions = FlightConditions(failed_start_replay=1.0, position_noise_m=0.01)
+    b = HoverBatch(load_vehicle("tiltrotor"), HoverTask(so3_episodes=0), 8, FaultConfig(), Randomisation(), conditions)
+    for i in range(8):
+        b.seed(i, 300 + i)
+    b.reset_envs(range(8))
+    first = [dict(s) for s in b.starts]
+    failed = np.zeros(8, dtype=bool)
+    for _ in range(400):
+        terminated = b.step(np.tile([1.0, -1.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0], (8, 1)))[2]   # tumbles out
+        failed |= terminated
+        if terminated.all() or failed.all():
+            break
+    assert failed.all()
+    lost = {tuple(s["position_m"]) for s in b.failed_starts}
+    assert lost == {tuple(s["position_m"]) for s in first}
+    b.reset_envs(range(8))
+    np.testing.assert_array_equal(b.vehicles.velocity_mps, np.array([s["velocity_mps"] for s in b.starts]))
+    assert {tuple(p) for p in b.vehicles.position_m} <= lost          # every airborne episode replays one (share 1.0)
+    plain = HoverBatch(load_vehicle("tiltrotor"), HoverTask(so3_episodes=0), 8, FaultConfig(), Randomisation(),
+                       dataclasses.replace(conditions, failed_start_replay=0.0))
+    assert not plain._replay and not plain.failed_starts
+
+
+def test_a_recipe_weighs_roll_and_pitch_in_the_training_reward_as_it_says(tmp_path):
+    recipe = tmp_path / "upright.yaml"
+    recipe.write_text("base: flight_tiltrotor\nalpha_attitude: 0.5\n")
+    layout = ObservationLayout(heading_frame=True, action_history=1)
+    obs = build_observation(np.zeros(3), np.zeros(3), euler_to_quat(np.array([0.3, -0.2, 0.0])), np.zeros(3), np.zeros(4),
+                            np.zeros(3), layout=layout, goal_yaw_rad=0.0, action_history=np.zeros((1, 8)))
+    for name, weight in (("flight_tiltrotor", 0.1), (str(recipe), 0.5)):
+        terms = reward_terms(training_task(load_config(name)), obs, np.zeros(8), layout)
+        assert terms["roll"] == pytest.approx(-weight * 0.3) and terms["pitch"] == pytest.approx(-weight * 0.2)

@@ -23,11 +23,12 @@ TINY_FLIGHT = dict(total_steps=4 * 32 * 6, num_envs=4, num_steps=32, minibatch_s
                    checkpoint_every=2, normalize_obs=True)
 
 
-@pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
-def test_a_pickled_flight_environment_steps_on_exactly_as_the_original(vehicle):
+@pytest.mark.parametrize("vehicle, replay", [("quadcopter", 0.0), ("tiltrotor", 0.0), ("tiltrotor", 0.5)])
+def test_a_pickled_flight_environment_steps_on_exactly_as_the_original(vehicle, replay):
     cfg = load_config("flight")
     params = load_vehicle(vehicle)
-    env = HoverVecEnv(4, params, task=training_task(cfg), conditions=cfg.flight)
+    task = dataclasses.replace(training_task(cfg), so3_episodes=0) if replay else training_task(cfg)
+    env = HoverVecEnv(4, params, task=task, conditions=dataclasses.replace(cfg.flight, failed_start_replay=replay))
     env.reset(seed=11)
     actions = np.random.default_rng(0)
     for _ in range(50):
@@ -41,6 +42,8 @@ def test_a_pickled_flight_environment_steps_on_exactly_as_the_original(vehicle):
         for a, b in zip(original[:4], copied[:4]):
             np.testing.assert_array_equal(a, b, err_msg=f"step {step}")
     assert env.core.episodes.min() > 12  # many resets: ground starts, delays and biases drawn again
+    if replay:
+        assert len(copy.core.failed_starts) > 12 and len(env.core.failed_starts) == len(copy.core.failed_starts)
     np.testing.assert_array_equal(env.vehicles.qpos, copy.vehicles.qpos)
     assert [m.body_mass.tolist() for m in env.vehicles.models] == [m.body_mass.tolist() for m in copy.vehicles.models]
 
