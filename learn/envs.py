@@ -78,7 +78,6 @@ class HoverBatch:
         self.pipeline = np.zeros((n, conditions.delay_steps_max + 1, act))    # commanded actions on their way to the rotors
         self.delay = np.zeros(n, dtype=np.int64)
         self.bias = np.zeros((n, 4, 3))    # position, velocity, attitude (rotation vector), rates
-        self.dynamics = np.zeros((n, 4))   # the episode's mass, inertia, motor lag and thrust gain scales, minus 1
         self._pending = np.arange(conditions.delay_steps_max)[None, :]
         self._replay = conditions.failed_start_replay > 0
         self.starts: list[dict | None] = [None] * n      # each episode's airborne start, while it may be replayed
@@ -119,8 +118,6 @@ class HoverBatch:
             self.goal_end[i] = goal
             self.goal[i] = start["position_m"] if self.goal_step_m[i] else goal
             self.vehicles.reset(i, **start)
-            if self._flight:
-                self.dynamics[i] = self._dynamics_scales(i)
             self.history[i] = 0.0
             self.pipeline[i] = 0.0
             self.steps[i] = 0
@@ -157,14 +154,6 @@ class HoverBatch:
             if self.starts[i] is not None:
                 self.failed_starts.append(self.starts[i])
 
-    def _dynamics_scales(self, i: int) -> np.ndarray:
-        """Vehicle i's drawn dynamics as scales of the nominal airframe's, minus 1 (0: nominal)."""
-        v, model = self.vehicles, self.vehicles.models[i]
-        mass = model.body_mass.sum() / v._nominal_mass.sum()
-        inertia = model.body_inertia.sum() / v._nominal_inertia.sum() / mass
-        tau = model.actuator_dynprm[0, 0] / v._nominal_tau[0]
-        return np.array([mass, inertia, tau, v.thrust_gain[i, 0]]) - 1.0
-
     def privileged(self) -> np.ndarray:
         """What a privileged critic sees beyond the true observation (`PPOConfig.privileged_critic`),
         which the policy cannot: the commanded actions still on their way to the rotors (zero
@@ -177,7 +166,7 @@ class HoverBatch:
         delay[self._rows, self.delay] = 1.0
         force_std = max(c.disturbance_force_g, 1e-3) * self.params.mass_kg * 9.81
         return np.concatenate([pending.reshape(self.n, -1), delay, self.vehicles.push_n / force_std,
-                               self.dynamics / max(c.dynamics_spread, 1e-3)], axis=1)
+                               (self.vehicles.dynamics_scale - 1.0) / max(c.dynamics_spread, 1e-3)], axis=1)
 
     def critic_observation(self) -> np.ndarray:
         """The privileged critic's input: the true observation, then `privileged()`."""

@@ -73,6 +73,7 @@ class VehicleBatch:
         self._any_faulty = bool(faulty.any())
         self.motor_scale = np.tile(np.asarray(faults.motor_thrust_scale, dtype=float), (n, 1))
         self.thrust_gain = np.ones((n, 4))
+        self.dynamics_scale = np.ones((n, 4))   # each vehicle's drawn mass, inertia, motor lag and thrust gain scales
         self.held_tilt_rate = np.zeros((n, 4))
         self.wind_n = np.tile(np.asarray(faults.wind_mean_n, dtype=float), (n, 1))
         self._gust_n = np.zeros((n, 3))
@@ -224,6 +225,7 @@ class VehicleBatch:
             m.actuator_dynprm[:4, 0] = self._nominal_tau * tau
             self._models_changed = True
         self.thrust_gain[i] = gain
+        self.dynamics_scale[i] = (mass, inertia, tau, gain)
 
     def step(self, thrust_n: np.ndarray, tilt_rate_rads: np.ndarray | None = None, substeps: int = 1, *,
              sense: bool = False) -> None:
