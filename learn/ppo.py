@@ -70,6 +70,8 @@ class PPOConfig:
     precision_scale_m: float = param(0.05, unit="m", lo=1e-3, hi=10.0, doc="HoverTask.precision_scale_m during training")
     alpha_attitude: float = param(0.1, lo=0.0, hi=1e6, doc="HoverTask.alpha_phi and alpha_theta during training (0.1: the "
                                    "paper's weight of |roll| and of |pitch|)")
+    alpha_servo_tilt: float = param(0.5, lo=0.0, hi=1e6, doc="HoverTask.alpha_tilt during training (0.5: the paper's weight "
+                                     "of the servo tilts, Eq. 4)")
     flight: FlightConditions = param(FlightConditions(), doc="the flight task's conditions (none: the paper's hover task)")
     privileged_critic: bool = param(False, doc="the critic sees the true state, the actions still on their way to the "
                                     "rotors, the delay, the disturbance and the dynamics (flight task; the policy still sees what it flies on)")
@@ -177,7 +179,8 @@ def training_task(cfg: PPOConfig) -> HoverTask:
                      goal_bonus=cfg.goal_bonus, goal_bonus_radius_m=cfg.goal_bonus_radius_m, bound_half_width_m=cfg.train_bound_m,
                      start_attitude_max_rad=cfg.train_attitude_max_rad, start_half_width_m=cfg.train_start_half_width_m,
                      max_steps=cfg.train_max_steps, alpha_yaw=cfg.alpha_yaw, precision_bonus=cfg.precision_bonus,
-                     precision_scale_m=cfg.precision_scale_m, alpha_phi=cfg.alpha_attitude, alpha_theta=cfg.alpha_attitude)
+                     precision_scale_m=cfg.precision_scale_m, alpha_phi=cfg.alpha_attitude, alpha_theta=cfg.alpha_attitude,
+                     alpha_tilt=cfg.alpha_servo_tilt)
 
 
 def save_checkpoint(path: Path, state: dict) -> None:

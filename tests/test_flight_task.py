@@ -351,12 +351,14 @@ def test_episodes_start_again_from_where_recent_ones_left_the_cube():
     assert not plain._replay and not plain.failed_starts
 
 
-def test_a_recipe_weighs_roll_and_pitch_in_the_training_reward_as_it_says(tmp_path):
+def test_a_recipe_weighs_roll_pitch_and_the_servo_tilts_in_the_training_reward_as_it_says(tmp_path):
     recipe = tmp_path / "upright.yaml"
-    recipe.write_text("base: flight_tiltrotor\nalpha_attitude: 0.5\n")
+    recipe.write_text("base: flight_tiltrotor\nalpha_attitude: 0.5\nalpha_servo_tilt: 0.2\n")
     layout = ObservationLayout(heading_frame=True, action_history=1)
-    obs = build_observation(np.zeros(3), np.zeros(3), euler_to_quat(np.array([0.3, -0.2, 0.0])), np.zeros(3), np.zeros(4),
+    tilts = np.array([0.3, 0.0, -0.4, 0.0])
+    obs = build_observation(np.zeros(3), np.zeros(3), euler_to_quat(np.array([0.3, -0.2, 0.0])), np.zeros(3), tilts,
                             np.zeros(3), layout=layout, goal_yaw_rad=0.0, action_history=np.zeros((1, 8)))
-    for name, weight in (("flight_tiltrotor", 0.1), (str(recipe), 0.5)):
+    for name, attitude, servos in (("flight_tiltrotor", 0.1, 0.5), (str(recipe), 0.5, 0.2)):
         terms = reward_terms(training_task(load_config(name)), obs, np.zeros(8), layout)
-        assert terms["roll"] == pytest.approx(-weight * 0.3) and terms["pitch"] == pytest.approx(-weight * 0.2)
+        assert terms["roll"] == pytest.approx(-attitude * 0.3) and terms["pitch"] == pytest.approx(-attitude * 0.2)
+        assert terms["tilt"] == pytest.approx(-servos * 0.5)
