@@ -1,0 +1,53 @@
+"""Which part of a hover start makes a policy lose it: the given starts of `vectorpilot hover
+--trials` flown again with one part of the state changed (the servo tilts level, at rest, no
+body rates, the body level) and the rest as the seed draws it (results/flight_task.md, "The
+thrown starts every policy loses").
+
+    python tools/lost_start_parts.py [--vehicle tiltrotor] [--policy P] [--starts 25 93 98 123 126 139 156]
+
+The change is made where the trials draw their starts (`learn.envs.sample_initial_state`), so
+every other draw of a trial (its goal, its noise) stays the seed's.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+import learn.envs
+from autopilot.control import make_controller
+from learn.task import HoverTask, sample_initial_state
+from learn.trials import run_trial
+from vectorpilot.vehicle import load_vehicle
+
+CHANGES = {
+    "none": {},
+    "servo tilts level": {"tilt_rad": np.zeros(4)},
+    "at rest (no speed)": {"velocity_mps": np.zeros(3)},
+    "no body rates": {"angular_velocity_rads": np.zeros(3)},
+    "body level": {"quaternion_wxyz": np.array([1.0, 0.0, 0.0, 0.0])},
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--vehicle", default="tiltrotor")
+    parser.add_argument("--policy", help="policy .npz or .onnx (default: the shipped one)")
+    parser.add_argument("--starts", type=int, nargs="+", default=[25, 93, 98, 123, 126, 139, 156])
+    args = parser.parse_args()
+    params = load_vehicle(args.vehicle)
+    print("| start changed | lost starts |\n|---|---|")
+    for name, change in CHANGES.items():
+        def changed_start(task, rng, episode_index, has_tilt, _change=change):
+            start = sample_initial_state(task, rng, episode_index, has_tilt)
+            return {**start, **{k: v for k, v in _change.items() if k != "tilt_rad" or has_tilt}}
+        learn.envs.sample_initial_state = changed_start
+        lost = [seed for seed in args.starts
+                if not run_trial(params, HoverTask(), make_controller(params, "policy", args.policy), seed).reached]
+        print(f"| {name} | {', '.join(map(str, lost)) or 'none'} |")
+    learn.envs.sample_initial_state = sample_initial_state
+
+
+if __name__ == "__main__":
+    main()
