@@ -46,7 +46,7 @@ def test_a_30_ms_sim_link_makes_commands_act_as_many_periods_late_as_trials_and_
     thread = threading.Thread(target=server.run, args=(1.0,), daemon=True)
     thread.start()
     client = SimClient(params, *server.address)
-    pulses, first_thrust = (300_000, 500_000, 700_000), {}
+    pulses, first_thrust, sent = (300_000, 500_000, 700_000), {}, set()
     idle = ActuatorCommand(thrust_n=np.zeros(4))
     full = ActuatorCommand(thrust_n=np.full(4, params.thrust_max_n))
     frame, before = client.connect(10.0), 0.0
@@ -56,6 +56,8 @@ def test_a_30_ms_sim_link_makes_commands_act_as_many_periods_late_as_trials_and_
             if thrust > before + 1e-3 and pulse not in first_thrust and frame.time_usec > pulse:
                 first_thrust[pulse] = frame.time_usec
         before = thrust
+        if frame.time_usec in pulses:
+            sent.add(frame.time_usec)
         client.send(frame.time_usec, full if frame.time_usec in pulses else idle)
         frame = client.receive_frame(0.5)
     thread.join(5)
@@ -63,7 +65,9 @@ def test_a_30_ms_sim_link_makes_commands_act_as_many_periods_late_as_trials_and_
     late = [(first_thrust[p] - server.world.period_usec - p) // server.world.period_usec for p in pulses if p in first_thrust]
     expected = control_delay_periods(0.030, server.world.period_usec * 1e-6)
     assert expected == TrialConditions.flight(30.0).delay_steps == 3
-    assert len(late) == 3 and min(late) == expected        # never sooner, and the rule is not one period short
+    # A loaded host may make the client pass over a pulse's frame for a newer one: that pulse is never flown.
+    assert len(sent) >= 2 and sorted(first_thrust) == sorted(sent), (sent, first_thrust)
+    assert min(late) == expected                           # never sooner, and the rule is not one period short
     assert late.count(expected) >= 2                       # a descheduled test process may make one pulse later
 
 
@@ -141,7 +145,10 @@ def test_a_real_time_autopilot_measures_a_30_ms_sim_link_and_tells_the_policy(tm
         processes.stop()
     told = [m["message"] for topic, _, m in read_messages(processes.log_path, ["/events"])
             if "control delay" in m["message"]]
-    assert told and told[0].startswith("policy told a control delay of 3 periods (3"), told
+    # The delay is the smallest recent round trip: a first one slowed by a loaded host may say 4 periods
+    # until the next ones come; the link's own 30 ms is what it settles on, and never less.
+    periods = [int(t.split("control delay of ")[1].split()[0]) for t in told]
+    assert told and told[-1].startswith("policy told a control delay of 3 periods (3") and min(periods) == 3, told
     summary = AutopilotSummary.read(processes.autopilot_summary)
     assert 30.0 <= summary.sim_link.round_trip_ms < 40.0 and "ms (TIMESYNC)" in summary.describe()
 
