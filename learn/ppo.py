@@ -254,7 +254,7 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
     batch = n * t_len
     num_updates = max(1, cfg.total_steps // batch)
     obs_buf = torch.zeros((t_len, n, dim))
-    critic_obs_buf = torch.zeros((t_len, n, agent.critic.obs_dim)) if cfg.privileged_critic else obs_buf
+    critic_obs_buf = torch.zeros((t_len, n, agent.critic.obs_dim)) if cfg.privileged_critic else obs_buf  # else the same buffer
 
     def critic_input(policy_obs: torch.Tensor) -> torch.Tensor:
         """What the critic values: the policy's observation, or the privileged one of the same step."""
@@ -318,7 +318,8 @@ def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent 
             agent.log_std.fill_(math.log(cfg.init_sigma) + progress * math.log(cfg.final_sigma / cfg.init_sigma))
         for step in range(t_len):
             obs_buf[step] = next_obs
-            critic_obs_buf[step] = critic_input(next_obs)
+            if cfg.privileged_critic:
+                critic_obs_buf[step] = critic_input(next_obs)
             done_buf[step] = next_done
             with torch.no_grad():
                 dist = agent.distribution(next_obs)

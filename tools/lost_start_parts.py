@@ -38,15 +38,17 @@ def main() -> None:
     args = parser.parse_args()
     params = load_vehicle(args.vehicle)
     print("| start changed | lost starts |\n|---|---|")
-    for name, change in CHANGES.items():
-        def changed_start(task, rng, episode_index, has_tilt, _change=change):
-            start = sample_initial_state(task, rng, episode_index, has_tilt)
-            return {**start, **{k: v for k, v in _change.items() if k != "tilt_rad" or has_tilt}}
-        learn.envs.sample_initial_state = changed_start
-        lost = [seed for seed in args.starts
-                if not run_trial(params, HoverTask(), make_controller(params, "policy", args.policy), seed).reached]
-        print(f"| {name} | {', '.join(map(str, lost)) or 'none'} |")
-    learn.envs.sample_initial_state = sample_initial_state
+    try:
+        for name, change in CHANGES.items():
+            def changed_start(task, rng, episode_index, has_tilt, _change=change):
+                start = sample_initial_state(task, rng, episode_index, has_tilt)
+                return {**start, **{k: v for k, v in _change.items() if k != "tilt_rad" or has_tilt}}
+            learn.envs.sample_initial_state = changed_start
+            lost = [seed for seed in args.starts
+                    if not run_trial(params, HoverTask(), make_controller(params, "policy", args.policy), seed).reached]
+            print(f"| {name} | {', '.join(map(str, lost)) or 'none'} |")
+    finally:
+        learn.envs.sample_initial_state = sample_initial_state
 
 
 if __name__ == "__main__":
