@@ -4,14 +4,18 @@ body rates, the body level) and the rest as the seed draws it (results/flight_ta
 thrown starts every policy loses").
 
     python tools/lost_start_parts.py [--vehicle tiltrotor] [--policy P] [--starts 25 93 98 123 126 139 156]
+    python tools/lost_start_parts.py --controller pid --thrust-cap 11.18   # the PID held to a policy's thrust
 
 The change is made where the trials draw their starts (`learn.envs.sample_initial_state`), so
-every other draw of a trial (its goal, its noise) stays the seed's.
+every other draw of a trial (its goal, its noise) stays the seed's. `--thrust-cap` clips every
+rotor command at that many newtons: the paper's action scaling reaches only F_h + (F_max -
+F_min) / 2 (11.18 N for the tilt-rotor), where the PID may command 15 N.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
@@ -30,10 +34,26 @@ CHANGES = {
 }
 
 
+class ThrustCapped:
+    """A controller whose rotor commands are clipped at `cap_n`."""
+
+    def __init__(self, controller, cap_n: float):
+        self.controller, self.cap_n = controller, cap_n
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def update(self, state, setpoint, dt):
+        command = self.controller.update(state, setpoint, dt)
+        return dataclasses.replace(command, thrust_n=np.minimum(command.thrust_n, self.cap_n))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--vehicle", default="tiltrotor")
+    parser.add_argument("--controller", choices=["policy", "pid"], default="policy")
     parser.add_argument("--policy", help="policy .npz or .onnx (default: the shipped one)")
+    parser.add_argument("--thrust-cap", type=float, metavar="N", help="clip every rotor command at N newtons")
     parser.add_argument("--starts", type=int, nargs="+", default=[25, 93, 98, 123, 126, 139, 156])
     args = parser.parse_args()
     params = load_vehicle(args.vehicle)
@@ -44,11 +64,15 @@ def main() -> None:
                 start = sample_initial_state(task, rng, episode_index, has_tilt)
                 return {**start, **{k: v for k, v in _change.items() if k != "tilt_rad" or has_tilt}}
             learn.envs.sample_initial_state = changed_start
-            lost = [seed for seed in args.starts
-                    if not run_trial(params, HoverTask(), make_controller(params, "policy", args.policy), seed).reached]
+            lost = [seed for seed in args.starts if not run_trial(params, HoverTask(), controller(params, args), seed).reached]
             print(f"| {name} | {', '.join(map(str, lost)) or 'none'} |")
     finally:
         learn.envs.sample_initial_state = sample_initial_state
+
+
+def controller(params, args):
+    made = make_controller(params, args.controller, args.policy)
+    return made if args.thrust_cap is None else ThrustCapped(made, args.thrust_cap)
 
 
 if __name__ == "__main__":
