@@ -182,7 +182,7 @@ class HoverBatch:
             applied = self.pipeline[self._rows, self.delay]
             self.history[:, 1:] = self.history[:, :-1]
             self.history[:, 0] = clipped
-        thrust, tilt_rate = scale_action(applied, self.params)
+        thrust, tilt_rate = scale_action(applied, self.params, self.conditions.thrust_range)
         self.vehicles.step(thrust, tilt_rate, self.task.control_substeps)
         self.steps += 1
         if self._moving:

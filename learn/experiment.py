@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from learn.export import export_policy
+from learn.export import export_trained_policy
 from learn.ppo import PPOConfig, train
 from learn.transfer import conventional_agent, developmental_agent
 from vectorpilot.fanout import FanOut, run_jobs
@@ -26,11 +26,11 @@ def developmental_pipeline(cfg: PPOConfig, seed: int, root: Path) -> dict:
     dirs = run_dirs(root, seed)
     start = time.perf_counter()
     quad = train(load_vehicle("quadcopter"), cfg, seed=seed, out_dir=dirs["quadcopter"])
-    export_policy(quad.agent.actor, dirs["quadcopter"] / "policy.npz", cfg.flight.ground, cfg.flight.delay_steps_max)
+    export_trained_policy(quad.agent.actor, dirs["quadcopter"] / "policy.npz", cfg.flight)
     quad_seconds = time.perf_counter() - start
     dev = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=developmental_agent(quad.agent, cfg, seed),
                 out_dir=dirs["developmental"])
-    export_policy(dev.agent.actor, dirs["developmental"] / "policy.npz", cfg.flight.ground, cfg.flight.delay_steps_max)
+    export_trained_policy(dev.agent.actor, dirs["developmental"] / "policy.npz", cfg.flight)
     return {"seed": seed, "method": "developmental", "quad_seconds": quad_seconds,
             "tilt_seconds": time.perf_counter() - start - quad_seconds,
             "steps": quad.global_step + dev.global_step}
@@ -42,7 +42,7 @@ def conventional_run(cfg: PPOConfig, seed: int, root: Path) -> dict:
     start = time.perf_counter()
     conv = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=conventional_agent(cfg, seed),
                  out_dir=dirs["conventional"])
-    export_policy(conv.agent.actor, dirs["conventional"] / "policy.npz", cfg.flight.ground, cfg.flight.delay_steps_max)
+    export_trained_policy(conv.agent.actor, dirs["conventional"] / "policy.npz", cfg.flight)
     return {"seed": seed, "method": "conventional", "tilt_seconds": time.perf_counter() - start, "steps": conv.global_step}
 
 

@@ -8,12 +8,14 @@ import numpy as np
 from torch import nn
 
 from autopilot.control.policy import NumpyActor
+from learn.task import FlightConditions
 
 
-def actor_arrays(actor: nn.Module, ground: bool = False, delay_max: int | None = None) -> dict[str, np.ndarray]:
-    """The weights, plus what the actor observes, (`ground`) whether it trained on the ground and,
-    with a delay input, the most control periods of delay it trained on (`delay_max`): the
-    autopilot tells it no more."""
+def actor_arrays(actor: nn.Module, ground: bool = False, delay_max: int | None = None,
+                 thrust_range: str = "paper") -> dict[str, np.ndarray]:
+    """The weights, plus what the actor observes, (`ground`) whether it trained on the ground,
+    with a delay input the most control periods of delay it trained on (`delay_max`: the
+    autopilot tells it no more), and its actions' thrust range where it is not the paper's."""
     arrays = {k: v.detach().cpu().double().numpy() for k, v in actor.state_dict().items()}
     arrays["architecture"] = np.array("tiltrotor" if actor.act_dim == 8 else "quadcopter")
     if actor.layout.heading_frame:
@@ -25,6 +27,8 @@ def actor_arrays(actor: nn.Module, ground: bool = False, delay_max: int | None =
                 arrays["delay_max"] = np.array(int(delay_max))
     if ground:
         arrays["ground"] = np.array(True)
+    if thrust_range != "paper":
+        arrays["thrust_range"] = np.array(thrust_range)
     return arrays
 
 
@@ -38,8 +42,14 @@ def write_policy(arrays: dict[str, np.ndarray], path: str | Path) -> Path:
     return path
 
 
-def export_policy(actor: nn.Module, path: str | Path, ground: bool = False, delay_max: int | None = None) -> Path:
-    return write_policy(actor_arrays(actor, ground, delay_max), path)
+def export_policy(actor: nn.Module, path: str | Path, ground: bool = False, delay_max: int | None = None,
+                  thrust_range: str = "paper") -> Path:
+    return write_policy(actor_arrays(actor, ground, delay_max, thrust_range), path)
+
+
+def export_trained_policy(actor: nn.Module, path: str | Path, conditions: FlightConditions) -> Path:
+    """The policy file of an actor trained under `conditions` (a recipe's flight section)."""
+    return export_policy(actor, path, conditions.ground, conditions.delay_steps_max, conditions.thrust_range)
 
 
 def numpy_actor(actor: nn.Module) -> NumpyActor:

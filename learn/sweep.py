@@ -259,13 +259,13 @@ def trial_figures(job: TrialJob, values: dict, seed: int, resume: dict | None,
     starts; returns its figures and its final training state."""
     from autopilot.control import make_controller
     from learn.evaluate import SELECTION_SEEDS, hover_score
-    from learn.export import export_policy
+    from learn.export import export_trained_policy
     from vectorpilot.vehicle import load_vehicle
 
     cfg = dataclasses.replace(setting_config(job.base, values), checkpoint_every=job.checkpoint_every)
     params = load_vehicle(job.vehicle)
     result = train(params, cfg, seed=seed, resume=resume, on_checkpoint=on_checkpoint)
-    policy = export_policy(result.agent.actor, policy_path, cfg.flight.ground, cfg.flight.delay_steps_max)
+    policy = export_trained_policy(result.agent.actor, policy_path, cfg.flight)
     factory = functools.partial(make_controller, params, "policy", str(policy))
     score = hover_score(params, factory, SELECTION_SEEDS[:job.selection_trials])
     returns, lengths = result.checkpoint["finished_returns"], result.checkpoint["finished_lengths"]

@@ -158,6 +158,8 @@ class FlightConditions:
     goal_speed_mps: float = param(0.0, unit="m/s", lo=0.0, hi=10.0, doc="takeoff and landing episodes: the goal starts at "
                                   "the vehicle and moves toward its end as the navigator's carrot does, at 0.3-1 x this "
                                   "drawn per episode (0: the goal stands at its end)")
+    full_thrust: bool = param(False, doc="actions span each rotor's whole thrust range (`vectorpilot.action`'s `full` "
+                              "thrust range; the paper's scaling stops at F_h + (F_max - F_min) / 2); the policy file records it")
     failed_start_replay: float = param(0.0, lo=0.0, hi=1.0, doc="airborne episodes that start again from where a recent "
                                        "one left the cube (the thrown starts a policy loses are rare among uniform ones)")
 
@@ -169,6 +171,11 @@ class FlightConditions:
     def layout(self) -> ObservationLayout:
         return (ObservationLayout(heading_frame=True, action_history=self.action_history, delay_input=self.delay_input)
                 if self.enabled else PAPER)
+
+    @property
+    def thrust_range(self) -> str:
+        """The action scaling's thrust range (`vectorpilot.action.THRUST_RANGES`)."""
+        return "full" if self.full_thrust else "paper"
 
     @property
     def enabled(self) -> bool:

@@ -3,6 +3,11 @@
 A policy action a in [-1, 1]^n maps to physical commands:
   thrust F_i = F_h + a_j (F_max - F_min) / 2, F_h = m g / 4, clipped to [F_min, F_max]
   tilt rate  = a_j (rate_max - rate_min) / 2 = a_j rate_max (symmetric servo range)
+
+The paper's thrust scaling reaches only F_h + (F_max - F_min) / 2 (11.2 N of the 15 N rotor):
+a policy cannot command the thrust a PID rights a steep attitude with. The `full` thrust
+range (a policy file's `thrust_range`) keeps a = 0 at hover and maps a in [-1, 0] onto
+[F_min, F_h] and [0, 1] onto [F_h, F_max].
 """
 
 from __future__ import annotations
@@ -11,6 +16,9 @@ import numpy as np
 
 from vectorpilot.messages import ActuatorCommand
 from vectorpilot.vehicle import VehicleParams
+
+
+THRUST_RANGES = ("paper", "full")
 
 
 class ActionError(ValueError):
@@ -27,20 +35,25 @@ def check_action(action, n_actuators: int) -> np.ndarray:
     return a
 
 
-def scale_action(action: np.ndarray, params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+def scale_action(action: np.ndarray, params: VehicleParams, thrust_range: str = "paper") -> tuple[np.ndarray, np.ndarray]:
     """(..., 4|8) actions -> thrusts (..., 4) N and tilt rates (..., 4|0) rad/s.
 
     Actions outside [-1, 1] are clipped first: the policy's Gaussian samples may exceed it.
     """
     a = np.minimum(np.maximum(action, -1.0), 1.0)   # np.clip's bits, without its Python wrapper's cost
-    half_range = (params.thrust_max_n - params.thrust_min_n) / 2.0
-    thrust = np.minimum(np.maximum(params.hover_thrust_n + a[..., :4] * half_range, params.thrust_min_n),
-                        params.thrust_max_n)
+    if thrust_range == "full":
+        rotor = a[..., :4]
+        span = np.where(rotor > 0.0, params.thrust_max_n - params.hover_thrust_n, params.hover_thrust_n - params.thrust_min_n)
+        thrust = np.maximum(params.hover_thrust_n + rotor * span, params.thrust_min_n)
+    else:
+        half_range = (params.thrust_max_n - params.thrust_min_n) / 2.0
+        thrust = np.minimum(np.maximum(params.hover_thrust_n + a[..., :4] * half_range, params.thrust_min_n),
+                            params.thrust_max_n)
     tilt_rate = a[..., 4:8] * params.tilt_rate_max_rads
     return thrust, tilt_rate
 
 
-def command_from_action(action: np.ndarray, params: VehicleParams) -> ActuatorCommand:
+def command_from_action(action: np.ndarray, params: VehicleParams, thrust_range: str = "paper") -> ActuatorCommand:
     """One vehicle's ActuatorCommand from a validated policy action."""
-    thrust, tilt_rate = scale_action(check_action(action, params.n_actuators), params)
+    thrust, tilt_rate = scale_action(check_action(action, params.n_actuators), params, thrust_range)
     return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt_rate)

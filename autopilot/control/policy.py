@@ -13,7 +13,8 @@ A policy file also says what its actor observes (`observation`: 'paper', the def
 'flight' with `action_history` previous actions and, with `delay_input`, the control delay;
 `vectorpilot.observation`) and whether it
 trained taking off and landing (`ground`): the supervisor lets a ground-trained policy fly
-down to the ground.
+down to the ground. `thrust_range` 'full' says its actions span each rotor's whole thrust
+range (`vectorpilot.action`); without it, the paper's scaling.
 
 An `.onnx` (written by `learn.onnx_export`) is run by onnxruntime. It carries reference
 observations and the actions the numpy actor gave for them (metadata `vectorpilot.*`);
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.control.trim import SetpointTrim, TrimSettings
-from vectorpilot.action import command_from_action
+from vectorpilot.action import THRUST_RANGES, command_from_action
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.observation import PAPER, ObservationLayout, observe
 from vectorpilot.vehicle import VehicleParams
@@ -82,12 +83,21 @@ def trained_delay_max(layout: ObservationLayout, delay_max) -> int | None:
     return periods
 
 
+def thrust_range_of(name) -> str:
+    """The thrust range a policy file names (`vectorpilot.action.THRUST_RANGES`), or a PolicyError."""
+    name = str(name)
+    if name not in THRUST_RANGES:
+        raise PolicyError(f"unknown thrust range {name!r} (known: {', '.join(THRUST_RANGES)})")
+    return name
+
+
 class NumpyActor:
     """The deterministic actor mean(obs) in float64 numpy."""
 
     def __init__(self, architecture: str, weights: dict[str, np.ndarray], obs_scale: np.ndarray,
                  obs_mean: np.ndarray | None = None, *, activation: str = "tanh", squash: str = "tanh",
-                 layout: ObservationLayout = PAPER, ground: bool = False, delay_max: int | None = None):
+                 layout: ObservationLayout = PAPER, ground: bool = False, delay_max: int | None = None,
+                 thrust_range: str = "paper"):
         if architecture == "mlp":
             layers = mlp_layers(weights)
             if not layers:
@@ -110,6 +120,7 @@ class NumpyActor:
         self.activation, self.squash = activation, squash
         self.layout, self.ground = layout, ground
         self.delay_max = trained_delay_max(layout, delay_max)
+        self.thrust_range = thrust_range_of(thrust_range)
         self.inv_scale = 1.0 / np.asarray(obs_scale, dtype=np.float64)
         self.mean = np.zeros_like(self.inv_scale) if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
         self._w = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in weights.items()}
@@ -164,8 +175,9 @@ class NumpyActor:
                                bool(arrays.pop("delay_input", False)))
             ground = bool(arrays.pop("ground", False))
             delay_max = arrays.pop("delay_max", None)
+            thrust_range = arrays.pop("thrust_range", "paper")
             return cls(architecture, arrays, obs_scale, obs_mean, layout=layout, ground=ground, delay_max=delay_max,
-                       **options)
+                       thrust_range=thrust_range, **options)
         except PolicyError as exc:
             raise PolicyError(f"{path}: {exc}") from None
 
@@ -200,7 +212,7 @@ class OnnxActor:
     """
 
     def __init__(self, session, architecture: str = "onnx", layout: ObservationLayout = PAPER, ground: bool = False,
-                 delay_max: int | None = None):
+                 delay_max: int | None = None, thrust_range: str = "paper"):
         inputs, outputs = session.get_inputs(), session.get_outputs()
         if len(inputs) != 1 or len(outputs) != 1:
             raise PolicyError(f"the graph has {len(inputs)} inputs and {len(outputs)} outputs, a policy has one each")
@@ -211,6 +223,7 @@ class OnnxActor:
         self.obs_dim, self.act_dim, self.architecture = obs_dim, act_dim, architecture
         self.layout, self.ground = layout, ground
         self.delay_max = trained_delay_max(layout, delay_max)
+        self.thrust_range = thrust_range_of(thrust_range)
         self.self_test_error: float | None = None  # the largest difference the load's self-test found
 
     @classmethod
@@ -235,7 +248,8 @@ class OnnxActor:
                                meta.get(META_PREFIX + "delay_input", "false") == "true")
             delay_max = meta.get(META_PREFIX + "delay_max")
             actor = cls(session, meta.get(META_PREFIX + "architecture", "onnx"), layout,
-                        meta.get(META_PREFIX + "ground", "false") == "true", delay_max)
+                        meta.get(META_PREFIX + "ground", "false") == "true", delay_max,
+                        meta.get(META_PREFIX + "thrust_range", "paper"))
             actor.self_test_error = actor.self_test(meta)
         except PolicyError as exc:
             raise PolicyError(f"{path}: {exc}") from None
@@ -330,7 +344,7 @@ class PolicyController:
         if self.inject_non_finite:
             self.last_action = np.full(self.actor.act_dim, np.nan)
             return ActuatorCommand(thrust_n=np.full(4, np.nan), tilt_rate_rads=np.full(self.params.n_actuators - 4, np.nan))
-        return command_from_action(self.last_action, self.params)
+        return command_from_action(self.last_action, self.params, self.actor.thrust_range)
 
 
 def load_actor(path: str | Path) -> NumpyActor | OnnxActor:

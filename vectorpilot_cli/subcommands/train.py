@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from learn.export import export_policy
+    from learn.export import export_trained_policy
     from learn.ppo import Agent, check_resumable, config_of, load_config, train
     from learn.transfer import developmental_agent
     from vectorpilot.config import ConfigError
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     result = train(params, cfg, seed=seed, agent=agent, out_dir=out, resume=resume, on_update=show)
     if bar is not None:
         bar.close()
-    policy = export_policy(result.agent.actor, out / "policy.npz", cfg.flight.ground, cfg.flight.delay_steps_max)
+    policy = export_trained_policy(result.agent.actor, out / "policy.npz", cfg.flight)
     print(f"trained {params.kind} for {result.global_step:,} steps in {result.seconds:.0f} s "
           f"({result.global_step / max(result.seconds, 1e-9):,.0f} steps/s)")
     print(f"checkpoint {out / 'checkpoint.pt'}\nmetrics    {result.metrics_csv}\npolicy     {policy}")
