@@ -221,12 +221,14 @@ def test_a_policy_file_carries_its_layout_and_ground_training_into_the_autopilot
     assert paper.layout.name == "paper" and not paper.ground
 
 
-def test_a_policy_file_naming_an_unknown_observation_is_refused_with_the_reason(tmp_path):
+@pytest.mark.parametrize("key, value, reason", [("observation", "pixels", "unknown observation layout 'pixels'"),
+                                                ("thrust_range", "ludicrous", "unknown thrust range 'ludicrous' \\(known: paper, full\\)")])
+def test_a_policy_file_naming_an_unknown_observation_or_thrust_range_is_refused_with_the_reason(tmp_path, key, value, reason):
     path = export_policy(QuadActor(layout=LAYOUT), tmp_path / "policy.npz")
     arrays = dict(np.load(path))
-    arrays["observation"] = np.array("pixels")
+    arrays[key] = np.array(value)
     np.savez(tmp_path / "bad.npz", **arrays)
-    with pytest.raises(PolicyError, match="unknown observation layout 'pixels'"):
+    with pytest.raises(PolicyError, match=reason):
         NumpyActor.load(tmp_path / "bad.npz")
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from autopilot.control.policy import NumpyActor, PolicyController, PolicyError, load_actor
+from autopilot.control.policy import NumpyActor, PolicyController, load_actor
 from learn.envs import HoverBatch
 from learn.export import export_policy
 from learn.networks import TiltActor
@@ -72,14 +72,6 @@ def test_a_full_thrust_policy_file_commands_the_whole_range_in_the_autopilot_and
     assert paper.thrust_range == "paper" and "thrust_range" not in np.load(paper_path).files   # files as before
     command = PolicyController(params, paper).update(state, setpoint, 0.01)
     assert np.all(command.thrust_n < params.thrust_max_n - 3.0)
-
-
-def test_a_policy_file_naming_an_unknown_thrust_range_is_refused_with_the_reason(tmp_path):
-    arrays = dict(np.load(export_policy(TiltActor(layout=LAYOUT), tmp_path / "policy.npz")))
-    arrays["thrust_range"] = np.array("ludicrous")
-    np.savez(tmp_path / "bad.npz", **arrays)
-    with pytest.raises(PolicyError, match="unknown thrust range 'ludicrous' \\(known: paper, full\\)"):
-        NumpyActor.load(tmp_path / "bad.npz")
 
 
 def test_training_with_full_thrust_writes_a_policy_file_that_says_so(tmp_path):
