@@ -111,7 +111,8 @@ def export_onnx(policy: str | Path, out: str | Path) -> tuple[Path, float]:
                 "action_history": str(actor.layout.action_history),
                 "delay_input": "true" if actor.layout.delay_input else "false",
                 **({} if actor.delay_max is None else {"delay_max": str(actor.delay_max)}),
-                "ground": "true" if actor.ground else "false", "thrust_range": actor.thrust_range, "reference_obs": json.dumps(obs.tolist()),
+                "ground": "true" if actor.ground else "false", "thrust_range": actor.thrust_range,
+                "reference_obs": json.dumps(obs.tolist()),
                 "reference_action": json.dumps(action.tolist()), "source": policy.name,
                 "source_sha256": hashlib.sha256(policy.read_bytes()).hexdigest()}
     helper.set_model_props(model, {META_PREFIX + k: v for k, v in metadata.items()})

@@ -4,10 +4,9 @@ A policy action a in [-1, 1]^n maps to physical commands:
   thrust F_i = F_h + a_j (F_max - F_min) / 2, F_h = m g / 4, clipped to [F_min, F_max]
   tilt rate  = a_j (rate_max - rate_min) / 2 = a_j rate_max (symmetric servo range)
 
-The paper's thrust scaling reaches only F_h + (F_max - F_min) / 2 (11.2 N of the 15 N rotor):
-a policy cannot command the thrust a PID rights a steep attitude with. The `full` thrust
-range (a policy file's `thrust_range`) keeps a = 0 at hover and maps a in [-1, 0] onto
-[F_min, F_h] and [0, 1] onto [F_h, F_max].
+The paper's thrust scaling reaches only F_h + (F_max - F_min) / 2 (11.2 N of the 15 N rotor),
+where the PID may command all of it. The `full` thrust range (a policy file's `thrust_range`)
+keeps a = 0 at hover and maps a in [-1, 0] onto [F_min, F_h] and [0, 1] onto [F_h, F_max].
 """
 
 from __future__ import annotations
