@@ -9,10 +9,11 @@ from torch import nn
 
 from autopilot.control.policy import NumpyActor
 from learn.task import FlightConditions
+from vectorpilot.action import PAPER_THRUST
 
 
 def actor_arrays(actor: nn.Module, ground: bool = False, delay_max: int | None = None,
-                 thrust_range: str = "paper") -> dict[str, np.ndarray]:
+                 thrust_range: str = PAPER_THRUST) -> dict[str, np.ndarray]:
     """The weights, plus what the actor observes, (`ground`) whether it trained on the ground,
     with a delay input the most control periods of delay it trained on (`delay_max`: the
     autopilot tells it no more), and its actions' thrust range where it is not the paper's."""
@@ -27,7 +28,7 @@ def actor_arrays(actor: nn.Module, ground: bool = False, delay_max: int | None =
                 arrays["delay_max"] = np.array(int(delay_max))
     if ground:
         arrays["ground"] = np.array(True)
-    if thrust_range != "paper":
+    if thrust_range != PAPER_THRUST:
         arrays["thrust_range"] = np.array(thrust_range)
     return arrays
 
@@ -43,7 +44,7 @@ def write_policy(arrays: dict[str, np.ndarray], path: str | Path) -> Path:
 
 
 def export_policy(actor: nn.Module, path: str | Path, ground: bool = False, delay_max: int | None = None,
-                  thrust_range: str = "paper") -> Path:
+                  thrust_range: str = PAPER_THRUST) -> Path:
     return write_policy(actor_arrays(actor, ground, delay_max, thrust_range), path)
 
 

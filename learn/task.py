@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from vectorpilot.action import FULL_THRUST, PAPER_THRUST
 from vectorpilot.config import ConfigError, param
 from vectorpilot.observation import E_OMEGA, E_P, E_V, PAPER, ROTATION, ObservationLayout, heading_error_rad
 from vectorpilot.rotations import euler_to_quat, quat_multiply, uniform_quaternion
@@ -175,7 +176,7 @@ class FlightConditions:
     @property
     def thrust_range(self) -> str:
         """The action scaling's thrust range (`vectorpilot.action.THRUST_RANGES`)."""
-        return "full" if self.full_thrust else "paper"
+        return FULL_THRUST if self.full_thrust else PAPER_THRUST
 
     @property
     def enabled(self) -> bool:

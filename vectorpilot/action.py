@@ -17,7 +17,8 @@ from vectorpilot.messages import ActuatorCommand
 from vectorpilot.vehicle import VehicleParams
 
 
-THRUST_RANGES = ("paper", "full")
+PAPER_THRUST, FULL_THRUST = "paper", "full"   # a policy file's `thrust_range` names
+THRUST_RANGES = (PAPER_THRUST, FULL_THRUST)
 
 
 class ActionError(ValueError):
@@ -34,13 +35,13 @@ def check_action(action, n_actuators: int) -> np.ndarray:
     return a
 
 
-def scale_action(action: np.ndarray, params: VehicleParams, thrust_range: str = "paper") -> tuple[np.ndarray, np.ndarray]:
+def scale_action(action: np.ndarray, params: VehicleParams, thrust_range: str = PAPER_THRUST) -> tuple[np.ndarray, np.ndarray]:
     """(..., 4|8) actions -> thrusts (..., 4) N and tilt rates (..., 4|0) rad/s.
 
     Actions outside [-1, 1] are clipped first: the policy's Gaussian samples may exceed it.
     """
     a = np.minimum(np.maximum(action, -1.0), 1.0)   # np.clip's bits, without its Python wrapper's cost
-    if thrust_range == "full":
+    if thrust_range == FULL_THRUST:
         rotor = a[..., :4]
         span = np.where(rotor > 0.0, params.thrust_max_n - params.hover_thrust_n, params.hover_thrust_n - params.thrust_min_n)
         thrust = np.maximum(params.hover_thrust_n + rotor * span, params.thrust_min_n)
@@ -52,7 +53,7 @@ def scale_action(action: np.ndarray, params: VehicleParams, thrust_range: str = 
     return thrust, tilt_rate
 
 
-def command_from_action(action: np.ndarray, params: VehicleParams, thrust_range: str = "paper") -> ActuatorCommand:
+def command_from_action(action: np.ndarray, params: VehicleParams, thrust_range: str = PAPER_THRUST) -> ActuatorCommand:
     """One vehicle's ActuatorCommand from a validated policy action."""
     thrust, tilt_rate = scale_action(check_action(action, params.n_actuators), params, thrust_range)
     return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt_rate)

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.control.trim import SetpointTrim, TrimSettings
-from vectorpilot.action import THRUST_RANGES, command_from_action
+from vectorpilot.action import PAPER_THRUST, THRUST_RANGES, command_from_action
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.observation import PAPER, ObservationLayout, observe
 from vectorpilot.vehicle import VehicleParams
@@ -97,7 +97,7 @@ class NumpyActor:
     def __init__(self, architecture: str, weights: dict[str, np.ndarray], obs_scale: np.ndarray,
                  obs_mean: np.ndarray | None = None, *, activation: str = "tanh", squash: str = "tanh",
                  layout: ObservationLayout = PAPER, ground: bool = False, delay_max: int | None = None,
-                 thrust_range: str = "paper"):
+                 thrust_range: str = PAPER_THRUST):
         if architecture == "mlp":
             layers = mlp_layers(weights)
             if not layers:
@@ -175,7 +175,7 @@ class NumpyActor:
                                bool(arrays.pop("delay_input", False)))
             ground = bool(arrays.pop("ground", False))
             delay_max = arrays.pop("delay_max", None)
-            thrust_range = arrays.pop("thrust_range", "paper")
+            thrust_range = arrays.pop("thrust_range", PAPER_THRUST)
             return cls(architecture, arrays, obs_scale, obs_mean, layout=layout, ground=ground, delay_max=delay_max,
                        thrust_range=thrust_range, **options)
         except PolicyError as exc:
@@ -212,7 +212,7 @@ class OnnxActor:
     """
 
     def __init__(self, session, architecture: str = "onnx", layout: ObservationLayout = PAPER, ground: bool = False,
-                 delay_max: int | None = None, thrust_range: str = "paper"):
+                 delay_max: int | None = None, thrust_range: str = PAPER_THRUST):
         inputs, outputs = session.get_inputs(), session.get_outputs()
         if len(inputs) != 1 or len(outputs) != 1:
             raise PolicyError(f"the graph has {len(inputs)} inputs and {len(outputs)} outputs, a policy has one each")
@@ -249,7 +249,7 @@ class OnnxActor:
             delay_max = meta.get(META_PREFIX + "delay_max")
             actor = cls(session, meta.get(META_PREFIX + "architecture", "onnx"), layout,
                         meta.get(META_PREFIX + "ground", "false") == "true", delay_max,
-                        meta.get(META_PREFIX + "thrust_range", "paper"))
+                        meta.get(META_PREFIX + "thrust_range", PAPER_THRUST))
             actor.self_test_error = actor.self_test(meta)
         except PolicyError as exc:
             raise PolicyError(f"{path}: {exc}") from None
