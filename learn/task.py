@@ -50,6 +50,9 @@ class HoverTask:
     precision_bonus: float = param(0.0, lo=0.0, hi=1e6, doc="not in the paper (0): a bonus per step of this times "
                                    "exp(-|e_p| / precision_scale_m), sharpest at the goal")
     precision_scale_m: float = param(0.05, unit="m", lo=1e-3, hi=10.0, doc="length scale of the precision bonus")
+    alpha_p_axes: float = param(0.0, lo=0.0, hi=1e6, doc="not in the paper (0): weight of |e_x| + |e_y| + |e_z|, which "
+                                "charges a miss across a larger error to first order (|e_p| charges it to second: "
+                                "0.3 m high while 0.6 m behind adds 0.07 m to it)")
 
     def __post_init__(self) -> None:
         if self.start_half_width_m >= self.bound_half_width_m:
@@ -93,6 +96,14 @@ def _norm(x: np.ndarray) -> np.ndarray:
     return np.sqrt(total)
 
 
+def _abs_sum(x: np.ndarray) -> np.ndarray:
+    """Sum of absolute values over the last axis, element by element (bit-identical in any batch)."""
+    total = np.abs(x[..., 0])
+    for k in range(1, x.shape[-1]):
+        total = total + np.abs(x[..., k])
+    return total
+
+
 def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray, layout: ObservationLayout = PAPER, *,
                  distance_m: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The signed parts of reward (3), or (4) with a tilt observation; their sum is the reward.
@@ -111,6 +122,8 @@ def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray, layout: O
         "roll": -task.alpha_phi * np.abs(roll),
         "pitch": -task.alpha_theta * np.abs(pitch),
     }
+    if task.alpha_p_axes:
+        terms["position_axes"] = -task.alpha_p_axes * _abs_sum(obs[..., E_P])
     if has_tilt:
         terms["tilt"] = -task.alpha_tilt * _norm(obs[..., layout.tilt_slice()])
     if task.goal_bonus:

@@ -364,3 +364,14 @@ def test_a_recipe_weighs_roll_pitch_and_the_servo_tilts_in_the_training_reward_a
         terms = reward_terms(training_task(load_config(name)), obs, np.zeros(8), layout)
         assert terms["roll"] == pytest.approx(-attitude * 0.3) and terms["pitch"] == pytest.approx(-attitude * 0.2)
         assert terms["tilt"] == pytest.approx(-servos * 0.5)
+
+
+def test_a_recipe_charges_the_position_error_per_axis_when_it_says(tmp_path):
+    recipe = tmp_path / "axes.yaml"
+    recipe.write_text("base: flight_tiltrotor\nalpha_p_axes: 0.5\n")
+    layout = ObservationLayout(heading_frame=True, action_history=1)
+    obs = build_observation(np.array([0.6, 0.0, 0.3]), np.zeros(3), euler_to_quat(np.zeros(3)), np.zeros(3), np.zeros(4),
+                            np.zeros(3), layout=layout, goal_yaw_rad=0.0, action_history=np.zeros((1, 8)))
+    assert "position_axes" not in reward_terms(training_task(load_config("flight_tiltrotor")), obs, np.zeros(8), layout)
+    terms = reward_terms(training_task(load_config(str(recipe))), obs, np.zeros(8), layout)
+    assert terms["position_axes"] == pytest.approx(-0.5 * 0.9)
