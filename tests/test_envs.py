@@ -207,8 +207,9 @@ def test_per_axis_position_term_charges_a_miss_across_a_larger_error_to_first_or
     obs[:, ROTATION] = np.eye(3).flatten()
     obs[:, 0] = 0.6          # 0.6 m behind the goal
     obs[1, 2] = 0.3          # and 0.3 m above it
-    assert "position_axes" not in reward_terms(HoverTask(), obs, np.zeros((2, 4)))
-    plain = reward_terms(HoverTask(), obs, np.zeros((2, 4)))["position"]
+    default = reward_terms(HoverTask(), obs, np.zeros((2, 4)))
+    assert "position_axes" not in default
+    plain = default["position"]
     axes = reward_terms(HoverTask(alpha_p_axes=0.5), obs, np.zeros((2, 4)))["position_axes"]
     assert plain[0] - plain[1] == pytest.approx(math.hypot(0.6, 0.3) - 0.6)     # 0.07: second order
     np.testing.assert_allclose(axes, [-0.3, -0.45])                               # 0.15: first order
