@@ -30,7 +30,7 @@ from gymnasium.vector import AutoresetMode
 from autopilot.control.carrot import carrots
 from autopilot.navigator import NavigatorSettings
 from learn.task import (FlightConditions, HoverTask, distance_to_goal, out_of_bounds, reward_terms, sample_ground_start,
-                        sample_initial_state, sensed_state, sensing_bias)
+                        sample_initial_state, sample_leg, sensed_state, sensing_bias)
 from sitl.faults import FaultConfig, Randomisation
 from sitl.physics import VehicleBatch
 from vectorpilot.action import check_action, scale_action
@@ -49,7 +49,7 @@ class HoverBatch:
         self.params, self.task, self.n, self.conditions = params, task, n, conditions
         self.layout = conditions.layout
         self._flight, self._ground = conditions.enabled, conditions.ground   # asked every step: a dataclass compare
-        self._moving = conditions.goal_speed_mps > 0
+        self._moving = conditions.goal_speed_mps > 0 or conditions.leg_fraction > 0
         spread = conditions.dynamics_spread
         if spread:
             band = (1.0 - spread, 1.0 + spread)
@@ -66,6 +66,7 @@ class HoverBatch:
         self.goal_step_m = np.zeros(n)          # how far it moves per step; 0: it stands
         navigator = NavigatorSettings()
         self.goal_lead_m, self._land_speed_mps = navigator.carrot_lead_m, 1.4 * navigator.land_speed_mps
+        self._cruise_speed_mps = navigator.cruise_speed_mps
         self.dt_s = task.control_substeps * params.timestep_s
         self.steps = np.zeros(n, dtype=np.int64)
         self.episodes = np.zeros(n, dtype=np.int64)
@@ -100,9 +101,13 @@ class HoverBatch:
             goal, self.goal_step_m[i] = self._task_goal, 0.0
             if self._flight:
                 ground = sample_ground_start(c, self.task, rng, self.rest_height_m, start) if self._ground else None
+                leg = ground is None and c.leg_fraction > 0 and rng.random() < c.leg_fraction
                 if self._replay:
-                    start = self._replayed_start(i, rng, start, ground is None)
-                if ground is not None:
+                    start = self._replayed_start(i, rng, start, ground is None and not leg)
+                if leg:
+                    start, goal = sample_leg(start, rng)
+                    self.goal_step_m[i] = (0.5 + 0.5 * rng.random()) * self._cruise_speed_mps * self.dt_s
+                elif ground is not None:
                     start, goal, kind = ground
                     if self._moving:   # a landing descends at about the navigator's landing speed
                         speed = self._land_speed_mps if kind == "landing" else c.goal_speed_mps

@@ -176,6 +176,9 @@ class FlightConditions:
                               "thrust range; the paper's scaling stops at F_h + (F_max - F_min) / 2); the policy file records it")
     failed_start_replay: float = param(0.0, lo=0.0, hi=1.0, doc="airborne episodes that start again from where a recent "
                                        "one left the cube (the thrown starts a policy loses are rare among uniform ones)")
+    leg_fraction: float = param(0.0, lo=0.0, hi=1.0, doc="airborne episodes that fly a mission leg: near level and slow, "
+                                "the goal starts at the vehicle and moves 1.5-4 m, mostly level, at 0.5-1 x the "
+                                "navigator's cruise speed as its carrot does (the cruise a hover start never trains)")
 
     def __post_init__(self) -> None:
         if self.takeoff_fraction + self.landing_fraction > 1.0:
@@ -233,6 +236,24 @@ def sample_ground_start(conditions: FlightConditions, task: HoverTask, rng: np.r
                  "tilt_rad": start["tilt_rad"] * 0.3}
         return state, goal, "landing"
     return state, goal, "takeoff"
+
+
+LEG_LENGTH_M = (1.5, 4.0)   # a leg fits the training episode (`train_max_steps`) at the cruise speed
+LEG_CLIMB_MAX_M = 0.5       # of it, at most this up or down
+
+
+def sample_leg(start: dict, rng: np.random.Generator) -> tuple[dict, np.ndarray]:
+    """A mission leg instead of the airborne `start`: near level and slow where `start` is, and the
+    end of the leg its goal moves toward (`FlightConditions.leg_fraction`)."""
+    u = rng.random(6)
+    bearing, length = 2.0 * math.pi * u[0], LEG_LENGTH_M[0] + (LEG_LENGTH_M[1] - LEG_LENGTH_M[0]) * u[1]
+    climb = (2.0 * u[2] - 1.0) * LEG_CLIMB_MAX_M
+    level = math.sqrt(length * length - climb * climb)
+    end = start["position_m"] + np.array([level * math.cos(bearing), level * math.sin(bearing), climb])
+    tilt_small = (2.0 * u[3:6] - 1.0) * np.array([0.2, 0.2, 0.0])
+    state = {**start, "quaternion_wxyz": euler_to_quat(tilt_small), "velocity_mps": start["velocity_mps"] * 0.5,
+             "angular_velocity_rads": start["angular_velocity_rads"] * 0.3, "tilt_rad": start["tilt_rad"] * 0.3}
+    return state, end
 
 
 def _sensing_std(c: FlightConditions) -> np.ndarray:

@@ -9,6 +9,7 @@ import pytest
 
 from autopilot.control.pid import CascadedPID
 from autopilot.control.policy import NumpyActor, PolicyController, PolicyError
+from autopilot.navigator import NavigatorSettings
 from autopilot.supervisor import PID, POLICY, Envelope, Supervisor
 from learn.envs import HoverBatch
 from learn.export import export_policy
@@ -19,7 +20,7 @@ from sitl.faults import FaultConfig, Randomisation
 from vectorpilot.config import ConfigError
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.observation import ObservationLayout, build_observation, heading_error_rad
-from vectorpilot.rotations import euler_to_quat, quat_multiply
+from vectorpilot.rotations import euler_to_quat, quat_multiply, tilt_cosine
 from vectorpilot.vehicle import load_vehicle
 
 LAYOUT = ObservationLayout(heading_frame=True, action_history=3)
@@ -173,6 +174,26 @@ def test_moving_goals_start_at_the_vehicle_and_lead_it_toward_their_end_as_the_n
         assert np.all(np.linalg.norm(b.goal - b.vehicles.position_m, axis=1) <= b.goal_lead_m + 1e-9)
     fixed = batch(takeoff_fraction=1.0)
     assert not (fixed.goal_step_m > 0).any() and np.all(fixed.goal[:, 2] >= fixed.rest_height_m + 0.3)   # 0: goals stand
+
+
+def test_leg_episodes_start_near_level_and_carry_the_goal_along_a_mostly_level_leg_at_the_cruise_speed():
+    b = batch("tiltrotor", leg_fraction=1.0, n=16)
+    np.testing.assert_allclose(b.goal, b.vehicles.position_m)              # the carrot starts where the vehicle is
+    leg = b.goal_end - b.vehicles.position_m
+    assert np.all((np.linalg.norm(leg, axis=1) >= 1.5 - 1e-9) & (np.linalg.norm(leg, axis=1) <= 4.0 + 1e-9))
+    assert np.all(np.abs(leg[:, 2]) <= 0.5 + 1e-9)
+    speeds = b.goal_step_m / b.dt_s
+    cruise = NavigatorSettings().cruise_speed_mps
+    assert np.all((speeds >= 0.5 * cruise - 1e-9) & (speeds <= cruise + 1e-9))
+    assert all(tilt_cosine(q) > np.cos(0.3) for q in b.vehicles.quaternion_wxyz)   # near level, whatever the heading
+    before = b.goal.copy()
+    b.step(np.zeros((16, b.params.n_actuators)))
+    np.testing.assert_allclose(np.einsum("ij,ij->i", b.goal - before, leg / np.linalg.norm(leg, axis=1)[:, None]),
+                               b.goal_step_m, atol=0.01 * b.goal_step_m.min())   # a step along its leg
+    for _ in range(100):   # wherever the vehicle goes, the goal stays within the carrot's lead of it
+        b.step(np.zeros((16, b.params.n_actuators)))
+        assert np.all(np.linalg.norm(b.goal - b.vehicles.position_m, axis=1) <= b.goal_lead_m + 1e-9)
+    assert not (batch("tiltrotor", n=16).goal_step_m > 0).any()              # 0: no legs, every goal stands
 
 
 def test_the_flight_recipe_trains_the_flight_layout_with_every_condition_on():
