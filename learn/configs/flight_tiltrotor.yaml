@@ -16,7 +16,10 @@
 #   drifting aside while climbing cost almost nothing (a second-order term of the distance),
 #   and the policy drifted 0.3-0.5 m aside on every lift-off (cross-track p95 0.46-0.52 m in
 #   the square); with the moving goal, 0.21-0.28 m. Adding airborne legs with moving goals as
-#   well (20% of episodes) loosened the heading to 7-14 deg p95 at the holds, and was left out.
+#   well (20% of episodes) loosened the heading to 7-14 deg p95 at the holds, and was left out
+#   (`leg_fraction`, 2026-12-21: at 10% of the airborne episodes, with the delay input and
+#   alpha_p_axes, 4 of 6 seeds keep the path within 0.3 m, a heading weight of 1.0 keeps the
+#   heading; not yet on every seed: results/flight_task.md, "Mission legs in training").
 # `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor`. With the layouts now the
 # same, `--from-quadcopter` trains a developmental one from flight.yaml's quadcopter; on one
 # seed it was no better (results/flight_task.md, 2026-12-19).
