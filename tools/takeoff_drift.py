@@ -40,6 +40,8 @@ def main() -> None:
     parser.add_argument("--standing", action="store_true", help="goals stand at their end")
     parser.add_argument("--legs", action="store_true", help="mission legs instead of takeoffs")
     args = parser.parse_args()
+    if args.legs and args.standing:
+        parser.error("--standing stands the takeoff goals; a leg's goal always moves")
     args.steps = args.steps or (500 if args.legs else 200)
     cfg = load_config(args.config or ("flight_tiltrotor" if args.vehicle == "tiltrotor" else "flight"))
     actor = NumpyActor.load(args.policy or shipped_policy(args.vehicle))
