@@ -227,13 +227,10 @@ def sample_ground_start(conditions: FlightConditions, task: HoverTask, rng: np.r
                  "velocity_mps": np.zeros(3), "angular_velocity_rads": np.zeros(3),
                  "tilt_rad": np.zeros_like(start["tilt_rad"]), "rotor_thrust_n": 0.0}
     else:
-        tilt_small = (2.0 * rng.random(3) - 1.0) * np.array([0.2, 0.2, 0.0])
-        position = base + np.array([0.0, 0.0, 0.1 + 1.4 * u[2]])
+        state = _near_level(start, rng.random(3), yaw)
+        state["position_m"] = position = base + np.array([0.0, 0.0, 0.1 + 1.4 * u[2]])
         goal = np.array([0.6 * u[3] - 0.3, 0.6 * u[4] - 0.3, rest_height_m - LANDING_AIM_BELOW_M + 0.08 * u[5]])
         goal[2] = min(goal[2], position[2])
-        state = {**start, "position_m": position, "quaternion_wxyz": euler_to_quat(tilt_small + np.array([0.0, 0.0, yaw])),
-                 "velocity_mps": start["velocity_mps"] * 0.5, "angular_velocity_rads": start["angular_velocity_rads"] * 0.3,
-                 "tilt_rad": start["tilt_rad"] * 0.3}
         return state, goal, "landing"
     return state, goal, "takeoff"
 
@@ -250,10 +247,19 @@ def sample_leg(start: dict, rng: np.random.Generator) -> tuple[dict, np.ndarray]
     climb = (2.0 * u[2] - 1.0) * LEG_CLIMB_MAX_M
     level = math.sqrt(length * length - climb * climb)
     end = start["position_m"] + np.array([level * math.cos(bearing), level * math.sin(bearing), climb])
-    tilt_small = (2.0 * u[3:6] - 1.0) * np.array([0.2, 0.2, 0.0])
-    state = {**start, "quaternion_wxyz": euler_to_quat(tilt_small), "velocity_mps": start["velocity_mps"] * 0.5,
-             "angular_velocity_rads": start["angular_velocity_rads"] * 0.3, "tilt_rad": start["tilt_rad"] * 0.3}
-    return state, end
+    return _near_level(start, u[3:6], 0.0), end
+
+
+NEAR_LEVEL_MAX_RAD = 0.2   # roll and pitch of a landing's or a leg's start
+
+
+def _near_level(start: dict, unit: np.ndarray, yaw_rad: float) -> dict:
+    """`start` calmed, as a landing or a leg begins: roll and pitch within +-NEAR_LEVEL_MAX_RAD from
+    three uniform draws `unit`, facing `yaw_rad`, at half its speed and 0.3 of its rates and tilts."""
+    tilt_small = (2.0 * unit - 1.0) * np.array([NEAR_LEVEL_MAX_RAD, NEAR_LEVEL_MAX_RAD, 0.0])
+    return {**start, "quaternion_wxyz": euler_to_quat(tilt_small + np.array([0.0, 0.0, yaw_rad])),
+            "velocity_mps": start["velocity_mps"] * 0.5, "angular_velocity_rads": start["angular_velocity_rads"] * 0.3,
+            "tilt_rad": start["tilt_rad"] * 0.3}
 
 
 def _sensing_std(c: FlightConditions) -> np.ndarray:
