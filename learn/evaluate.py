@@ -149,6 +149,13 @@ def hover_score(params: VehicleParams, make_controller, seeds, fanout: FanOut | 
             "p95_final_m": float(np.percentile(finals, 95)) if finals else float("nan")}
 
 
+def distance_text(metres: float) -> str:
+    """A final distance for people: in millimetres, since a policy's median is a few hundredths
+    of one (a PID's about 1 mm), which centimetres to one decimal print as 0.0."""
+    millimetres = metres * 1000
+    return f"{millimetres:.2f} mm" if millimetres < 10 else f"{millimetres:.0f} mm"
+
+
 def hover_scores(runs: dict[int, dict[str, Path]], fanout: FanOut | None = None, selection=SELECTION_SEEDS,
                  report=REPORT_SEEDS) -> list[dict]:
     """`hover_score` for every seed's quadcopter and Developmental-NN, on a selection set and

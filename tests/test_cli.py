@@ -1,5 +1,6 @@
 """The command-line program, run as a user runs it: real processes, real files."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -49,7 +50,8 @@ def test_a_hover_score_through_the_flight_conditions_says_the_delay_and_the_p95_
                   "--workers", "1", "--delay-ms", "10"])
     assert result.returncode == 0, result.stderr
     assert "through a 10 ms link (1 period) on sensor noise" in result.stdout
-    assert "reached 0.2 m in 2/2 training starts" in result.stdout and "p95" in result.stdout
+    assert "reached 0.2 m in 2/2 training starts" in result.stdout
+    assert re.search(r"final distance median [\d.]+ mm, p95 [\d.]+ mm", result.stdout), result.stdout
 
 
 def test_a_hover_score_lists_the_starts_it_lost_and_whether_the_pid_keeps_them(tmp_path):

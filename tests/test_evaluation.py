@@ -6,7 +6,7 @@ import numpy as np
 
 from autopilot.control.carrot import carrot
 from autopilot.control.pid import CascadedPID
-from learn.evaluate import ABLATION_SEED0, best_seed, fault_ablation, fly_waypoints, hover_scores, write_ablation
+from learn.evaluate import ABLATION_SEED0, best_seed, distance_text, fault_ablation, fly_waypoints, hover_scores, write_ablation
 from learn.trials import TrialConditions, faulty_servos_for, run_trial
 from learn.task import HoverTask
 from vectorpilot.vehicle import load_vehicle
@@ -99,3 +99,9 @@ def test_hover_scores_every_seed_and_the_shipped_seed_is_chosen_on_the_selection
     table = [{"seed": 0, "selection_reached": 199, "report_reached": 100}, {"seed": 0, "selection_reached": 150, "report_reached": 200},
              {"seed": 1, "selection_reached": 190, "report_reached": 0}, {"seed": 1, "selection_reached": 191, "report_reached": 0}]
     assert best_seed(table) == 1  # the weaker vehicle decides, and the report set never does
+
+
+def test_a_final_distance_of_hundredths_of_a_millimetre_is_printed_as_such_not_as_zero():
+    assert distance_text(5.6e-5) == "0.06 mm"   # a trained policy's median, which "0.0 cm" hid
+    assert distance_text(0.00107) == "1.07 mm"
+    assert distance_text(0.175) == "175 mm"

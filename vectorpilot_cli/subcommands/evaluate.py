@@ -51,8 +51,8 @@ def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
     from autopilot.control import make_controller
     from autopilot.control.pid import CascadedPID
     from autopilot.control.policy import PolicyController, load_actor
-    from learn.evaluate import (best_seed, fault_ablation, fly_waypoints, hover_scores, reward_curves, steps_to_fraction,
-                                write_ablation, write_hover)
+    from learn.evaluate import (best_seed, distance_text, fault_ablation, fly_waypoints, hover_scores, reward_curves,
+                                steps_to_fraction, write_ablation, write_hover)
     from learn.experiment import run_dirs
     from learn.task import HoverTask
     from learn.trials import TrialConditions, run_trial
@@ -89,7 +89,7 @@ def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
         for row in hover:
             print(f"    hover seed {row['seed']} {row['vehicle']:<10} selection {row['selection_reached']}/{row['selection_of']}  "
                   f"report {row['report_reached']}/{row['report_of']} (left the cube {row['report_left_cube']}, "
-                  f"final {row['report_median_final_m'] * 100:.1f} cm)")
+                  f"final {distance_text(row['report_median_final_m'])})")
     if args.policy_seed == "best":
         if not hover:
             raise ConfigError(f"--policy-seed best: no trained policies under {args.runs}")

@@ -102,7 +102,8 @@ def score(params, args: argparse.Namespace) -> int:
         result = hover_score(params, factory, range(args.trials), jobs, conditions)
     where = "" if args.delay_ms is None else (f" through a {args.delay_ms:g} ms link ({periods_text(conditions.delay_steps)}) "
                                               "on sensor noise")
-    print(f"{params.kind} {args.controller} {args.policy or '(shipped)'}{where}: reached {HoverTask().success_radius_m} m in "
+    policy = f" {args.policy or '(shipped)'}" if args.controller == "policy" else ""
+    print(f"{params.kind} {args.controller}{policy}{where}: reached {HoverTask().success_radius_m} m in "
           f"{result['reached']}/{result['of']} training starts; left the cube {result['left_cube']}; {_final_distance(result)}")
     if args.lost:
         for seed in result["lost"]:
@@ -114,7 +115,9 @@ def _final_distance(result: dict) -> str:
     """The final distance of the starts that stayed in the cube (none may have)."""
     if result["left_cube"] == result["of"]:
         return "no final distance (every start left the cube)"
-    return f"final distance median {result['median_final_m'] * 100:.1f} cm, p95 {result['p95_final_m'] * 100:.1f} cm"
+    from learn.evaluate import distance_text
+
+    return f"final distance median {distance_text(result['median_final_m'])}, p95 {distance_text(result['p95_final_m'])}"
 
 
 def describe_lost_start(params, make_controller, seed: int, conditions) -> str:
