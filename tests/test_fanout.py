@@ -58,6 +58,26 @@ def test_a_failing_job_raises_its_own_exception_in_the_caller():
         fanout.map(operator.getitem, [({}, "wheel")])
 
 
+FAILING_BESIDE_FINISHING = """
+import operator
+from vectorpilot.fanout import FanOut
+with FanOut(workers=2) as fanout:
+    for _ in range(100):
+        try:
+            fanout.map(operator.getitem, [({}, "wheel")] + [({"a": 1}, "a")] * 3)
+        except KeyError:
+            pass
+    print(fanout.map(pow, [(3, 2)]))
+"""
+
+
+def test_a_job_failing_while_others_finish_raises_in_the_caller_and_the_process_goes_on():
+    """Cancelling the jobs left when one fails raced their replies, and Ray's driver aborted the
+    whole process (in a subprocess here, since that abort would take pytest with it)."""
+    result = subprocess.run([sys.executable, "-c", FAILING_BESIDE_FINISHING], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0 and result.stdout.strip() == "[9]", result.stderr[-2000:]
+
+
 def test_an_unreachable_or_malformed_address_is_a_one_line_error():
     with pytest.raises(FanOutError, match="no Ray cluster answers at 127.0.0.1:9"):
         FanOut(address="127.0.0.1:9").connect()

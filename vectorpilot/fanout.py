@@ -115,7 +115,11 @@ class FanOut:
         return max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     def map(self, fn: Callable[..., Any], jobs: Iterable[Sequence[Any]], *, label: str = "jobs") -> list:
-        """`fn(*job)` for every job, on Ray; the results in job order."""
+        """`fn(*job)` for every job, on Ray; the results in job order. A job's exception is raised
+        at once. The jobs still running are not cancelled: Ray 2.61's driver aborts the whole
+        process (a failed RAY_CHECK, "Tried to complete task that was not pending") when a task
+        is cancelled while its reply is being filed. They stop when the FanOut closes: the
+        embedded Ray shuts down, and a cluster ends the tasks of a driver that disconnects."""
         jobs = [tuple(job) for job in jobs]
         if not jobs:
             return []
@@ -140,8 +144,6 @@ class FanOut:
         finally:
             if bar is not None:
                 bar.close()
-            for ref in pending:
-                ray.cancel(ref, force=True)
         return results
 
 
