@@ -39,8 +39,8 @@ def train_keeping_policies(vehicle: str, config: str, seed: int, steps: int | No
     def keep(state: dict) -> None:
         if state["global_step"] < from_step:
             return
-        with torch.random.fork_rng():   # a fresh agent's initialisation must not move the run's generator
-            agent = Agent(params.kind == "tiltrotor", cfg)
+        with torch.random.fork_rng(devices=[]):   # a fresh agent's initialisation must not move the run's generator
+            agent = Agent(params.has_tilt, cfg)
         agent.load_state_dict(state["agent"])
         export_trained_policy(agent.actor, out / f"policy_{state['global_step']}.npz", cfg.flight)
 
