@@ -70,6 +70,8 @@ class PPOConfig:
     precision_scale_m: float = param(0.05, unit="m", lo=1e-3, hi=10.0, doc="HoverTask.precision_scale_m during training")
     alpha_p_axes: float = param(0.0, lo=0.0, hi=1e6, doc="HoverTask.alpha_p_axes during training (0: the position "
                                 "error's Euclidean norm alone, the paper's)")
+    heading_level_power: float = param(0.0, lo=0.0, hi=64.0, doc="HoverTask.heading_level_power during training (0: the "
+                                       "heading term whatever the tilt)")
     alpha_attitude: float = param(0.1, lo=0.0, hi=1e6, doc="HoverTask.alpha_phi and alpha_theta during training (0.1: the "
                                    "paper's weight of |roll| and of |pitch|)")
     alpha_servo_tilt: float = param(0.5, lo=0.0, hi=1e6, doc="HoverTask.alpha_tilt during training (0.5: the paper's weight "
@@ -181,7 +183,8 @@ def training_task(cfg: PPOConfig) -> HoverTask:
                      goal_bonus=cfg.goal_bonus, goal_bonus_radius_m=cfg.goal_bonus_radius_m, bound_half_width_m=cfg.train_bound_m,
                      start_attitude_max_rad=cfg.train_attitude_max_rad, start_half_width_m=cfg.train_start_half_width_m,
                      max_steps=cfg.train_max_steps, alpha_yaw=cfg.alpha_yaw, precision_bonus=cfg.precision_bonus,
-                     precision_scale_m=cfg.precision_scale_m, alpha_p_axes=cfg.alpha_p_axes, alpha_phi=cfg.alpha_attitude, alpha_theta=cfg.alpha_attitude,
+                     precision_scale_m=cfg.precision_scale_m, alpha_p_axes=cfg.alpha_p_axes,
+                     heading_level_power=cfg.heading_level_power, alpha_phi=cfg.alpha_attitude, alpha_theta=cfg.alpha_attitude,
                      alpha_tilt=cfg.alpha_servo_tilt)
 
 

@@ -53,6 +53,10 @@ class HoverTask:
     alpha_p_axes: float = param(0.0, lo=0.0, hi=1e6, doc="not in the paper (0): weight of |e_x| + |e_y| + |e_z|, which "
                                 "charges a miss across a larger error to first order (|e_p| charges it to second: "
                                 "0.3 m high while 0.6 m behind adds 0.07 m to it)")
+    heading_level_power: float = param(0.0, lo=0.0, hi=64.0, doc="not in the paper (0): the heading term is scaled by "
+                                       "the cosine of the body's tilt from level (clipped at 0) to this power, so a tilted "
+                                       "body rights itself before it turns, as PX4's attitude control gives yaw way to roll "
+                                       "and pitch (MC_YAW_WEIGHT)")
 
     def __post_init__(self) -> None:
         if self.start_half_width_m >= self.bound_half_width_m:
@@ -129,7 +133,10 @@ def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray, layout: O
     if task.goal_bonus:
         terms["goal_bonus"] = np.where(distance < task.goal_bonus_radius_m, task.goal_bonus, 0.0)
     if task.alpha_yaw and layout.heading_frame:
-        terms["heading"] = -task.alpha_yaw * np.abs(heading_error_rad(obs))
+        heading = -task.alpha_yaw * np.abs(heading_error_rad(obs))
+        if task.heading_level_power:
+            heading = heading * np.maximum(obs[..., _R22], 0.0) ** task.heading_level_power
+        terms["heading"] = heading
     if task.precision_bonus:
         terms["precision"] = task.precision_bonus * np.exp(-distance / task.precision_scale_m)
     return terms

@@ -3,6 +3,7 @@ history, the conditions drawn per episode (delay, noise, ground starts), and pol
 that carry what they observe into the autopilot."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -205,9 +206,10 @@ def test_the_flight_recipe_trains_the_flight_layout_with_every_condition_on():
 
 def test_a_recipe_with_a_base_changes_only_the_keys_it_writes(tmp_path):
     tilt, flight = load_config("flight_tiltrotor"), load_config("flight")
-    assert (tilt.total_steps, tilt.final_sigma, tilt.flight.delay_steps_max) == (6_000_000, 0.1, 3)
-    assert dataclasses.replace(tilt, total_steps=flight.total_steps, final_sigma=flight.final_sigma,
-                               flight=dataclasses.replace(tilt.flight, delay_steps_max=4)) == flight
+    assert (tilt.total_steps, tilt.final_sigma, tilt.alpha_p_axes) == (9_000_000, 0.1, 0.5)
+    assert (tilt.flight.delay_steps_max, tilt.flight.delay_input) == (3, True)
+    assert dataclasses.replace(tilt, total_steps=flight.total_steps, final_sigma=flight.final_sigma, alpha_p_axes=0.0,
+                               flight=dataclasses.replace(tilt.flight, delay_steps_max=4, delay_input=False)) == flight
     (tmp_path / "shorter.yaml").write_text("base: flight_tiltrotor\ntotal_steps: 1000\n")
     assert load_config(str(tmp_path / "shorter.yaml")) == dataclasses.replace(tilt, total_steps=1000)
     (tmp_path / "faster_link.yaml").write_text("base: flight_tiltrotor\nflight:\n  delay_steps_max: 2\n")
@@ -336,6 +338,22 @@ def test_the_setpoint_trim_moves_the_setpoint_against_a_steady_offset_and_only_n
     np.testing.assert_array_equal(trim.update(far, setpoint, 0.01).position_m, setpoint.position_m)
 
 
+def test_a_tilted_policy_is_shown_its_own_heading_until_it_comes_level():
+    from autopilot.control.trim import SetpointTrim, TrimSettings
+
+    setpoint = Setpoint(position_m=np.zeros(3), yaw_rad=0.9)
+    trim = SetpointTrim(TrimSettings(yaw_level_power=4.0))
+    shown = {roll: trim.update(VehicleState(0.0, np.zeros(3), np.zeros(3), euler_to_quat(np.array([roll, 0.0, 0.1])),
+                                            np.zeros(3)), setpoint, 0.01).yaw_rad
+             for roll in (0.0, math.pi / 3, 2.0)}
+    assert shown[0.0] == pytest.approx(0.9)                       # level: the setpoint's heading
+    assert shown[math.pi / 3] == pytest.approx(0.1 + 0.8 / 16)    # 60 deg off level: 1/16 of the error
+    assert shown[2.0] == pytest.approx(0.1)                       # past its side: its own heading
+    every_tilt = SetpointTrim(TrimSettings(yaw_level_power=0.0))
+    tilted = VehicleState(0.0, np.zeros(3), np.zeros(3), euler_to_quat(np.array([1.0, 0.0, 0.1])), np.zeros(3))
+    assert every_tilt.update(tilted, setpoint, 0.01).yaw_rad == 0.9
+
+
 def test_the_trim_belongs_to_flight_task_policies_and_its_gain_is_a_ground_parameter(tmp_path):
     from autopilot.flight_core import FlightCore
     from autopilot.parameters import flight_parameters
@@ -346,7 +364,8 @@ def test_the_trim_belongs_to_flight_task_policies_and_its_gain_is_a_ground_param
     core = FlightCore(load_vehicle("quadcopter"), policy_path=str(flight_path))
     table = flight_parameters(core)
     table.set("POL_TRIM_GAIN", 0.25)
-    assert core.policy.trim.settings.gain_per_s == 0.25
+    table.set("POL_YAW_LEVEL", 2.0)
+    assert core.policy.trim.settings.gain_per_s == 0.25 and core.policy.trim.settings.yaw_level_power == 2.0
     assert len(flight_parameters(FlightCore(load_vehicle("quadcopter"), controller="pid"))) == len(table)
 
 
@@ -389,10 +408,28 @@ def test_a_recipe_weighs_roll_pitch_and_the_servo_tilts_in_the_training_reward_a
 
 def test_a_recipe_charges_the_position_error_per_axis_when_it_says(tmp_path):
     recipe = tmp_path / "axes.yaml"
-    recipe.write_text("base: flight_tiltrotor\nalpha_p_axes: 0.5\n")
+    recipe.write_text("base: flight\nalpha_p_axes: 0.25\n")
     layout = ObservationLayout(heading_frame=True, action_history=1)
     obs = build_observation(np.array([0.6, 0.0, 0.3]), np.zeros(3), euler_to_quat(np.zeros(3)), np.zeros(3), np.zeros(4),
                             np.zeros(3), layout=layout, goal_yaw_rad=0.0, action_history=np.zeros((1, 8)))
-    assert "position_axes" not in reward_terms(training_task(load_config("flight_tiltrotor")), obs, np.zeros(8), layout)
+    assert "position_axes" not in reward_terms(training_task(load_config("flight")), obs, np.zeros(8), layout)
     terms = reward_terms(training_task(load_config(str(recipe))), obs, np.zeros(8), layout)
-    assert terms["position_axes"] == pytest.approx(-0.5 * 0.9)
+    assert terms["position_axes"] == pytest.approx(-0.25 * 0.9)
+    bundled = reward_terms(training_task(load_config("flight_tiltrotor")), obs, np.zeros(8), layout)
+    assert bundled["position_axes"] == pytest.approx(-0.5 * 0.9)
+
+
+def test_a_recipe_can_let_a_tilted_body_right_itself_before_its_heading_counts(tmp_path):
+    recipe = tmp_path / "level_first.yaml"
+    recipe.write_text("base: flight_tiltrotor\nheading_level_power: 4\n")
+    layout = ObservationLayout(heading_frame=True, action_history=1)
+    obs = np.stack([build_observation(np.zeros(3), np.zeros(3), euler_to_quat(np.array([roll, 0.0, 0.5])), np.zeros(3),
+                                      np.zeros(4), np.zeros(3), layout=layout, goal_yaw_rad=0.0,
+                                      action_history=np.zeros((1, 8)))
+                    for roll in (0.0, math.pi / 3, 2.5)])
+    error = np.abs(heading_error_rad(obs))
+    assert error == pytest.approx([0.5, 0.5, 0.5], abs=0.3)
+    plain = reward_terms(training_task(load_config("flight_tiltrotor")), obs, np.zeros((3, 8)), layout)["heading"]
+    np.testing.assert_allclose(plain, -0.5 * error)
+    level_first = reward_terms(training_task(load_config(str(recipe))), obs, np.zeros((3, 8)), layout)["heading"]
+    np.testing.assert_allclose(level_first, -0.5 * error * [1.0, 0.5 ** 4, 0.0], atol=1e-12)

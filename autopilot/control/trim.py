@@ -9,6 +9,11 @@ manoeuvring, not holding), clipped, and shows the policy a setpoint shifted by t
 in equilibrium the vehicle sits on the true setpoint. It is slow (a time constant of
 seconds) beside the policy's own loop, and pure: `update` takes the state and returns the
 setpoint to show.
+
+The heading shown also waits for the body to come level (`heading_shown`): a policy trained
+to track its heading at any tilt yaws by differential tilt while it rights a thrown body, and
+from 50-70 deg off level near the hover cube's face that loses the start. PX4's attitude
+control gives yaw way to roll and pitch the same way (MC_YAW_WEIGHT).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import numpy as np
 from vectorpilot.config import param
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.observation import into_heading_frame
-from vectorpilot.rotations import yaw_error_rad
+from vectorpilot.rotations import tilt_cosine, yaw_error_rad, yaw_of
 
 
 @dataclasses.dataclass
@@ -34,6 +39,21 @@ class TrimSettings:
     yaw_gain_per_s: float = param(0.2, unit="1/s", lo=0.0, hi=10.0, ground="POL_TRIM_YAW",
                                   doc="flight-task policy: integral gain of the heading trim (0 = off)")
     yaw_zone_rad: float = math.radians(15.0)   # ... and within this heading error
+    yaw_level_power: float = param(4.0, lo=0.0, hi=16.0, ground="POL_YAW_LEVEL",
+                                   doc="flight-task policy: the heading error shown is scaled by cos(tilt from level) to "
+                                   "this power, so a tilted vehicle rights itself before it turns (0 = the whole error at any tilt)")
+
+
+def heading_shown(quaternion_wxyz: np.ndarray, yaw_rad: float, level_power: float) -> float:
+    """The setpoint heading a policy is shown: its own heading plus the error to `yaw_rad`
+    scaled by cos(tilt)^`level_power` (none once the body is on its side or past it)."""
+    if level_power <= 0.0:
+        return yaw_rad
+    weight = max(tilt_cosine(quaternion_wxyz), 0.0) ** level_power
+    if weight >= 1.0:
+        return yaw_rad
+    own = yaw_of(quaternion_wxyz)
+    return own + weight * math.remainder(yaw_rad - own, 2.0 * math.pi)
 
 
 class SetpointTrim:
@@ -51,7 +71,7 @@ class SetpointTrim:
     def update(self, state: VehicleState, setpoint: Setpoint, dt: float) -> Setpoint:
         s = self.settings
         if s.gain_per_s <= 0.0 and s.yaw_gain_per_s <= 0.0:
-            return setpoint
+            return self._level_first(state, setpoint)
         c, n = math.cos(setpoint.yaw_rad), math.sin(setpoint.yaw_rad)
         dx, dy, dz = (state.position_m - setpoint.position_m).tolist()
         error = (*into_heading_frame(c, n, dx, dy), dz)
@@ -63,5 +83,10 @@ class SetpointTrim:
             self.yaw_offset_rad = min(yaw_limit, max(-yaw_limit, self.yaw_offset_rad + s.yaw_gain_per_s * dt * yaw_error))
         ox, oy, oz = self.offset_m
         shift = np.array([c * ox - n * oy, n * ox + c * oy, oz])   # the offset back in the world frame
-        return Setpoint(position_m=setpoint.position_m - shift, yaw_rad=setpoint.yaw_rad - self.yaw_offset_rad,
+        yaw = heading_shown(state.quaternion_wxyz, setpoint.yaw_rad - self.yaw_offset_rad, s.yaw_level_power)
+        return Setpoint(position_m=setpoint.position_m - shift, yaw_rad=yaw,
                         velocity_mps=setpoint.velocity_mps, max_speed_mps=setpoint.max_speed_mps)
+
+    def _level_first(self, state: VehicleState, setpoint: Setpoint) -> Setpoint:
+        yaw = heading_shown(state.quaternion_wxyz, setpoint.yaw_rad, self.settings.yaw_level_power)
+        return setpoint if yaw == setpoint.yaw_rad else dataclasses.replace(setpoint, yaw_rad=yaw)
