@@ -27,8 +27,9 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.battery import Battery, BatterySettings
+from autopilot.control import make_controller
 from autopilot.control.pid import CascadedPID
-from autopilot.control.policy import PolicyController, PolicyError, load_actor, shipped_policy
+from autopilot.control.policy import PolicyController, PolicyError
 from autopilot.control.trim import TrimSettings
 from autopilot.link_delay import LinkDelay
 from autopilot.estimator import SensorEstimator
@@ -111,7 +112,7 @@ class FlightCore:
         if controller == "pid":
             return None
         try:
-            return PolicyController(self.params, load_actor(path or shipped_policy(self.params.kind)), self.trim)
+            return make_controller(self.params, "policy", path, self.trim)
         except PolicyError as exc:
             self._emit(EventKind.NOTE, f"policy not loaded, PID flies: {exc}", Severity.ERROR)
             return None

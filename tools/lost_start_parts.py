@@ -24,7 +24,6 @@ import numpy as np
 
 import learn.envs
 from autopilot.control import make_controller
-from autopilot.control.policy import PolicyController, load_actor, shipped_policy
 from autopilot.control.trim import TrimSettings
 from learn.task import HoverTask, sample_initial_state
 from learn.trials import run_trial
@@ -82,11 +81,8 @@ def main() -> None:
 
 
 def controller(params, args):
-    if args.controller == "policy" and args.yaw_level is not None:
-        made = PolicyController(params, load_actor(args.policy or shipped_policy(params.kind)),
-                                TrimSettings(yaw_level_power=args.yaw_level))
-    else:
-        made = make_controller(params, args.controller, args.policy)
+    trim = None if args.yaw_level is None else TrimSettings(yaw_level_power=args.yaw_level)
+    made = make_controller(params, args.controller, args.policy, trim)
     return made if args.thrust_cap is None else ThrustCapped(made, args.thrust_cap)
 
 
