@@ -11,7 +11,7 @@ from pathlib import Path
 
 from learn.export import export_trained_policy
 from learn.ppo import PPOConfig, train
-from learn.transfer import conventional_agent, developmental_agent
+from learn.transfer import developmental_agent
 from vectorpilot.fanout import FanOut, run_jobs
 from vectorpilot.vehicle import load_vehicle
 
@@ -37,11 +37,12 @@ def developmental_pipeline(cfg: PPOConfig, seed: int, root: Path) -> dict:
 
 
 def conventional_run(cfg: PPOConfig, seed: int, root: Path) -> dict:
-    """The same tilt-rotor actor trained from scratch for the same number of steps."""
+    """The same tilt-rotor actor trained from scratch for the same number of steps: `train`'s own
+    fresh agent, drawn from the seed, so the seed gives the policy `vectorpilot train --vehicle
+    tiltrotor --seed N` gives."""
     dirs = run_dirs(root, seed)
     start = time.perf_counter()
-    conv = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=conventional_agent(cfg, seed),
-                 out_dir=dirs["conventional"])
+    conv = train(load_vehicle("tiltrotor"), cfg, seed=seed, out_dir=dirs["conventional"])
     export_trained_policy(conv.agent.actor, dirs["conventional"] / "policy.npz", cfg.flight)
     return {"seed": seed, "method": "conventional", "tilt_seconds": time.perf_counter() - start, "steps": conv.global_step}
 

@@ -1,5 +1,6 @@
 """Developmental transfer (Sec. 3.5 of the paper): from a trained quadcopter agent to the
-tilt-rotor's, and the Conventional-NN baseline that starts from scratch.
+tilt-rotor's. The Conventional-NN baseline is no agent of this module: `learn.ppo.train`
+with no agent draws a fresh one from the run's seed, as `train --vehicle tiltrotor` does.
 
 - Actor: A1 and A2 copied from the quadcopter actor and frozen; T1, M1 and the output
   layer Xavier-initialised in [-0.1, 0.1].
@@ -51,9 +52,3 @@ def developmental_agent(quad: Agent, cfg: PPOConfig, seed: int) -> Agent:
         for p in layer.parameters():
             p.requires_grad_(False)
     return Agent(True, cfg, actor=actor, critic=critic)
-
-
-def conventional_agent(cfg: PPOConfig, seed: int) -> Agent:
-    """The same tilt-rotor networks, every layer initialised (from `seed`) and trained from scratch."""
-    with _seeded(seed):
-        return Agent(True, cfg)

@@ -13,7 +13,7 @@ from autopilot.control.policy import NumpyActor, PolicyController, PolicyError
 from learn.export import export_policy, numpy_actor
 from learn.networks import QuadActor, TiltActor
 from learn.ppo import load_config, train
-from learn.transfer import conventional_agent, developmental_agent
+from learn.transfer import developmental_agent
 from vectorpilot.vehicle import load_vehicle
 
 TINY = dict(total_steps=2 * 8 * 32, num_envs=8, num_steps=32, minibatch_size=64, update_epochs=2)
@@ -86,10 +86,21 @@ def test_frozen_layers_get_no_gradient_and_do_not_change_in_training():
         assert not torch.equal(after[key], before[key]), f"{key} should keep training"
 
 
-def test_conventional_agent_trains_every_layer():
-    agent = conventional_agent(tiny_config(), 0)
-    assert all(p.requires_grad for p in agent.parameters())
-    assert isinstance(agent.actor, TiltActor)
+def test_a_tilt_rotor_from_scratch_trains_every_layer():
+    before = ppo_fresh_tilt_rotor(0)
+    agent = train(load_vehicle("tiltrotor"), tiny_config(), seed=0).agent
+    assert isinstance(agent.actor, TiltActor) and all(p.requires_grad for p in agent.parameters())
+    for key, value in agent.state_dict().items():
+        if key.endswith("weight"):
+            assert not torch.equal(value, before[key]), f"{key} should train"
+
+
+def ppo_fresh_tilt_rotor(seed: int) -> dict:
+    """The agent `train` starts a tilt-rotor from for `seed`, before any step."""
+    from learn.ppo import Agent
+
+    torch.manual_seed(seed)
+    return Agent(True, tiny_config()).state_dict()
 
 
 def test_constant_sigma_stays_constant():
@@ -179,17 +190,18 @@ def test_developmental_training_from_the_command_line(tmp_path):
 
 def test_a_seed_draws_the_same_new_layers_whatever_ran_before_it():
     cfg, quad = tiny_config(), trained_quad()
-    first, conventional = developmental_agent(quad, cfg, 7), conventional_agent(cfg, 7)
+    first = developmental_agent(quad, cfg, 7)
     torch.rand(1000)  # another job's draws in the same worker
-    again, conventional_again = developmental_agent(quad, cfg, 7), conventional_agent(cfg, 7)
-    for a, b in ((first, again), (conventional, conventional_again)):
-        assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    again = developmental_agent(quad, cfg, 7)
+    assert all(torch.equal(x, y) for x, y in zip(first.state_dict().values(), again.state_dict().values()))
     other = developmental_agent(quad, cfg, 8)
     assert not torch.equal(first.actor.t1.weight, other.actor.t1.weight)
 
 
-def test_one_seed_trains_one_tilt_rotor_through_experiment_and_through_train_from_quadcopter(tmp_path):
-    from learn.experiment import developmental_pipeline, run_dirs
+def test_one_seed_trains_one_tilt_rotor_whichever_command_trains_it(tmp_path):
+    """Developmental-NN through `experiment` and `train --from-quadcopter`; Conventional-NN through
+    `experiment` and `train --vehicle tiltrotor`."""
+    from learn.experiment import conventional_run, developmental_pipeline, run_dirs
 
     import yaml
 
@@ -197,7 +209,9 @@ def test_one_seed_trains_one_tilt_rotor_through_experiment_and_through_train_fro
 
     config = tmp_path / "tiny.yaml"  # the fast configuration, TINY in steps
     config.write_text(yaml.safe_dump({**yaml.safe_load((CONFIG_DIR / "fast.yaml").read_text()), **TINY}))
+    torch.rand(1000)  # the experiment's worker has drawn from torch's global generator before
     developmental_pipeline(load_config(str(config)), 5, tmp_path / "experiment")
+    conventional_run(load_config(str(config)), 5, tmp_path / "experiment")
     common = [sys.executable, "-m", "vectorpilot", "train", "--config", str(config), "--seed", "5", "--no-progress"]
     quad_out, tilt_out = tmp_path / "quad", tmp_path / "tilt"
     assert subprocess.run(common + ["--vehicle", "quadcopter", "--out", str(quad_out)], capture_output=True,
@@ -205,11 +219,18 @@ def test_one_seed_trains_one_tilt_rotor_through_experiment_and_through_train_fro
     tilt = subprocess.run(common + ["--vehicle", "tiltrotor", "--from-quadcopter", str(quad_out / "checkpoint.pt"),
                                     "--out", str(tilt_out)], capture_output=True, text=True, timeout=300)
     assert tilt.returncode == 0, tilt.stderr
-    through_experiment = np.load(run_dirs(tmp_path / "experiment", 5)["developmental"] / "policy.npz")
-    through_train = np.load(tilt_out / "policy.npz")
-    assert sorted(through_experiment.files) == sorted(through_train.files)
-    for name in through_train.files:
-        np.testing.assert_array_equal(through_experiment[name], through_train[name], err_msg=name)
+    scratch_out = tmp_path / "scratch"
+    scratch = subprocess.run(common + ["--vehicle", "tiltrotor", "--out", str(scratch_out)], capture_output=True,
+                             text=True, timeout=300)
+    assert scratch.returncode == 0, scratch.stderr
+    dirs = run_dirs(tmp_path / "experiment", 5)
+    for method, out in (("developmental", tilt_out), ("conventional", scratch_out)):
+        through_experiment, through_train = np.load(dirs[method] / "policy.npz"), np.load(out / "policy.npz")
+        assert sorted(through_experiment.files) == sorted(through_train.files)
+        for name in through_train.files:
+            np.testing.assert_array_equal(through_experiment[name], through_train[name], err_msg=f"{method}: {name}")
+    developmental, conventional = np.load(dirs["developmental"] / "policy.npz"), np.load(dirs["conventional"] / "policy.npz")
+    assert not np.array_equal(developmental["a1.weight"], conventional["a1.weight"])
 
 
 @pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
