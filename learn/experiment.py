@@ -1,16 +1,19 @@
-"""The whole developmental pipeline over seeds, one job per seed and method on `vectorpilot.fanout`.
+"""The whole training pipeline over seeds, one job per seed and method on `vectorpilot.fanout`.
 
-Per seed: the quadcopter stage, then the tilt-rotor from it (Developmental-NN); and,
-independently, the tilt-rotor from scratch for the same steps (Conventional-NN).
+The paper's task, per seed: the quadcopter stage, then the tilt-rotor from it
+(Developmental-NN); and, independently, the tilt-rotor from scratch for the same steps
+(Conventional-NN). The flight task, per seed: the two pilots the autopilot ships, each from
+scratch on its bundled recipe (`FLIGHT_RECIPES`), side by side.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
 from learn.export import export_trained_policy
-from learn.ppo import PPOConfig, train
+from learn.ppo import PPOConfig, load_config, train
 from learn.transfer import developmental_agent
 from vectorpilot.fanout import FanOut, run_jobs
 from vectorpilot.vehicle import load_vehicle
@@ -61,3 +64,34 @@ def run_stage(stage, cfg: PPOConfig, seed: int, root: Path) -> dict:
     """One job of the experiment: a pipeline function for one seed."""
     return stage(cfg, seed, root)
 
+
+FLIGHT_RECIPES = {"tiltrotor": "flight_tiltrotor", "quadcopter": "flight"}  # the longest job first
+
+
+def flight_dirs(root: Path, seed: int) -> dict[str, Path]:
+    """Named as `vectorpilot train` names a run by default: <vehicle>-<recipe>-seed<N>."""
+    return {vehicle: root / f"{vehicle}-{recipe}-seed{seed}" for vehicle, recipe in FLIGHT_RECIPES.items()}
+
+
+def flight_run(vehicle: str, cfg: PPOConfig, seed: int, root: Path) -> dict:
+    """One flight-task pilot from scratch: the policy `vectorpilot train --vehicle V --config
+    FLIGHT_RECIPES[V] --seed N` trains."""
+    out = flight_dirs(root, seed)[vehicle]
+    start = time.perf_counter()
+    result = train(load_vehicle(vehicle), cfg, seed=seed, out_dir=out)
+    export_trained_policy(result.agent.actor, out / "policy.npz", cfg.flight)
+    return {"seed": seed, "vehicle": vehicle, "recipe": FLIGHT_RECIPES[vehicle], "seconds": time.perf_counter() - start,
+            "steps": result.global_step}
+
+
+def flight_recipes(steps: int | None = None) -> dict[str, PPOConfig]:
+    """Each vehicle's bundled flight recipe, `steps` long if given."""
+    recipes = {vehicle: load_config(recipe) for vehicle, recipe in FLIGHT_RECIPES.items()}
+    return recipes if steps is None else {v: dataclasses.replace(cfg, total_steps=steps) for v, cfg in recipes.items()}
+
+
+def run_flight_experiment(seeds, root: Path, fanout: FanOut | None = None, steps: int | None = None) -> list[dict]:
+    """Both flight pilots of every seed, each a job (the tilt-rotors first: they take longest)."""
+    root, recipes = root.resolve(), flight_recipes(steps)
+    jobs = [(vehicle, recipes[vehicle], s, root) for vehicle in FLIGHT_RECIPES for s in seeds]
+    return run_jobs(flight_run, jobs, fanout, label="trainings")

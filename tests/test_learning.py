@@ -233,6 +233,36 @@ def test_one_seed_trains_one_tilt_rotor_whichever_command_trains_it(tmp_path):
     assert not np.array_equal(developmental["a1.weight"], conventional["a1.weight"])
 
 
+def test_a_flight_experiment_trains_for_each_vehicle_the_pilot_train_trains_on_its_flight_recipe(tmp_path):
+    import json
+
+    steps = ["--steps", "8192"]  # one update of each flight recipe
+    experiment = subprocess.run([sys.executable, "-m", "vectorpilot", "experiment", "--task", "flight", "--seeds", "4",
+                                 "--workers", "2", "--out", str(tmp_path / "experiment"), *steps],
+                                capture_output=True, text=True, timeout=300)
+    assert experiment.returncode == 0, experiment.stderr
+    assert "seed 4 flight pilots: tiltrotor" in experiment.stdout and "quadcopter" in experiment.stdout
+    runs = json.loads((tmp_path / "experiment" / "experiment.json").read_text())["runs"]
+    assert sorted((r["vehicle"], r["recipe"], r["steps"]) for r in runs) == \
+        [("quadcopter", "flight", 8192), ("tiltrotor", "flight_tiltrotor", 8192)]
+    for vehicle, recipe in (("quadcopter", "flight"), ("tiltrotor", "flight_tiltrotor")):
+        out = tmp_path / vehicle
+        trained = subprocess.run([sys.executable, "-m", "vectorpilot", "train", "--vehicle", vehicle, "--config", recipe,
+                                  "--seed", "4", "--no-progress", "--out", str(out), *steps], capture_output=True,
+                                 text=True, timeout=300)
+        assert trained.returncode == 0, trained.stderr
+        through_train = np.load(out / "policy.npz")
+        through_experiment = np.load(tmp_path / "experiment" / f"{vehicle}-{recipe}-seed4" / "policy.npz")
+        for name in through_train.files:
+            np.testing.assert_array_equal(through_experiment[name], through_train[name], err_msg=f"{vehicle}: {name}")
+
+
+def test_a_flight_experiment_refuses_a_recipe_of_its_own():
+    done = subprocess.run([sys.executable, "-m", "vectorpilot", "experiment", "--task", "flight", "--config", "fast"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "--task flight trains each vehicle on its bundled flight recipe" in done.stderr
+
+
 @pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
 def test_shipped_policies_load_and_fly_a_thrown_start(vehicle):
     from autopilot.control.policy import shipped_policy
