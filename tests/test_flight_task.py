@@ -206,7 +206,7 @@ def test_the_flight_recipe_trains_the_flight_layout_with_every_condition_on():
 
 def test_a_recipe_with_a_base_changes_only_the_keys_it_writes(tmp_path):
     tilt, flight = load_config("flight_tiltrotor"), load_config("flight")
-    assert (tilt.total_steps, tilt.final_sigma, tilt.alpha_p_axes) == (9_000_000, 0.1, 0.5)
+    assert (tilt.total_steps, tilt.final_sigma, tilt.alpha_p_axes) == (6_000_000, 0.1, 0.5)
     assert (tilt.flight.delay_steps_max, tilt.flight.delay_input) == (3, True)
     assert dataclasses.replace(tilt, total_steps=flight.total_steps, final_sigma=flight.final_sigma, alpha_p_axes=0.0,
                                flight=dataclasses.replace(tilt.flight, delay_steps_max=4, delay_input=False)) == flight
