@@ -255,6 +255,9 @@ def test_a_flight_experiment_trains_for_each_vehicle_the_pilot_train_trains_on_i
         through_experiment = np.load(tmp_path / "experiment" / f"{vehicle}-{recipe}-seed4" / "policy.npz")
         for name in through_train.files:
             np.testing.assert_array_equal(through_experiment[name], through_train[name], err_msg=f"{vehicle}: {name}")
+    evaluate = subprocess.run([sys.executable, "-m", "vectorpilot", "evaluate", "--runs", str(tmp_path / "experiment"),
+                               "--out", str(tmp_path / "results")], capture_output=True, text=True, timeout=120)
+    assert evaluate.returncode == 2 and "a flight-task experiment" in evaluate.stderr, evaluate.stderr
 
 
 def test_a_flight_experiment_refuses_a_recipe_of_its_own():

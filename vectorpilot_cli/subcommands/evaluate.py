@@ -68,6 +68,10 @@ def _evaluate(args: argparse.Namespace, jobs: fanout.FanOut) -> int:
     experiment = args.runs / "experiment.json"
     if experiment.exists():
         recorded = json.loads(experiment.read_text())
+        if recorded.get("task") == "flight":
+            raise ConfigError(f"{args.runs}: a flight-task experiment; evaluate runs the paper's experiments on "
+                              "`vectorpilot experiment` (--task paper) runs. Score a flight pilot with `vectorpilot hover "
+                              "--vehicle V --controller policy --policy P` and `vectorpilot bench flights --policy P`")
         summary["training"] = {"config": recorded.get("config"), "settings": recorded.get("settings")}
     dirs = {s: run_dirs(args.runs, s) for s in args.seeds}
     curves = {"Developmental-NN": [dirs[s]["developmental"] for s in args.seeds if (dirs[s]["developmental"] / "metrics.csv").exists()],
