@@ -15,10 +15,10 @@ from autopilot.supervisor import PID, POLICY, Envelope, Supervisor
 from learn.envs import HoverBatch
 from learn.export import export_policy
 from learn.networks import QuadActor, TiltActor
-from learn.ppo import load_config, training_task
+from learn.ppo import PPOConfig, load_config, training_task
 from learn.task import FlightConditions, HoverTask, reward_terms
 from sitl.faults import FaultConfig, Randomisation
-from vectorpilot.config import ConfigError
+from vectorpilot.config import ConfigError, from_mapping
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.observation import ObservationLayout, build_observation, heading_error_rad
 from vectorpilot.rotations import euler_to_quat, quat_multiply, tilt_cosine
@@ -204,12 +204,30 @@ def test_the_flight_recipe_trains_the_flight_layout_with_every_condition_on():
     assert not load_config("fast").layout.heading_frame
 
 
+@pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
+def test_a_shipped_flight_policy_names_the_bundled_recipe_that_trains_it(vehicle):
+    import json
+    from pathlib import Path
+
+    import autopilot
+
+    manifest = json.loads((Path(autopilot.__file__).parent / "policies" / "flight" / "manifest.json").read_text())
+    shipped = manifest["policies"][vehicle]
+    # settings added since the policy shipped are absent from its manifest, at their defaults
+    assert load_config(shipped["config"]) == from_mapping(PPOConfig, shipped["settings"], "manifest.json")
+    assert f"--config {shipped['config']} --seed {shipped['seed']}" in shipped["made_by"]
+
+
 def test_a_recipe_with_a_base_changes_only_the_keys_it_writes(tmp_path):
     tilt, flight = load_config("flight_tiltrotor"), load_config("flight")
-    assert (tilt.total_steps, tilt.final_sigma, tilt.alpha_p_axes) == (6_000_000, 0.1, 0.5)
+    assert (tilt.total_steps, tilt.update_epochs, tilt.minibatch_size, tilt.final_sigma, tilt.alpha_p_axes) == \
+        (5_000_000, 5, 2048, 0.1, 0.5)
     assert (tilt.flight.delay_steps_max, tilt.flight.delay_input) == (3, True)
-    assert dataclasses.replace(tilt, total_steps=flight.total_steps, final_sigma=flight.final_sigma, alpha_p_axes=0.0,
+    assert dataclasses.replace(tilt, total_steps=flight.total_steps, update_epochs=flight.update_epochs,
+                               minibatch_size=flight.minibatch_size, final_sigma=flight.final_sigma, alpha_p_axes=0.0,
                                flight=dataclasses.replace(tilt.flight, delay_steps_max=4, delay_input=False)) == flight
+    long = load_config("flight_tiltrotor_long")   # the shipped tilt-rotor's: a base's base
+    assert long == dataclasses.replace(tilt, total_steps=9_000_000, update_epochs=10, minibatch_size=4096)
     (tmp_path / "shorter.yaml").write_text("base: flight_tiltrotor\ntotal_steps: 1000\n")
     assert load_config(str(tmp_path / "shorter.yaml")) == dataclasses.replace(tilt, total_steps=1000)
     (tmp_path / "faster_link.yaml").write_text("base: flight_tiltrotor\nflight:\n  delay_steps_max: 2\n")

@@ -1,5 +1,5 @@
 # The flight task for the tilt-rotor, trained from scratch (Conventional-NN): flight.yaml
-# (`base: flight`, every key but the five below), with the std decaying to 0.1 over 6M steps
+# (`base: flight`, every key but the seven below), with the std decaying to 0.1 over 5M steps
 # (flight.yaml: to 0.03 over 3M). A faster decay ends the tilt-rotor's exploration before it
 # has learned to fly: every such run stalled at a mean episode of about 1 s, whatever else was
 # on or off (results/flight_task.md, the table of runs). The flight section was found here and is now flight.yaml's too:
@@ -17,18 +17,23 @@
 #   autopilot measures on the sim link;
 # - a cost of the position error per axis (alpha_p_axes): the Euclidean |e_p| charges a
 #   vehicle 0.3 m high while trailing its carrot 0.6 m only 0.07 m, and the policies cruised
-#   0.25-0.3 m above the mission.
+#   0.25-0.3 m above the mission;
+# - five update epochs of minibatches of 2,048 (flight.yaml: ten of 4,096), the same number of
+#   gradient steps on half the samples each, over 5M steps: a run in about 300 s, so that a
+#   seed's two flight pilots train within 5 minutes on 2 cores.
 # Flown as the autopilot flies them, the heading shown waiting for the body to come level
 # (autopilot/control/trim.py, POL_YAW_LEVEL), seeds 0-9 reach 198-200 of the 200 hover starts
-# (every seed at the target), and every lockstep mission completes on 100% policy with the
-# heading within 5 deg (results/flight_task.md, 2026-12-21, stop 37). The shipped tilt-rotor is
-# seed 0 trained half again as long (`--steps 9000000`: 200 of 200, its missions the closest
-# to the path); 9M steps gave every seed 199-200, at half again the time.
+# (every seed at the target), and every lockstep mission completes on 100% policy
+# (results/flight_task.md, 2026-12-21, stop 37). The shipped tilt-rotor is seed 0 of
+# flight_tiltrotor_long.yaml (ten epochs of 4,096 over 9M steps, 757 s: 199-200 on every seed,
+# and its missions keep closest to the path); 10 epochs of 4,096 over 6M gave 198-200.
 # `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor`. With the layouts now the
 # same, `--from-quadcopter` trains a developmental one from flight.yaml's quadcopter; on one
 # seed it was no better (results/flight_task.md, 2026-12-19).
 base: flight
-total_steps: 6000000
+total_steps: 5000000
+update_epochs: 5
+minibatch_size: 2048
 final_sigma: 0.1
 alpha_p_axes: 0.5
 flight:
