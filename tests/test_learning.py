@@ -87,7 +87,7 @@ def test_frozen_layers_get_no_gradient_and_do_not_change_in_training():
 
 
 def test_a_tilt_rotor_from_scratch_trains_every_layer():
-    before = ppo_fresh_tilt_rotor(0)
+    before = fresh_tilt_rotor_weights(0)
     agent = train(load_vehicle("tiltrotor"), tiny_config(), seed=0).agent
     assert isinstance(agent.actor, TiltActor) and all(p.requires_grad for p in agent.parameters())
     for key, value in agent.state_dict().items():
@@ -95,7 +95,7 @@ def test_a_tilt_rotor_from_scratch_trains_every_layer():
             assert not torch.equal(value, before[key]), f"{key} should train"
 
 
-def ppo_fresh_tilt_rotor(seed: int) -> dict:
+def fresh_tilt_rotor_weights(seed: int) -> dict:
     """The agent `train` starts a tilt-rotor from for `seed`, before any step."""
     from learn.ppo import Agent
 
