@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from learn.export import export_trained_policy
-from learn.ppo import PPOConfig, load_config, train
+from learn.ppo import PPOConfig, load_config, run_name, train
 from learn.transfer import developmental_agent
 from vectorpilot.fanout import FanOut, run_jobs
 from vectorpilot.vehicle import load_vehicle
@@ -68,15 +68,10 @@ def run_stage(stage, cfg: PPOConfig, seed: int, root: Path) -> dict:
 FLIGHT_RECIPES = {"tiltrotor": "flight_tiltrotor", "quadcopter": "flight"}  # the longest job first
 
 
-def flight_dirs(root: Path, seed: int) -> dict[str, Path]:
-    """Named as `vectorpilot train` names a run by default: <vehicle>-<recipe>-seed<N>."""
-    return {vehicle: root / f"{vehicle}-{recipe}-seed{seed}" for vehicle, recipe in FLIGHT_RECIPES.items()}
-
-
 def flight_run(vehicle: str, cfg: PPOConfig, seed: int, root: Path) -> dict:
     """One flight-task pilot from scratch: the policy `vectorpilot train --vehicle V --config
-    FLIGHT_RECIPES[V] --seed N` trains."""
-    out = flight_dirs(root, seed)[vehicle]
+    FLIGHT_RECIPES[V] --seed N` trains, in the folder it names."""
+    out = root / run_name(vehicle, FLIGHT_RECIPES[vehicle], seed)
     start = time.perf_counter()
     result = train(load_vehicle(vehicle), cfg, seed=seed, out_dir=out)
     export_trained_policy(result.agent.actor, out / "policy.npz", cfg.flight)
@@ -90,8 +85,9 @@ def flight_recipes(steps: int | None = None) -> dict[str, PPOConfig]:
     return recipes if steps is None else {v: dataclasses.replace(cfg, total_steps=steps) for v, cfg in recipes.items()}
 
 
-def run_flight_experiment(seeds, root: Path, fanout: FanOut | None = None, steps: int | None = None) -> list[dict]:
-    """Both flight pilots of every seed, each a job (the tilt-rotors first: they take longest)."""
-    root, recipes = root.resolve(), flight_recipes(steps)
+def run_flight_experiment(recipes: dict[str, PPOConfig], seeds, root: Path, fanout: FanOut | None = None) -> list[dict]:
+    """Both flight pilots of every seed on `recipes` (`flight_recipes`), each a job (the
+    tilt-rotors first: they take longest)."""
+    root = root.resolve()
     jobs = [(vehicle, recipes[vehicle], s, root) for vehicle in FLIGHT_RECIPES for s in seeds]
     return run_jobs(flight_run, jobs, fanout, label="trainings")

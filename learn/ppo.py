@@ -103,6 +103,11 @@ def bundled_recipes() -> str:
     return ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
 
 
+def run_name(vehicle: str, recipe: str, seed: int, developmental: bool = False) -> str:
+    """A run's folder name, as `vectorpilot train` names it by default: <vehicle>-<recipe>[-dev]-seed<N>."""
+    return f"{vehicle}-{Path(recipe).stem}{'-dev' if developmental else ''}-seed{seed}"
+
+
 def find_recipe(name: str, folder: Path | None = None) -> Path | None:
     """A bundled recipe by name (`flight`), else a YAML file relative to `folder`, else a path."""
     candidates = [CONFIG_DIR / f"{name}.yaml"] + ([folder / name] if folder is not None else []) + [Path(name)]

@@ -58,12 +58,13 @@ def run_flight(args: argparse.Namespace) -> int:
     if args.config is not None or args.no_conventional:
         raise ConfigError("--task flight trains each vehicle on its bundled flight recipe (flight, flight_tiltrotor), "
                           "from scratch: --config and --no-conventional are for --task paper")
+    recipes = flight_recipes(args.steps)
     start = time.perf_counter()
     with fanout.from_arguments(args) as jobs:
-        results = run_flight_experiment(args.seeds, args.out, jobs, steps=args.steps)
+        results = run_flight_experiment(recipes, args.seeds, args.out, jobs)
     wall = time.perf_counter() - start
     args.out.mkdir(parents=True, exist_ok=True)
-    settings = {vehicle: dataclasses.asdict(cfg) for vehicle, cfg in flight_recipes(args.steps).items()}
+    settings = {vehicle: dataclasses.asdict(cfg) for vehicle, cfg in recipes.items()}
     (args.out / "experiment.json").write_text(json.dumps({"task": "flight", "settings": settings, "runs": results,
                                                           "wall_seconds": wall}, indent=2))
     for seed in args.seeds:

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from learn.export import export_trained_policy
-    from learn.ppo import Agent, check_resumable, config_of, load_config, train
+    from learn.ppo import Agent, check_resumable, config_of, load_config, run_name, train
     from learn.transfer import developmental_agent
     from vectorpilot.config import ConfigError
     from vectorpilot.vehicle import load_vehicle
@@ -65,8 +65,7 @@ def run(args: argparse.Namespace) -> int:
         if args.steps is not None:
             cfg = dataclasses.replace(cfg, total_steps=args.steps)
         seed = 0 if args.seed is None else args.seed
-        name = Path(args.config or "fast").stem
-        out = args.out or Path("runs") / f"{params.kind}-{name}{'-dev' if args.from_quadcopter else ''}-seed{seed}"
+        out = args.out or Path("runs") / run_name(params.kind, args.config or "fast", seed, args.from_quadcopter is not None)
     if args.from_quadcopter is not None:
         if params.kind != "tiltrotor":
             raise ConfigError("--from-quadcopter: developmental transfer trains the tiltrotor")
