@@ -6,7 +6,9 @@ this thread's CPU time; and the steps per second of wall time.
     python tools/train_profile.py --compare-numpy-tanh     # the same, alternating with numpy's tanh as the activation
 
 `--compare-numpy-tanh` runs the networks on numpy's tanh kernel (torch's own backward) in
-place of `torch.tanh`: torch 2.13's CPU tanh takes about 4 ns an element here, numpy's 0.5.
+place of `torch.tanh`. How much that saves depends on the CPU: torch 2.13's CPU tanh took
+about 4 ns an element and numpy's 0.5 where it was first measured (2026-12-20: 15-18% of an update);
+on an AVX2 AMD EPYC (stop 38) they take 3.5 and 2.9 ns, and the update barely changes.
 The training stays on `torch.tanh`: numpy's values differ by an ulp, and a seed then trains
 another policy than the one its results record (results/flight_task.md, *Training time*).
 

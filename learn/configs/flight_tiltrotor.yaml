@@ -19,8 +19,9 @@
 #   vehicle 0.3 m high while trailing its carrot 0.6 m only 0.07 m, and the policies cruised
 #   0.25-0.3 m above the mission;
 # - five update epochs of minibatches of 2,048 (flight.yaml: ten of 4,096), the same number of
-#   gradient steps on half the samples each, over 5M steps: a run in about 300 s, so that a
-#   seed's two flight pilots train within 5 minutes on 2 cores.
+#   gradient steps on half the samples each, over 5M steps: a run in about 300 s on stop 37's
+#   2-core machine, where a seed's two flight pilots trained in a median of 331 s (414 s on
+#   stop 38's slower one, results/flight_task.md).
 # Flown as the autopilot flies them, the heading shown waiting for the body to come level
 # (autopilot/control/trim.py, POL_YAW_LEVEL), seeds 0-9 reach 198-200 of the 200 hover starts
 # (every seed at the target), and every lockstep mission completes on 100% policy
