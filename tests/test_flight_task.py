@@ -3,13 +3,14 @@ history, the conditions drawn per episode (delay, noise, ground starts), and pol
 that carry what they observe into the autopilot."""
 
 import dataclasses
+import json
 import math
 
 import numpy as np
 import pytest
 
 from autopilot.control.pid import CascadedPID
-from autopilot.control.policy import NumpyActor, PolicyController, PolicyError
+from autopilot.control.policy import POLICY_DIR, NumpyActor, PolicyController, PolicyError
 from autopilot.navigator import NavigatorSettings
 from autopilot.supervisor import PID, POLICY, Envelope, Supervisor
 from learn.envs import HoverBatch
@@ -206,12 +207,7 @@ def test_the_flight_recipe_trains_the_flight_layout_with_every_condition_on():
 
 @pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
 def test_a_shipped_flight_policy_names_the_bundled_recipe_that_trains_it(vehicle):
-    import json
-    from pathlib import Path
-
-    import autopilot
-
-    manifest = json.loads((Path(autopilot.__file__).parent / "policies" / "flight" / "manifest.json").read_text())
+    manifest = json.loads((POLICY_DIR / "flight" / "manifest.json").read_text())
     shipped = manifest["policies"][vehicle]
     # settings added since the policy shipped are absent from its manifest, at their defaults
     assert load_config(shipped["config"]) == from_mapping(PPOConfig, shipped["settings"], "manifest.json")

@@ -52,11 +52,11 @@ def run(args: argparse.Namespace) -> int:
 
 def run_flight(args: argparse.Namespace) -> int:
     """Both flight pilots per seed; the pipeline's time is the two side by side."""
-    from learn.experiment import flight_recipes, run_flight_experiment
+    from learn.experiment import FLIGHT_RECIPES, flight_recipes, run_flight_experiment
     from vectorpilot.config import ConfigError
 
     if args.config is not None or args.no_conventional:
-        raise ConfigError("--task flight trains each vehicle on its bundled flight recipe (flight, flight_tiltrotor), "
+        raise ConfigError(f"--task flight trains each vehicle on its bundled flight recipe ({', '.join(sorted(FLIGHT_RECIPES.values()))}), "
                           "from scratch: --config and --no-conventional are for --task paper")
     recipes = flight_recipes(args.steps)
     start = time.perf_counter()
