@@ -286,10 +286,12 @@ def test_a_restarted_simulator_is_reported_and_the_autopilot_starts_afresh_on_it
 
 @pytest.mark.parametrize("clock", ["lockstep", "realtime"])
 def test_a_mission_completes_over_a_lossy_late_duplicating_reordering_sim_link(tmp_path, clock):
-    link_faults = ["--sitl-arg=--loss=0.05", "--sitl-arg=--duplicate=0.05", "--sitl-arg=--delay-ms=20",
-                   "--sitl-arg=--jitter-ms=10"]
+    # Lockstep waits out every delayed frame, so there the delay is shorter (5 +- 4 ms a tick,
+    # still reordering a duplicate and its original) and the mission the short one.
+    delay, jitter = ("20", "10") if clock == "realtime" else ("5", "4")
+    link_faults = ["--sitl-arg=--loss=0.05", "--sitl-arg=--duplicate=0.05", f"--sitl-arg=--delay-ms={delay}",
+                   f"--sitl-arg=--jitter-ms={jitter}"]
     timing = ["--sitl-arg=--realtime", "--autopilot-arg=--realtime"] if clock == "realtime" else []
-    # lockstep waits out every delayed frame (20 ms a tick): the short mission keeps the test short
     mission = "square.plan" if clock == "realtime" else "hover.plan"
     result, messages = fly(tmp_path, str(MISSIONS / mission), "--vehicle", "quadcopter", *link_faults, *timing)
     assert result.returncode == 0, result.stdout + result.stderr

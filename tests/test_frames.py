@@ -61,3 +61,17 @@ def test_single_vector_conversions_equal_the_batched_ones():
     for convert, batch in ((quat_enu_flu_to_ned_frd, quats), (quat_ned_frd_to_enu_flu, quats),
                            (enu_to_ned, vectors), (flu_to_frd, vectors)):
         np.testing.assert_allclose(np.stack([convert(row) for row in batch]), convert(batch), atol=1e-12)
+
+
+def test_one_quaternion_product_and_cross_product_are_the_batched_ones_to_the_bit():
+    """The one-vector paths (Python floats) give the batch's bits: the PID, which takes
+    them, flies as the vectorised code it shares them with computes."""
+    from vectorpilot.rotations import cross, quat_multiply
+
+    rng = np.random.default_rng(4)
+    a, b = uniform_quaternion(rng.random((200, 3))), uniform_quaternion(rng.random((200, 3)))
+    u, v = rng.normal(size=(200, 3)), rng.normal(size=(200, 3))
+    u[::7] = 0.0        # zero components: their signs too
+    v[::5, 1] = -0.0
+    assert np.stack([quat_multiply(x, y) for x, y in zip(a, b)]).tobytes() == quat_multiply(a, b).tobytes()
+    assert np.stack([cross(x, y) for x, y in zip(u, v)]).tobytes() == cross(u, v).tobytes()

@@ -147,3 +147,24 @@ def test_gains_load_from_yaml_and_reject_bad_fields(tmp_path):
     path.write_text("rate_p: [1, 2]\n")
     with pytest.raises(ConfigError, match="rate_p: expected 3 values"):
         load_yaml(PIDGains, path)
+
+
+@pytest.mark.parametrize("kind", ["quadcopter", "tiltrotor"])
+def test_the_wrench_matrix_is_the_vectorised_rotor_geometry_to_the_bit(kind):
+    """wrench_matrix (Python floats, for the PID's speed) against the rotor geometry in
+    numpy: d_i, then r_i x d_i + s_i (k_m/k_f) d_i, for tilts either side of zero."""
+    from vectorpilot.rotations import cross
+    from vectorpilot.vehicle import load_vehicle
+
+    params = load_vehicle(kind)
+    for tilt in np.random.default_rng(5).uniform(-1.0, 1.0, (50, 4)).tolist() + [[0.0, -0.0, 0.0, 0.0]]:
+        tilt = np.array(tilt)
+        s, c = np.sin(tilt), np.cos(tilt)
+        about_x = np.array([True, False, True, False])
+        axes = np.stack([np.where(about_x, 0.0, s), np.where(about_x, -s, 0.0), c], axis=1)
+        positions = np.zeros((4, 3))
+        positions[:, :2] = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]) * params.arm_length_m
+        spin = np.asarray(params.spin_directions, dtype=float)[:, None]
+        torques = cross(positions, axes) + spin * params.drag_torque_ratio_m * axes
+        expected = np.concatenate([axes, torques], axis=1).T
+        assert np.ascontiguousarray(wrench_matrix(params, tilt)).tobytes() == np.ascontiguousarray(expected).tobytes()

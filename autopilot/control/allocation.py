@@ -10,32 +10,27 @@ from __future__ import annotations
 
 import numpy as np
 
-from vectorpilot.rotations import cross
 from vectorpilot.vehicle import VehicleParams
 
 # Unit rotor positions (times arm length) and which axis each rotor tilts about.
-_ROTOR_XY = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
-_TILTS_ABOUT_X = np.array([True, False, True, False])
-
-
-def rotor_axes(tilt_rad: np.ndarray) -> np.ndarray:
-    """(4, 3) thrust directions in the body frame for the given tilt angles."""
-    s, c = np.sin(tilt_rad), np.cos(tilt_rad)
-    axes = np.zeros((4, 3))
-    axes[:, 0] = np.where(_TILTS_ABOUT_X, 0.0, s)
-    axes[:, 1] = np.where(_TILTS_ABOUT_X, -s, 0.0)
-    axes[:, 2] = c
-    return axes
+_ROTOR_XY = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
+_TILTS_ABOUT_X = (True, False, True, False)
 
 
 def wrench_matrix(params: VehicleParams, tilt_rad: np.ndarray) -> np.ndarray:
-    """(6, 4) map from rotor thrusts (N) to the body wrench [force (3); torque (3)]."""
-    axes = rotor_axes(tilt_rad)
-    positions = np.zeros((4, 3))
-    positions[:, :2] = _ROTOR_XY * params.arm_length_m
-    spin = np.asarray(params.spin_directions, dtype=float)[:, None]
-    torques = cross(positions, axes) + spin * params.drag_torque_ratio_m * axes
-    return np.concatenate([axes, torques], axis=1).T
+    """(6, 4) map from rotor thrusts (N) to the body wrench [force (3); torque (3)].
+
+    Python floats for the four columns (numpy costs more per call than the arithmetic on
+    3-vectors), each column the operations of the vectorised form in its order."""
+    sines, cosines = np.sin(tilt_rad).tolist(), np.cos(tilt_rad).tolist()
+    arm, ratio = params.arm_length_m, params.drag_torque_ratio_m
+    columns = []
+    for (ux, uy), about_x, spin, s, c in zip(_ROTOR_XY, _TILTS_ABOUT_X, params.spin_directions, sines, cosines):
+        d0, d1, d2 = (0.0, -s, c) if about_x else (s, 0.0, c)      # the rotor's thrust direction
+        p0, p1, p2 = ux * arm, uy * arm, 0.0                        # its position
+        k = float(spin) * ratio                                     # drag torque per newton, along d
+        columns.append((d0, d1, d2, p1 * d2 - p2 * d1 + k * d0, p2 * d0 - p0 * d2 + k * d1, p0 * d1 - p1 * d0 + k * d2))
+    return np.array(columns).T
 
 
 class Mixer:
@@ -58,10 +53,15 @@ class Mixer:
         arm = params.arm_length_m
         # Torque rows divided by the arm turn them into forces, so weights compare like with like.
         self._row_scale = np.sqrt(np.asarray(weights)) * np.array([1.0, 1 / arm, 1 / arm, 1 / arm])
+        self._rows_for, self._rows = b"", np.zeros((4, 4))   # the weighted rows, and the tilts they are for
 
     def allocate(self, thrust_z_n: float, torque_nm: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
         p = self.params
-        rows = wrench_matrix(p, tilt_rad)[[2, 3, 4, 5]] * self._row_scale[:, None]
+        key = tilt_rad.tobytes()
+        if key != self._rows_for:   # the quadcopter's tilts never change: its rows are computed once
+            self._rows = wrench_matrix(p, tilt_rad)[[2, 3, 4, 5]] * self._row_scale[:, None]
+            self._rows_for = key
+        rows = self._rows
         demand = np.array([thrust_z_n, *torque_nm]) * self._row_scale
         thrust = np.linalg.lstsq(rows, demand, rcond=None)[0]
         top = self.motor_share * p.thrust_max_n

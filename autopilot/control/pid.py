@@ -62,6 +62,9 @@ def load_gains(vehicle: str) -> PIDGains:
     return load_yaml(PIDGains, path)
 
 
+_PER_AXIS = ("position_p", "velocity_p", "velocity_i", "attitude_p", "max_rate_rads", "rate_p", "rate_i", "rate_d")
+
+
 class CascadedPID:
     """Position-holding cascaded PID for both airframes; integrators are its only state."""
 
@@ -71,6 +74,17 @@ class CascadedPID:
         self.mixer = Mixer(params)
         self.inertia = np.asarray(params.inertia_kgm2)
         self.reset()
+
+    @property
+    def gains(self) -> PIDGains:
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: PIDGains) -> None:
+        """Take new gains (a ground tool's PARAM_SET), with the per-axis ones as arrays once,
+        not on every update."""
+        self._gains = gains
+        self._axes = {name: np.asarray(getattr(gains, name), dtype=float) for name in _PER_AXIS}
 
     def degrade_motor(self, index: int, share: float) -> None:
         """Allocate around a motor that delivers only `share` of what it is commanded."""
@@ -97,21 +111,22 @@ class CascadedPID:
         tilt_yaw = g.yaw_tilt_share * torque[2]
         thrust = self.mixer.allocate(thrust_z, torque, tilt)
         target = tilt_targets(p, g.lateral_share * force_body[:2], tilt_yaw, thrust * np.cos(tilt))
-        rate = np.clip(g.tilt_p * (target - tilt), -p.tilt_rate_max_rads, p.tilt_rate_max_rads)
+        rate = _clip(g.tilt_p * (target - tilt), -p.tilt_rate_max_rads, p.tilt_rate_max_rads)
         return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=rate)
 
     def _acceleration(self, state: VehicleState, setpoint: Setpoint, dt: float) -> np.ndarray:
         g = self.gains
         max_xy = setpoint.max_speed_mps if setpoint.max_speed_mps > 0 else g.max_speed_xy_mps
-        velocity_sp = np.asarray(g.position_p) * (setpoint.position_m - state.position_m) + setpoint.velocity_mps
+        axes = self._axes
+        velocity_sp = axes["position_p"] * (setpoint.position_m - state.position_m) + setpoint.velocity_mps
         velocity_sp[:2] = _limit_norm(velocity_sp[:2], max_xy)
-        velocity_sp[2] = np.clip(velocity_sp[2], -g.max_speed_z_mps, g.max_speed_z_mps)
+        velocity_sp[2] = _clip(float(velocity_sp[2]), -g.max_speed_z_mps, g.max_speed_z_mps)
         error = velocity_sp - state.velocity_mps
         limit = g.velocity_integral_limit_mps2
-        self._velocity_integral = np.clip(self._velocity_integral + np.asarray(g.velocity_i) * error * dt, -limit, limit)
-        accel = np.asarray(g.velocity_p) * error + self._velocity_integral
+        self._velocity_integral = _clip(self._velocity_integral + axes["velocity_i"] * error * dt, -limit, limit)
+        accel = axes["velocity_p"] * error + self._velocity_integral
         accel[:2] = _limit_norm(accel[:2], g.max_accel_xy_mps2)
-        accel[2] = np.clip(accel[2], -g.max_accel_down_mps2, g.max_accel_up_mps2)
+        accel[2] = _clip(float(accel[2]), -g.max_accel_down_mps2, g.max_accel_up_mps2)
         return accel
 
     def _rate_setpoint(self, quat: np.ndarray, rot: np.ndarray, force_world: np.ndarray, yaw_rad: float) -> np.ndarray:
@@ -128,18 +143,27 @@ class CascadedPID:
         q_target = quat_multiply(q_reduced, np.array([math.cos(weighted), 0.0, 0.0, math.sin(weighted)]))
         q_error = quat_multiply(quat_conjugate(quat), q_target)
         axis_error = 2.0 * np.sign(q_error[0] if q_error[0] != 0 else 1.0) * q_error[1:]
-        rate_sp = np.asarray(g.attitude_p) * axis_error
-        return np.clip(rate_sp, -np.asarray(g.max_rate_rads), np.asarray(g.max_rate_rads))
+        rate_sp = self._axes["attitude_p"] * axis_error
+        top = self._axes["max_rate_rads"]
+        return _clip(rate_sp, -top, top)
 
     def _torque(self, rate: np.ndarray, rate_sp: np.ndarray, dt: float) -> np.ndarray:
         g = self.gains
         error = rate_sp - rate
         limit = g.rate_integral_limit_rads2
-        self._rate_integral = np.clip(self._rate_integral + np.asarray(g.rate_i) * error * dt, -limit, limit)
+        axes = self._axes
+        self._rate_integral = _clip(self._rate_integral + axes["rate_i"] * error * dt, -limit, limit)
         rate_change = np.zeros(3) if self._last_rate is None or dt <= 0 else (rate - self._last_rate) / dt
         self._last_rate = rate.copy()
-        angular_accel = np.asarray(g.rate_p) * error + self._rate_integral - np.asarray(g.rate_d) * rate_change
+        angular_accel = axes["rate_p"] * error + self._rate_integral - axes["rate_d"] * rate_change
         return self.inertia * angular_accel + cross(rate, self.inertia * rate)
+
+
+def _clip(x, lo, hi):
+    """np.clip's result (NaN passes through), without its wrapper's cost on 3-vectors and floats."""
+    if isinstance(x, float):
+        return min(max(x, lo), hi)
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 def _limit_norm(v: np.ndarray, limit: float) -> np.ndarray:
