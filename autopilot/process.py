@@ -162,8 +162,10 @@ class AutopilotProcess:
             if (core.frame is None or self.sim_link_lost) and now - self._last_hello_wall > HELLO_S:
                 sim.hello()  # where we are, for a simulator that starts (or restarts) after us
                 self._last_hello_wall = now
-            # just answered: poll briefly for the next frame (lockstep's comes in a few hundred µs) before sleeping in select()
-            frame = sim.poll_frame(self.options.spin_s if just_answered else 0.0) if core.frame is not None else None
+            # just answered: poll briefly for the next frame (lockstep's comes in a few hundred µs) before sleeping
+            # in select(); in real time it is a period away
+            spin_s = self.options.spin_s if just_answered and not self.options.realtime else 0.0
+            frame = sim.poll_frame(spin_s) if core.frame is not None else None
             just_answered = False
             readable = [] if frame is not None else self._wait_for_input(now)
             if frame is None and sim.sock in readable:

@@ -89,7 +89,7 @@ class SimClient:
         """The newest complete frame waiting on the socket, polling for up to `spin_s` without sleeping.
 
         Polling a little before sleeping in select() keeps the core awake for the lockstep
-        answer (about 0.3 ms away), which saves the wake-up latency of two processes per tick.
+        answer (a few tenths of a millisecond away), which saves the wake-up latency of two processes per tick.
         Older frames drained on the way are counted in `passed_over` (ticks the loop missed)."""
         newest, count = None, 0
         give_up = time.perf_counter() + spin_s

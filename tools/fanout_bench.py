@@ -117,9 +117,11 @@ def running_ray(cpus: int, temp_dir: Path):
     port = free_port()
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     ray = str(Path(sys.executable).with_name("ray"))
-    head = subprocess.Popen([ray, "start", "--head", "--block", "--port", str(port), "--node-ip-address", "127.0.0.1",
-                             "--num-cpus", str(cpus), "--include-dashboard", "false", "--temp-dir", str(temp_dir / "ray")],
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    output = temp_dir / "ray-start.log"
+    with output.open("w") as log:
+        head = subprocess.Popen([ray, "start", "--head", "--block", "--port", str(port), "--node-ip-address", "127.0.0.1",
+                                 "--num-cpus", str(cpus), "--include-dashboard", "false", "--temp-dir", str(temp_dir / "ray")],
+                                env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
         while True:
@@ -128,11 +130,14 @@ def running_ray(cpus: int, temp_dir: Path):
                     break
             except OSError:
                 if head.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError("ray start --head did not come up") from None
+                    said = output.read_text().strip().splitlines()[-5:]
+                    raise RuntimeError(f"ray start --head on port {port} did not come up (exit code {head.poll()}): "
+                                       + " | ".join(said)) from None
                 time.sleep(0.2)
         yield f"127.0.0.1:{port}"
     finally:
-        os.killpg(head.pid, signal.SIGKILL)
+        with contextlib.suppress(ProcessLookupError):   # a head that failed has ended its session already
+            os.killpg(head.pid, signal.SIGKILL)
         head.wait()
 
 
