@@ -45,8 +45,8 @@ ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
 # In lockstep each end polls this long for the other's answer (a few hundred microseconds away)
 # before sleeping, which saves a wake-up per message; 0 where flights outnumber the cores. The
-# tilt-rotor's autopilot answers about 320 us of CPU after its frame, past the 300 us this was:
-# the simulator slept on nearly every tick (README, Performance).
+# tilt-rotor's autopilot answers about 320 us of CPU after its frame, past the 300 us this was,
+# so the simulator's poll ran out before the answer came (README, Performance).
 LOCKSTEP_SPIN_S = 0.001
 _NAN21 = (float("nan"),) * 21
 _ZEROS32 = (0.0,) * 32
