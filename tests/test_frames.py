@@ -7,7 +7,7 @@ import pytest
 
 from vectorpilot.frames import (GeodeticOrigin, enu_to_ned, flu_to_frd, ned_to_enu, quat_enu_flu_to_ned_frd,
                                 quat_ned_frd_to_enu_flu)
-from vectorpilot.rotations import euler_to_quat, matrix_to_euler, quat_to_matrix, uniform_quaternion
+from vectorpilot.rotations import cross, euler_to_quat, matrix_to_euler, quat_multiply, quat_to_matrix, uniform_quaternion
 
 
 def test_world_vectors_swap_north_east_and_flip_up():
@@ -66,8 +66,6 @@ def test_single_vector_conversions_equal_the_batched_ones():
 def test_one_quaternion_product_and_cross_product_are_the_batched_ones_to_the_bit():
     """The one-vector paths (Python floats) give the batch's bits: the PID, which takes
     them, flies as the vectorised code it shares them with computes."""
-    from vectorpilot.rotations import cross, quat_multiply
-
     rng = np.random.default_rng(4)
     a, b = uniform_quaternion(rng.random((200, 3))), uniform_quaternion(rng.random((200, 3)))
     u, v = rng.normal(size=(200, 3)), rng.normal(size=(200, 3))

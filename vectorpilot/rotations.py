@@ -20,22 +20,8 @@ def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
     q = np.asarray(quat, dtype=np.float64)
     if q.shape == (4,):
         return _one_matrix(*q.tolist())
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    x2, y2, z2 = x + x, y + y, z + z
-    xx, yy, zz = x * x2, y * y2, z * z2
-    xy, xz, yz = x * y2, x * z2, y * z2
-    wx, wy, wz = w * x2, w * y2, w * z2
-    out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1.0 - (yy + zz)
-    out[..., 0, 1] = xy - wz
-    out[..., 0, 2] = xz + wy
-    out[..., 1, 0] = xy + wz
-    out[..., 1, 1] = 1.0 - (xx + zz)
-    out[..., 1, 2] = yz - wx
-    out[..., 2, 0] = xz - wy
-    out[..., 2, 1] = yz + wx
-    out[..., 2, 2] = 1.0 - (xx + yy)
-    return out
+    rows = quat_to_rows(q[..., 0], q[..., 1], q[..., 2], q[..., 3])
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
 
 
 def _one_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
@@ -45,8 +31,8 @@ def _one_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
 
 
 def quat_to_rows(w: float, x: float, y: float, z: float) -> tuple[tuple[float, float, float], ...]:
-    """The rows of quat_to_matrix of one quaternion, as Python floats (for per-tick code that
-    stays in floats)."""
+    """The rows of quat_to_matrix: of one quaternion as Python floats (for per-tick code that
+    stays in floats), or of a batch given its component arrays; one formula for both."""
     x2, y2, z2 = x + x, y + y, z + z
     xx, yy, zz = x * x2, y * y2, z * z2
     xy, xz, yz = x * y2, x * z2, y * z2
@@ -100,37 +86,31 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b of (..., 4) quaternions."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    if a.shape == (4,) == b.shape:
-        return np.array(_one_product(*a.tolist(), *b.tolist()))
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
+    if a.shape == (4,) == b.shape:   # Python floats: numpy's cost per call is most of the time on 4-vectors
+        return np.array(_product(*a.tolist(), *b.tolist()))
+    parts = _product(a[..., 0], a[..., 1], a[..., 2], a[..., 3], b[..., 0], b[..., 1], b[..., 2], b[..., 3])
+    return np.stack(parts, axis=-1)   # every component mixes a and b: one broadcast shape
 
 
-def _one_product(aw, ax, ay, az, bw, bx, by, bz) -> list[float]:
-    """One Hamilton product in Python floats: the batch's arithmetic in its order, so the same
-    bits, without numpy's cost per call on 4-vectors."""
-    return [aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw]
+def _product(aw, ax, ay, az, bw, bx, by, bz):
+    """The Hamilton product's components, of floats or of arrays: one formula, so one
+    quaternion and a batch give the same bits."""
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis; numpy.cross costs ten times more on 3-vectors."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    if a.shape == (3,) == b.shape:
-        (a0, a1, a2), (b0, b1, b2) = a.tolist(), b.tolist()
-        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+    if a.shape == (3,) == b.shape:   # Python floats, as quat_multiply
+        return np.array(_cross(*a.tolist(), *b.tolist()))
+    return np.stack(_cross(a[..., 0], a[..., 1], a[..., 2], b[..., 0], b[..., 1], b[..., 2]), axis=-1)
+
+
+def _cross(a0, a1, a2, b0, b1, b2):
+    """The cross product's components, of floats or of arrays (one formula, as `_product`)."""
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
