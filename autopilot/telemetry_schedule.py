@@ -5,6 +5,7 @@ from __future__ import annotations
 from autopilot.telemetry import STREAMS
 
 MIN_INTERVAL_S = 0.01   # one control tick
+CLOCK_TOLERANCE_S = 0.5e-6   # frames tell time in whole microseconds: a due time is met within rounding of its sum
 
 
 class TelemetrySchedule:
@@ -15,12 +16,14 @@ class TelemetrySchedule:
         self.reset()
 
     def reset(self) -> None:
-        """Everything due at once (a new flight, or a restarted simulator whose clock went back)."""
-        self._next_due = {msg_id: 0.0 for msg_id in STREAMS}
+        """Every stream due within its first ticks (a new flight, or a restarted simulator whose
+        clock went back), one tick apart in STREAMS' order: the 10 Hz streams then go out on
+        ticks of their own, instead of all on one tick that takes the time of several."""
+        self._next_due = {msg_id: k * MIN_INTERVAL_S for k, msg_id in enumerate(STREAMS)}
 
     def due(self, time_s: float) -> list[int]:
         """The streams due at `time_s`, each scheduled again one interval later."""
-        due = [m for m, t in self._next_due.items() if time_s >= t and self.intervals[m] > 0]
+        due = [m for m, t in self._next_due.items() if time_s >= t - CLOCK_TOLERANCE_S and self.intervals[m] > 0]
         for msg_id in due:
             self._next_due[msg_id] = time_s + self.intervals[msg_id]
         return due

@@ -6,12 +6,15 @@ import socket
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.summary import AutopilotSummary
+from autopilot.telemetry import STREAMS
+from autopilot.telemetry_schedule import TelemetrySchedule
 from vectorpilot_cli.harness import launch
 from vectorpilot.ground_station import GroundError, GroundStation
 from vectorpilot.mission import NAV_WAYPOINT, MissionItem
@@ -100,6 +103,16 @@ def test_message_intervals_change_the_stream_rate(vehicle):
     slow = rate()
     assert fast == pytest.approx(50, rel=0.2) and slow == pytest.approx(5, rel=0.3)
     ack_of(link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, 0)
+
+
+def test_telemetry_streams_keep_their_exact_rates_and_the_fast_ones_go_out_on_ticks_of_their_own():
+    schedule, sent, per_tick = TelemetrySchedule(), Counter(), Counter()
+    for tick in range(60_000):  # ten simulated minutes at 100 Hz, on the frames' whole-microsecond clock
+        due = schedule.due(tick * 10_000 * 1e-6)
+        sent.update(due)
+        per_tick[len(due)] += 1
+    assert sent == {msg_id: round(600 / interval) for msg_id, (_, interval) in STREAMS.items()}
+    assert max(per_tick) <= 2   # the four 10 Hz streams never share a tick
 
 
 def test_a_bad_mission_is_refused_with_its_code_and_the_old_one_kept(vehicle):
