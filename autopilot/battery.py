@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
-
 from vectorpilot.config import param
 from vectorpilot.messages import ActuatorCommand
 
@@ -27,7 +25,7 @@ class Battery:
 
     def update(self, command: ActuatorCommand, armed: bool, dt: float) -> None:
         if armed:
-            share = float(np.sum(command.thrust_n)) / self.hover_thrust_n / 4
+            share = sum(command.thrust_n.tolist()) / self.hover_thrust_n / 4   # np.sum's order, in floats
             self.current_a = 0.5 + self.settings.hover_current_a * max(share, 0.0) ** 1.5
         else:
             self.current_a = 0.0

@@ -200,7 +200,8 @@ class FlightCore:
     def status(self) -> VehicleStatus:
         """The snapshot telemetry reports: what the autopilot believes, as PX4 reports its estimate."""
         state, nav, battery = self.state, self.navigator, self.battery
-        throttle = float(np.mean(state.rotor_thrust_n)) / self.params.thrust_max_n
+        thrusts = state.rotor_thrust_n.tolist()   # np.mean's sum and division, in floats
+        throttle = sum(thrusts) / len(thrusts) / self.params.thrust_max_n
         return VehicleStatus(state=state, armed=self.armed, mode=nav.mode, landed=nav.landed, home_m=nav.home_m,
                              origin=self.origin, mission_seq=nav.current, mission_total=len(nav.items),
                              mission_state=self.mission_state(), armable=not self.armed and self.preflight_problem() is None,

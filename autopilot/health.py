@@ -125,7 +125,7 @@ class ActuatorHealth:
         return findings
 
     def _servos(self, command: ActuatorCommand, state: VehicleState, dt: float, airborne: bool) -> list[Finding]:
-        p, tilt = self.params, [float(v) for v in state.tilt_rad]
+        p, tilt = self.params, state.tilt_rad.tolist()
         findings = []
         if self._sent is not None:
             sent_tilt, sent_rate = self._sent

@@ -349,12 +349,13 @@ class Navigator:
     def _update_landed(self, state: VehicleState, dt: float, descending: bool) -> bool:
         """Landed detection; True on the tick of touchdown."""
         s = self.settings
-        low = state.position_m[2] - self.home_m[2] < s.landed_height_m and norm(state.velocity_mps) < 0.3
-        down = abs(state.velocity_mps[2]) < s.landed_vertical_speed_mps and (
-            self.weight_n is None or float(np.sum(state.rotor_thrust_n)) < s.landed_thrust_share * self.weight_n)
+        height = float(state.position_m[2]) - float(self.home_m[2])   # floats: this runs every tick
+        low = height < s.landed_height_m and norm(state.velocity_mps) < 0.3
+        down = abs(float(state.velocity_mps[2])) < s.landed_vertical_speed_mps and (
+            self.weight_n is None or sum(state.rotor_thrust_n.tolist()) < s.landed_thrust_share * self.weight_n)
         if not (low and descending and down):
             self._landed_for = 0.0
-            if self.landed and self._armed and state.position_m[2] - self.home_m[2] > s.landed_height_m:
+            if self.landed and self._armed and height > s.landed_height_m:
                 self.landed = False
             return False
         self._landed_for += dt

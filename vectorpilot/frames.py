@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from vectorpilot.rotations import matrix_to_euler, quat_multiply, quat_to_matrix
+from vectorpilot.rotations import matrix_to_euler, quat_multiply, quat_to_matrix, quat_to_rows, rows_to_euler
 
 # NED <- ENU is a half turn about (1, 1, 0)/sqrt(2); FLU <- FRD a half turn about x.
 _Q_NED_ENU = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])
@@ -85,7 +85,10 @@ class GeodeticOrigin:
 
 def euler_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
     """Internal attitude -> MAVLink's roll, pitch, yaw (rad; yaw 0 = north, clockwise positive)."""
-    return matrix_to_euler(quat_to_matrix(quat_enu_flu_to_ned_frd(q_enu_flu)))
+    q_ned_frd = quat_enu_flu_to_ned_frd(q_enu_flu)
+    if q_ned_frd.ndim == 1:
+        return np.array(rows_to_euler(*quat_to_rows(*q_ned_frd.tolist())))
+    return matrix_to_euler(quat_to_matrix(q_ned_frd))
 
 
 def yaw_from_heading_deg(heading_deg: float) -> float:

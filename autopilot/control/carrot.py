@@ -4,16 +4,24 @@ the goal")."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
 def carrot(position_m: np.ndarray, target_m: np.ndarray, max_distance_m: float) -> np.ndarray:
-    """The point on the way to `target_m` at most `max_distance_m` from `position_m`."""
-    offset = np.asarray(target_m, dtype=float) - np.asarray(position_m, dtype=float)
-    distance = float(np.linalg.norm(offset))
+    """The point on the way to `target_m` at most `max_distance_m` from `position_m`.
+
+    In Python floats (the navigator moves its carrot twice a tick); the length is summed as
+    np.linalg.norm sums a 3-vector's squares, so the point is the one numpy gave, to the bit."""
+    here = np.asarray(position_m, dtype=float).tolist()
+    there = np.asarray(target_m, dtype=float).tolist()
+    offset = [t - p for t, p in zip(there, here)]
+    distance = math.sqrt(sum(o * o for o in offset))
     if distance <= max_distance_m:
-        return np.asarray(target_m, dtype=float).copy()
-    return np.asarray(position_m, dtype=float) + offset * (max_distance_m / distance)
+        return np.array(there)
+    scale = max_distance_m / distance
+    return np.array([p + o * scale for p, o in zip(here, offset)])
 
 
 def carrots(position_m: np.ndarray, target_m: np.ndarray, max_distance_m) -> np.ndarray:
