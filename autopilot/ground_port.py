@@ -20,7 +20,7 @@ from typing import Callable, Iterator
 
 from vectorpilot import signing
 from vectorpilot.simlink import new_mavlink
-from vectorpilot.simlink_codec import parse_datagram
+from vectorpilot.simlink_codec import pack_object, parse_datagram
 
 GCS_PORT = 14550
 API_PORT = 14540
@@ -123,8 +123,9 @@ class GroundPort:
         return list(dict.fromkeys([*self.targets, *self.peers]))
 
     def send(self, msg, address: tuple | None = None) -> None:
-        """One message to `address`, or to every target and peer."""
-        packet = msg.pack(self.mav)
+        """One message to `address`, or to every target and peer: one packet, with the next
+        sequence number (ground tools count a gap in them as lost packets)."""
+        packet = pack_object(self.mav, msg)
         if self.on_traffic:
             self.on_traffic("out", msg)
         for destination in [address] if address is not None else self.destinations():

@@ -54,6 +54,21 @@ def test_heartbeat_says_px4_with_custom_modes_and_the_version_has_honest_capabil
     assert not version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
 
 
+def test_a_ground_tool_counts_no_lost_packets_on_a_clean_link(vehicle):
+    _, link = vehicle
+    conn = link.conn   # pymavlink's counters, which MAVProxy's `link` reports: a gap in the sequence numbers is loss
+    assert link.recv(None, 1.0) is not None   # the last packet counted is one of the autopilot's own
+    counted, lost, unreadable = conn.mav_count, conn.mav_loss, 0
+    msg = None
+    while conn.mav_count - counted < 150 or msg.get_type().startswith("UNKNOWN"):
+        msg = conn.recv_match(blocking=True, timeout=1.0)
+        assert msg is not None
+        unreadable += msg.get_type().startswith("UNKNOWN")
+    # CURRENT_MODE is not in this receiver's dialect: pymavlink cannot say whose it is, and sees
+    # its sequence number as a gap in the autopilot's. Nothing else may leave one.
+    assert conn.mav_loss - lost == unreadable
+
+
 def test_unknown_and_malformed_commands_get_an_answer_and_the_link_stays_up(vehicle):
     processes, link = vehicle
     assert ack_of(link, 31999) == mavlink.MAV_RESULT_UNSUPPORTED
