@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from vectorpilot.frames import (GeodeticOrigin, enu_to_ned, flu_to_frd, ned_to_enu, quat_enu_flu_to_ned_frd,
+from vectorpilot.frames import (GeodeticOrigin, euler_ned_frd, enu_to_ned, flu_to_frd, ned_to_enu, quat_enu_flu_to_ned_frd,
                                 quat_ned_frd_to_enu_flu)
-from vectorpilot.rotations import cross, euler_to_quat, matrix_to_euler, quat_multiply, quat_to_matrix, uniform_quaternion
+from vectorpilot.rotations import (cross, euler_to_quat, matrix_to_euler, quat_multiply, quat_to_matrix, quat_to_rows,
+                                   rows_to_euler, uniform_quaternion)
 
 
 def test_world_vectors_swap_north_east_and_flip_up():
@@ -73,3 +74,14 @@ def test_one_quaternion_product_and_cross_product_are_the_batched_ones_to_the_bi
     v[::5, 1] = -0.0
     assert np.stack([quat_multiply(x, y) for x, y in zip(a, b)]).tobytes() == quat_multiply(a, b).tobytes()
     assert np.stack([cross(x, y) for x, y in zip(u, v)]).tobytes() == cross(u, v).tobytes()
+
+
+def test_one_attitudes_euler_angles_are_the_batched_ones_to_the_bit():
+    """Telemetry's ATTITUDE takes one attitude's angles in Python floats (`rows_to_euler`); a
+    batch takes numpy's (`matrix_to_euler`): the same angles to the bit."""
+    q = uniform_quaternion(np.random.default_rng(5).random((500, 3)))
+    q[::50] = [math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)]   # level: the zeros, and the clip's edge
+    one = np.array([rows_to_euler(*quat_to_rows(*x.tolist())) for x in q])
+    assert one.tobytes() == matrix_to_euler(quat_to_matrix(q)).tobytes()
+    assert np.stack([euler_ned_frd(x) for x in q]).tobytes() == \
+        np.stack([matrix_to_euler(quat_to_matrix(quat_enu_flu_to_ned_frd(x))) for x in q]).tobytes()

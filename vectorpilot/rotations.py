@@ -45,14 +45,13 @@ def quat_to_rows(w: float, x: float, y: float, z: float) -> tuple[tuple[float, f
 def matrix_to_euler(rot: np.ndarray) -> np.ndarray:
     """(..., 3, 3) -> (..., 3) roll, pitch, yaw (Z-Y-X, the paper's psi-theta-phi), radians."""
     r = np.asarray(rot)
-    if r.shape == (3, 3):   # one matrix (telemetry, every tenth of a second): in Python floats
-        return np.array(rows_to_euler(*r.tolist()))
     return np.stack(_euler(r[..., 0, 0], r[..., 1, 0], r[..., 2, 0], r[..., 2, 1], r[..., 2, 2],
                            np.arctan2, np.arcsin, lambda v: np.clip(v, -1.0, 1.0)), axis=-1)
 
 
 def rows_to_euler(row0, row1, row2) -> tuple[float, float, float]:
-    """matrix_to_euler of one matrix given as its rows of Python floats (`quat_to_rows`)."""
+    """matrix_to_euler of one matrix given as its rows of Python floats (`quat_to_rows`), for
+    per-tick code that stays in floats (telemetry's attitude and headings)."""
     return _euler(row0[0], row1[0], row2[0], row2[1], row2[2], math.atan2, math.asin, lambda v: min(max(v, -1.0), 1.0))
 
 
