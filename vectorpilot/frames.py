@@ -51,7 +51,7 @@ def quat_enu_flu_to_ned_frd(q: np.ndarray) -> np.ndarray:
     """Attitude body(FLU)->world(ENU) as the MAVLink attitude body(FRD)->world(NED), (w, x, y, z)."""
     q = np.asarray(q, dtype=np.float64)
     if q.ndim == 1:  # q_NED_ENU * q * q_FLU_FRD written out
-        w, x, y, z = (float(c) for c in q)
+        w, x, y, z = q.tolist()
         sign = _SQRT_HALF if w + z > 0 else -_SQRT_HALF
         return np.array((sign * (w + z), sign * (x + y), sign * (x - y), sign * (w - z)))
     out = quat_multiply(quat_multiply(_Q_NED_ENU, q), _Q_FLU_FRD)

@@ -211,20 +211,20 @@ def _frame(parts: dict, has_tilt: bool) -> SensorFrame:
     if not 0.9 < norm < 1.1:
         raise SimLinkError(f"ODOMETRY.q is not a unit quaternion (norm {norm:.3f})")
     source, sign = _FROM_WIRE
-    internal = values[source] * sign
+    internal = values[source] * sign   # this frame's own array: its fields are views of it, each its own slice
     actuators = internal[_ACTUATORS]
     time_usec = int(odometry[0])
     state = VehicleState(
         time_s=time_usec * 1e-6,
-        position_m=internal[_POSITION].copy(),
-        velocity_mps=internal[_VELOCITY].copy(),
+        position_m=internal[_POSITION],
+        velocity_mps=internal[_VELOCITY],
         quaternion_wxyz=quat_ned_frd_to_enu_flu(quat / norm),
-        angular_velocity_rads=internal[_RATES].copy(),
-        tilt_rad=actuators[4:8].copy() if has_tilt else NO_TILT,
-        rotor_thrust_n=actuators[0:4].copy(),
+        angular_velocity_rads=internal[_RATES],
+        tilt_rad=actuators[4:8] if has_tilt else NO_TILT,
+        rotor_thrust_n=actuators[0:4],
     )
-    return SensorFrame(time_usec=time_usec, state=state, specific_force_mps2=internal[_ACC].copy(),
-                       angular_rate_rads=internal[_GYRO].copy(), magnetic_field_gauss=internal[_MAG].copy(),
+    return SensorFrame(time_usec=time_usec, state=state, specific_force_mps2=internal[_ACC],
+                       angular_rate_rads=internal[_GYRO], magnetic_field_gauss=internal[_MAG],
                        pressure_hpa=float(values[_PRESSURE]))
 
 
