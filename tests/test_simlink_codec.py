@@ -77,6 +77,29 @@ def test_packets_are_byte_identical_to_pymavlinks(case, seq, system, component):
     assert mav.seq == (seq + 1) % 256  # as MAVLink.send counts
 
 
+NUMERIC_LAYOUTS = [layout for layout in map(codec._class_layout, mavlink.mavlink_map.values()) if layout is not None]
+
+
+@settings(max_examples=600, deadline=None)
+@given(layout_and_values(NUMERIC_LAYOUTS), st.integers(0, 255))
+def test_any_numbers_only_message_object_packs_to_pymavlinks_bytes(case, seq):
+    """The ground link packs its telemetry, acks and mission replies through `pack_object`."""
+    layout, values = case
+    msg = message_of(layout, values)
+    mav = sender(seq)
+    assert codec.pack_object(mav, msg) == msg.pack(sender(seq)) and mav.seq == (seq + 1) % 256
+
+
+def test_text_and_signed_messages_are_packed_by_pymavlink_and_count_up_too():
+    text = mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, b"hello", 0, 0)
+    assert codec.pack_object(sender(7), text) == text.pack(sender(7))
+    signer, reference = sender(9), sender(9)
+    for mav in (signer, reference):
+        mav.signing.secret_key, mav.signing.sign_outgoing, mav.signing.timestamp = bytes(range(32)), True, 1
+    heartbeat = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3)
+    assert codec.pack_object(signer, heartbeat) == heartbeat.pack(reference) and signer.seq == 10
+
+
 def test_an_all_zero_payload_keeps_one_byte_as_pymavlink_does():
     layout = codec.HIL_ACTUATOR_CONTROLS
     values = (0,) * len(field_codes(layout))

@@ -100,9 +100,30 @@ def pack(mav: mavlink.MAVLink, layout: Layout, *values) -> bytes:
     return _MAGIC_BYTE + covered + _CRC.pack(mcrf4xx(covered + layout.crc_extra))
 
 
+_CLASS_LAYOUTS: dict[type, Layout | None] = {}
+
+
+def _class_layout(message_class) -> Layout | None:
+    """The layout of a pymavlink message class whose fields are all numbers; None for one with
+    text (pymavlink encodes its strings)."""
+    if message_class not in _CLASS_LAYOUTS:
+        unpacker = getattr(message_class, "unpacker", None)
+        numeric = unpacker is not None and "s" not in unpacker.format
+        _CLASS_LAYOUTS[message_class] = Layout.of(message_class) if numeric else None
+    return _CLASS_LAYOUTS[message_class]
+
+
 def pack_object(mav: mavlink.MAVLink, msg) -> bytes:
-    """A pymavlink message packed by pymavlink, for messages without a layout here; the
-    sequence number advances as for `pack`."""
+    """A pymavlink message as the bytes `msg.pack(mav)` gives, with the sequence number advanced
+    as for `pack`. Numbers-only messages take `pack` (the ground link's telemetry: pymavlink's
+    header objects and byte loops were a quarter of a message's cost); text, a signing sender
+    or values the layout does not take go through pymavlink itself."""
+    layout = None if mav.signing.sign_outgoing else _class_layout(type(msg))
+    if layout is not None:
+        try:
+            return pack(mav, layout, *layout.wire_values(msg))
+        except (struct.error, TypeError):
+            pass   # pymavlink's own packing says what is wrong with them, or takes them its way
     data = msg.pack(mav)
     _take_seq(mav)
     return data
