@@ -77,11 +77,18 @@ def test_packets_are_byte_identical_to_pymavlinks(case, seq, system, component):
     assert mav.seq == (seq + 1) % 256  # as MAVLink.send counts
 
 
-NUMERIC_LAYOUTS = [layout for layout in map(codec._class_layout, mavlink.mavlink_map.values()) if layout is not None]
+NUMERIC_LAYOUTS = {layout.name: layout for layout in map(codec._class_layout, mavlink.mavlink_map.values())
+                   if layout is not None}
+
+
+@st.composite
+def numbers_only_message(draw):
+    layout = NUMERIC_LAYOUTS[draw(st.sampled_from(sorted(NUMERIC_LAYOUTS)))]   # drawn by name: a short repr
+    return layout, draw(wire_values(layout))
 
 
 @settings(max_examples=600, deadline=None)
-@given(layout_and_values(NUMERIC_LAYOUTS), st.integers(0, 255))
+@given(numbers_only_message(), st.integers(0, 255))
 def test_any_numbers_only_message_object_packs_to_pymavlinks_bytes(case, seq):
     """The ground link packs its telemetry, acks and mission replies through `pack_object`."""
     layout, values = case
