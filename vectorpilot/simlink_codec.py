@@ -15,6 +15,7 @@ behave as they always did. Decoded fields are tuples in wire order (`Layout.inde
 from __future__ import annotations
 
 import dataclasses
+import functools
 import struct
 
 from fastcrc.crc16 import mcrf4xx
@@ -100,17 +101,12 @@ def pack(mav: mavlink.MAVLink, layout: Layout, *values) -> bytes:
     return _MAGIC_BYTE + covered + _CRC.pack(mcrf4xx(covered + layout.crc_extra))
 
 
-_CLASS_LAYOUTS: dict[type, Layout | None] = {}
-
-
+@functools.cache
 def _class_layout(message_class) -> Layout | None:
     """The layout of a pymavlink message class whose fields are all numbers; None for one with
     text (pymavlink encodes its strings)."""
-    if message_class not in _CLASS_LAYOUTS:
-        unpacker = getattr(message_class, "unpacker", None)
-        numeric = unpacker is not None and "s" not in unpacker.format
-        _CLASS_LAYOUTS[message_class] = Layout.of(message_class) if numeric else None
-    return _CLASS_LAYOUTS[message_class]
+    unpacker = getattr(message_class, "unpacker", None)
+    return Layout.of(message_class) if unpacker is not None and "s" not in unpacker.format else None
 
 
 def pack_object(mav: mavlink.MAVLink, msg) -> bytes:
