@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from vectorpilot.small_vectors import clip
+
 
 def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions -> (..., 3, 3) rotation matrices R_{B/E} (body to world).
@@ -45,19 +47,19 @@ def quat_to_rows(w: float, x: float, y: float, z: float) -> tuple[tuple[float, f
 def matrix_to_euler(rot: np.ndarray) -> np.ndarray:
     """(..., 3, 3) -> (..., 3) roll, pitch, yaw (Z-Y-X, the paper's psi-theta-phi), radians."""
     r = np.asarray(rot)
-    return np.stack(_euler(r[..., 0, 0], r[..., 1, 0], r[..., 2, 0], r[..., 2, 1], r[..., 2, 2],
-                           np.arctan2, np.arcsin, lambda v: np.clip(v, -1.0, 1.0)), axis=-1)
+    return np.stack(_euler(r[..., 0, 0], r[..., 1, 0], r[..., 2, 0], r[..., 2, 1], r[..., 2, 2], np.arctan2, np.arcsin),
+                    axis=-1)
 
 
 def rows_to_euler(row0, row1, row2) -> tuple[float, float, float]:
     """matrix_to_euler of one matrix given as its rows of Python floats (`quat_to_rows`), for
     per-tick code that stays in floats (telemetry's attitude and headings)."""
-    return _euler(row0[0], row1[0], row2[0], row2[1], row2[2], math.atan2, math.asin, lambda v: min(max(v, -1.0), 1.0))
+    return _euler(row0[0], row1[0], row2[0], row2[1], row2[2], math.atan2, math.asin)
 
 
-def _euler(r00, r10, r20, r21, r22, atan2, asin, clip_unit):
+def _euler(r00, r10, r20, r21, r22, atan2, asin):
     """The Z-Y-X angles from the five entries they need; one formula for floats and arrays."""
-    return atan2(r21, r22), -asin(clip_unit(r20)), atan2(r10, r00)
+    return atan2(r21, r22), -asin(clip(r20, -1.0, 1.0)), atan2(r10, r00)
 
 
 def euler_to_quat(euler: np.ndarray) -> np.ndarray:

@@ -1,5 +1,6 @@
 """Lengths of one small vector in Python floats, for the checks a tick makes on 2- and
-3-vectors: numpy's cost per call (a few microseconds here) is most of the time they take."""
+3-vectors, and a clip for floats and small arrays alike: numpy's cost per call (a few
+microseconds here) is most of the time they take."""
 
 from __future__ import annotations
 
@@ -21,3 +22,11 @@ def distance(a: np.ndarray, b: np.ndarray) -> float:
 def max_abs_difference(a: np.ndarray, b: np.ndarray) -> float:
     """The largest difference of any component (the infinity norm of a - b)."""
     return max(abs(x - y) for x, y in zip(a.tolist(), b.tolist()))
+
+
+def clip(x, lo, hi):
+    """np.clip's result (NaN passes through): a float in Python's min and max, an array in
+    numpy's minimum and maximum, without np.clip's wrapper."""
+    if isinstance(x, float):
+        return min(max(x, lo), hi)
+    return np.minimum(np.maximum(x, lo), hi)

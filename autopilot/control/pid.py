@@ -25,6 +25,7 @@ from autopilot.control.allocation import Mixer, tilt_targets
 from vectorpilot.config import load_yaml, param
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.rotations import cross, quat_conjugate, quat_multiply, quat_to_matrix
+from vectorpilot.small_vectors import clip
 from vectorpilot.vehicle import GRAVITY_MPS2, VehicleParams
 
 GAINS_DIR = Path(__file__).resolve().parent.parent / "config"
@@ -111,7 +112,7 @@ class CascadedPID:
         tilt_yaw = g.yaw_tilt_share * torque[2]
         thrust = self.mixer.allocate(thrust_z, torque, tilt)
         target = tilt_targets(p, g.lateral_share * force_body[:2], tilt_yaw, thrust * np.cos(tilt))
-        rate = _clip(g.tilt_p * (target - tilt), -p.tilt_rate_max_rads, p.tilt_rate_max_rads)
+        rate = clip(g.tilt_p * (target - tilt), -p.tilt_rate_max_rads, p.tilt_rate_max_rads)
         return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=rate)
 
     def _acceleration(self, state: VehicleState, setpoint: Setpoint, dt: float) -> np.ndarray:
@@ -120,13 +121,13 @@ class CascadedPID:
         axes = self._axes
         velocity_sp = axes["position_p"] * (setpoint.position_m - state.position_m) + setpoint.velocity_mps
         velocity_sp[:2] = _limit_norm(velocity_sp[:2], max_xy)
-        velocity_sp[2] = _clip(float(velocity_sp[2]), -g.max_speed_z_mps, g.max_speed_z_mps)
+        velocity_sp[2] = clip(float(velocity_sp[2]), -g.max_speed_z_mps, g.max_speed_z_mps)
         error = velocity_sp - state.velocity_mps
         limit = g.velocity_integral_limit_mps2
-        self._velocity_integral = _clip(self._velocity_integral + axes["velocity_i"] * error * dt, -limit, limit)
+        self._velocity_integral = clip(self._velocity_integral + axes["velocity_i"] * error * dt, -limit, limit)
         accel = axes["velocity_p"] * error + self._velocity_integral
         accel[:2] = _limit_norm(accel[:2], g.max_accel_xy_mps2)
-        accel[2] = _clip(float(accel[2]), -g.max_accel_down_mps2, g.max_accel_up_mps2)
+        accel[2] = clip(float(accel[2]), -g.max_accel_down_mps2, g.max_accel_up_mps2)
         return accel
 
     def _rate_setpoint(self, quat: np.ndarray, rot: np.ndarray, force_world: np.ndarray, yaw_rad: float) -> np.ndarray:
@@ -145,25 +146,18 @@ class CascadedPID:
         axis_error = 2.0 * np.sign(q_error[0] if q_error[0] != 0 else 1.0) * q_error[1:]
         rate_sp = self._axes["attitude_p"] * axis_error
         top = self._axes["max_rate_rads"]
-        return _clip(rate_sp, -top, top)
+        return clip(rate_sp, -top, top)
 
     def _torque(self, rate: np.ndarray, rate_sp: np.ndarray, dt: float) -> np.ndarray:
         g = self.gains
         error = rate_sp - rate
         limit = g.rate_integral_limit_rads2
         axes = self._axes
-        self._rate_integral = _clip(self._rate_integral + axes["rate_i"] * error * dt, -limit, limit)
+        self._rate_integral = clip(self._rate_integral + axes["rate_i"] * error * dt, -limit, limit)
         rate_change = np.zeros(3) if self._last_rate is None or dt <= 0 else (rate - self._last_rate) / dt
         self._last_rate = rate.copy()
         angular_accel = axes["rate_p"] * error + self._rate_integral - axes["rate_d"] * rate_change
         return self.inertia * angular_accel + cross(rate, self.inertia * rate)
-
-
-def _clip(x, lo, hi):
-    """np.clip's result (NaN passes through), without its wrapper's cost on 3-vectors and floats."""
-    if isinstance(x, float):
-        return min(max(x, lo), hi)
-    return np.minimum(np.maximum(x, lo), hi)
 
 
 def _limit_norm(v: np.ndarray, limit: float) -> np.ndarray:
