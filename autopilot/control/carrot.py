@@ -4,24 +4,22 @@ the goal")."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from vectorpilot.small_vectors import distance
 
 
 def carrot(position_m: np.ndarray, target_m: np.ndarray, max_distance_m: float) -> np.ndarray:
     """The point on the way to `target_m` at most `max_distance_m` from `position_m`.
 
-    In Python floats (the navigator moves its carrot twice a tick); the length is summed as
-    np.linalg.norm sums a 3-vector's squares, so the point is the one numpy gave, to the bit."""
-    here = np.asarray(position_m, dtype=float).tolist()
-    there = np.asarray(target_m, dtype=float).tolist()
-    offset = [t - p for t, p in zip(there, here)]
-    distance = math.sqrt(sum(o * o for o in offset))
-    if distance <= max_distance_m:
-        return np.array(there)
-    scale = max_distance_m / distance
-    return np.array([p + o * scale for p, o in zip(here, offset)])
+    In Python floats (the navigator moves its carrot twice a tick); `distance` sums the squares
+    as np.linalg.norm sums a 3-vector's, so the point is the one numpy gave, to the bit."""
+    here, there = np.asarray(position_m, dtype=float), np.asarray(target_m, dtype=float)
+    length = distance(there, here)
+    if length <= max_distance_m:
+        return there.copy()
+    scale = max_distance_m / length
+    return np.array([p + (t - p) * scale for p, t in zip(here.tolist(), there.tolist())])
 
 
 def carrots(position_m: np.ndarray, target_m: np.ndarray, max_distance_m) -> np.ndarray:
