@@ -29,14 +29,19 @@ def test_the_embedded_rays_workers_run_at_the_commands_priority_not_below_it():
     assert niceness == [os.nice(0)] * 4
 
 
-def test_closing_the_embedded_ray_leaves_none_of_its_processes_running():
-    """The close kills the autoscaler monitor outright before Ray's shutdown: nothing of the
-    embedded Ray (its daemons, its workers) may outlive the command."""
-    from ray._private import worker
+def test_the_embedded_ray_starts_no_cluster_daemons_and_leaves_none_of_its_processes_running():
+    """A single fixed node starts no autoscaler monitor and no log monitor (each a second of
+    CPU at every command's start), and nothing of it (its daemons, its workers) may outlive the
+    command."""
+    from ray._private import ray_constants, worker
 
     with FanOut(workers=2) as fanout:
         workers = set(fanout.map(os.getpid, [()] * 4))
-        daemons = {info.process.pid for infos in worker._global_node.all_processes.values() for info in infos}
+        started = dict(worker._global_node.all_processes)
+        daemons = {info.process.pid for infos in started.values() for info in infos}
+    assert ray_constants.PROCESS_TYPE_RAYLET in started
+    assert ray_constants.PROCESS_TYPE_MONITOR not in started
+    assert ray_constants.PROCESS_TYPE_LOG_MONITOR not in started
     assert daemons and workers
     deadline = time.monotonic() + 20.0
     while (alive := [pid for pid in daemons | workers if _running(pid)]) and time.monotonic() < deadline:

@@ -15,6 +15,7 @@ An exception in a job is raised again in the caller as itself.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import socket
@@ -97,8 +98,9 @@ class FanOut:
         try:
             if self.embedded:
                 # "local": a Ray of this command's own, even where `ray start` left one running.
-                ray.init(address="local", num_cpus=self.workers or machine_cpus(), _node_ip_address="127.0.0.1",
-                         **quiet)
+                with _without_cluster_daemons():
+                    ray.init(address="local", num_cpus=self.workers or machine_cpus(), _node_ip_address="127.0.0.1",
+                             **quiet)
             else:
                 ray.init(address=self.address, logging_level=logging.ERROR, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -197,11 +199,34 @@ def _result(ref):
         raise
 
 
+@contextlib.contextmanager
+def _without_cluster_daemons():
+    """Inside: a head node Ray starts has no autoscaler monitor and no log monitor (`ray start
+    --no-monitor --include-log-monitor false`, which ray.init does not take). A single fixed-size
+    node has nothing to scale, and with log_to_driver off no log lines to forward. Ray's start is
+    CPU-bound here, each daemon a Python process importing Ray: without the two, an embedded
+    Ray's start, two tasks and stop took a median of 4.25 s against 5.63 (six runs each,
+    alternating). Where a later Ray lays its node out otherwise, it starts as ray.init has it."""
+    from ray._private import node as ray_node
+
+    original = ray_node.Node.__init__
+
+    def lean_head(node, ray_params, *args, head: bool = False, **kwargs):
+        if head and hasattr(ray_params, "no_monitor") and hasattr(ray_params, "include_log_monitor"):
+            ray_params.no_monitor, ray_params.include_log_monitor = True, False
+        original(node, ray_params, *args, head=head, **kwargs)
+
+    ray_node.Node.__init__ = lean_head
+    try:
+        yield
+    finally:
+        ray_node.Node.__init__ = original
+
+
 def _stop_autoscaler_monitor() -> None:
-    """Kill the embedded Ray's autoscaler monitor outright. A single fixed-size node has nothing
-    to autoscale, and on SIGTERM the monitor takes Ray's full one-second grace period to exit:
-    without this, that second was most of `ray.shutdown()` (1.0 of 1.35 s). Where a later Ray
-    keeps its node elsewhere, the plain shutdown still stops the monitor."""
+    """Kill the embedded Ray's autoscaler monitor outright, where one was started after all (a
+    later Ray's layout, `_without_cluster_daemons`): on SIGTERM the monitor takes Ray's full
+    one-second grace period to exit, which was most of `ray.shutdown()` (1.0 of 1.35 s)."""
     from ray._private import worker
 
     node = getattr(worker, "_global_node", None)
