@@ -109,6 +109,18 @@ def _percent(value: float, baseline: float) -> str:
     return f"{100 * (value - baseline) / baseline:+.1f}% of the pool's wall time"
 
 
+RAY_WORKER_PORTS = range(10002, 20000)   # `ray start`'s default --min-worker-port .. --max-worker-port
+RAY_FIXED_PORTS = (6379, 8265, 52365)     # its default GCS, dashboard and dashboard agent ports
+
+
+def _head_port() -> int:
+    """A free port for the head's GCS that none of Ray's own defaults claims: `ray start` refuses
+    a --port inside its worker ports (this bench once drew 14386)."""
+    while (port := free_port()) in RAY_WORKER_PORTS or port in RAY_FIXED_PORTS:
+        pass
+    return port
+
+
 @contextlib.contextmanager
 def running_ray(cpus: int, temp_dir: Path):
     """`ray start --head --block` on this machine, loopback only (node address 127.0.0.1), in a
