@@ -126,7 +126,7 @@ def running_ray(cpus: int, temp_dir: Path):
     """`ray start --head --block` on this machine, loopback only (node address 127.0.0.1), in a
     session of its own, so that stopping it ends its processes and no other Ray on the machine
     (a plain `ray stop` would stop them all); yields its address."""
-    port = free_port()
+    port = _head_port()
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     ray = str(Path(sys.executable).with_name("ray"))
     output = temp_dir / "ray-start.log"
