@@ -58,6 +58,18 @@ def test_non_finite_policy_output_hands_over_to_the_pid_in_the_same_tick():
     assert np.all(np.isfinite(decision.command.thrust_n)) and np.all(np.isfinite(decision.command.tilt_rate_rads))
 
 
+def test_a_policy_whose_own_output_is_not_finite_hands_over_to_the_pid_and_the_flight_goes_on():
+    """Not injected: the network itself gives NaN (an ONNX graph can, whatever its file checks)."""
+    sup = supervisor()
+    run(sup, 100)
+    sup.policy.actor._w["out.bias"] = np.full(PARAMS.n_actuators, np.nan)
+    decision = sup.update(hovering(), SETPOINT, DT, 0.0)
+    assert decision.controller == PID and decision.switched
+    assert decision.reason == "policy output not finite"
+    assert np.all(np.isfinite(decision.command.thrust_n)) and np.all(np.isfinite(decision.command.tilt_rate_rads))
+    assert all(d.controller == PID for d in run(sup, 10))
+
+
 def test_leaving_the_envelope_switches_and_the_policy_returns_only_after_the_hysteresis():
     sup = supervisor()
     run(sup, 100)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from vectorpilot.messages import ActuatorCommand
 from vectorpilot.vehicle import VehicleParams
 
 
@@ -51,9 +50,3 @@ def scale_action(action: np.ndarray, params: VehicleParams, thrust_range: str = 
                             params.thrust_max_n)
     tilt_rate = a[..., 4:8] * params.tilt_rate_max_rads
     return thrust, tilt_rate
-
-
-def command_from_action(action: np.ndarray, params: VehicleParams, thrust_range: str = PAPER_THRUST) -> ActuatorCommand:
-    """One vehicle's ActuatorCommand from a validated policy action."""
-    thrust, tilt_rate = scale_action(check_action(action, params.n_actuators), params, thrust_range)
-    return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt_rate)

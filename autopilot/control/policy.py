@@ -31,9 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.control.trim import SetpointTrim, TrimSettings
-from vectorpilot.action import PAPER_THRUST, THRUST_RANGES, command_from_action
+from vectorpilot.action import PAPER_THRUST, THRUST_RANGES, scale_action
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.observation import PAPER, ObservationLayout, observe
+from vectorpilot.small_vectors import clip
 from vectorpilot.vehicle import VehicleParams
 
 POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
@@ -337,14 +338,17 @@ class PolicyController:
         if self.trim is not None:
             setpoint = self.trim.update(state, setpoint, dt)
         self.last_observation = observe(state, setpoint, self.layout, self.history, self.delay_periods)
-        self.last_action = self.actor(self.last_observation)
+        action = self.actor(self.last_observation)
+        if self.inject_non_finite:
+            action = np.full(self.actor.act_dim, np.nan)
+        self.last_action = action
         if self.layout.action_history:
             self.history[1:] = self.history[:-1]
-            self.history[0] = np.clip(self.last_action, -1.0, 1.0)
-        if self.inject_non_finite:
-            self.last_action = np.full(self.actor.act_dim, np.nan)
-            return ActuatorCommand(thrust_n=np.full(4, np.nan), tilt_rate_rads=np.full(self.params.n_actuators - 4, np.nan))
-        return command_from_action(self.last_action, self.params, self.actor.thrust_range)
+            self.history[0] = clip(action, -1.0, 1.0)
+        # A non-finite action scales to a non-finite command, which the supervisor hands to the PID
+        # (`check_action` would raise instead); the actors give float64 of the vehicle's width.
+        thrust, tilt_rate = scale_action(action, self.params, self.actor.thrust_range)
+        return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt_rate)
 
 
 def load_actor(path: str | Path) -> NumpyActor | OnnxActor:
