@@ -30,9 +30,9 @@ def test_the_embedded_rays_workers_run_at_the_commands_priority_not_below_it():
 
 
 def test_the_embedded_ray_starts_no_cluster_daemons_and_leaves_none_of_its_processes_running():
-    """A single fixed node starts no autoscaler monitor and no log monitor (each a second of
-    CPU at every command's start), and nothing of it (its daemons, its workers) may outlive the
-    command."""
+    """A single fixed node starts no autoscaler monitor, no log monitor and no dashboard API
+    server (each a second of CPU at every command's start), and nothing of it (its daemons, its
+    workers) may outlive the command."""
     from ray._private import ray_constants, worker
 
     with FanOut(workers=2) as fanout:
@@ -42,6 +42,7 @@ def test_the_embedded_ray_starts_no_cluster_daemons_and_leaves_none_of_its_proce
     assert ray_constants.PROCESS_TYPE_RAYLET in started
     assert ray_constants.PROCESS_TYPE_MONITOR not in started
     assert ray_constants.PROCESS_TYPE_LOG_MONITOR not in started
+    assert ray_constants.PROCESS_TYPE_DASHBOARD not in started
     assert daemons and workers
     deadline = time.monotonic() + 20.0
     while (alive := [pid for pid in daemons | workers if _running(pid)]) and time.monotonic() < deadline:

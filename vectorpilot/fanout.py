@@ -201,26 +201,34 @@ def _result(ref):
 
 @contextlib.contextmanager
 def _without_cluster_daemons():
-    """Inside: a head node Ray starts has no autoscaler monitor and no log monitor (`ray start
-    --no-monitor --include-log-monitor false`, which ray.init does not take). A single fixed-size
-    node has nothing to scale, and with log_to_driver off no log lines to forward. Ray's start is
-    CPU-bound here, each daemon a Python process importing Ray: without the two, an embedded
-    Ray's start, two tasks and stop took a median of 4.25 s against 5.63 (six runs each,
-    alternating). Where a later Ray lays its node out otherwise, it starts as ray.init has it."""
+    """Inside: a head node Ray starts has no autoscaler monitor, no log monitor and no dashboard
+    API server. `ray start` has switches for the first two (--no-monitor, --include-log-monitor
+    false), ray.init none; the API server it starts even with include_dashboard=False, and goes
+    on without when that server fails to start, which is the state this leaves it in. A single
+    fixed-size node has nothing to scale, with log_to_driver off no log lines to forward, and
+    nobody asks its state or jobs API (the command's own node, on loopback). Ray's start is
+    CPU-bound here, each of the three a Python process importing Ray: start and first tasks took
+    a median of 4.88 s with all three, 3.55 s without the monitors and 2.93 s without the server
+    too (tools/fanout_bench.py tasks, each step against the one before in the same hour). Where a
+    later Ray lays its node out otherwise, it starts as ray.init has it."""
     from ray._private import node as ray_node
 
-    original = ray_node.Node.__init__
+    original, api_server = ray_node.Node.__init__, ray_node.Node.start_api_server
 
     def lean_head(node, ray_params, *args, head: bool = False, **kwargs):
         if head and hasattr(ray_params, "no_monitor") and hasattr(ray_params, "include_log_monitor"):
             ray_params.no_monitor, ray_params.include_log_monitor = True, False
         original(node, ray_params, *args, head=head, **kwargs)
 
+    def no_api_server(node, *args, **kwargs):
+        node._webui_url = None
+
     ray_node.Node.__init__ = lean_head
+    ray_node.Node.start_api_server = no_api_server
     try:
         yield
     finally:
-        ray_node.Node.__init__ = original
+        ray_node.Node.__init__, ray_node.Node.start_api_server = original, api_server
 
 
 def _stop_autoscaler_monitor() -> None:
