@@ -211,9 +211,13 @@ def _without_cluster_daemons():
     a median of 4.88 s with all three, 3.55 s without the monitors and 2.93 s without the server
     too (tools/fanout_bench.py tasks, each step against the one before in the same hour). Where a
     later Ray lays its node out otherwise, it starts as ray.init has it."""
-    from ray._private import node as ray_node
+    try:
+        from ray._private import node as ray_node
 
-    original, api_server = ray_node.Node.__init__, ray_node.Node.start_api_server
+        original, api_server = ray_node.Node.__init__, ray_node.Node.start_api_server
+    except (ImportError, AttributeError):
+        yield   # a Ray laid out otherwise: its node as ray.init starts it
+        return
 
     def lean_head(node, ray_params, *args, head: bool = False, **kwargs):
         if head and hasattr(ray_params, "no_monitor") and hasattr(ray_params, "include_log_monitor"):
