@@ -67,8 +67,6 @@ class FanOut:
         if self._started_here:
             import ray
 
-            if self.embedded:
-                _stop_autoscaler_monitor()
             ray.shutdown()
             self._started_here = False
 
@@ -209,8 +207,9 @@ def _without_cluster_daemons():
     nobody asks its state or jobs API (the command's own node, on loopback). Ray's start is
     CPU-bound here, each of the three a Python process importing Ray: start and first tasks took
     a median of 4.88 s with all three, 3.55 s without the monitors and 2.93 s without the server
-    too (tools/fanout_bench.py tasks, each step against the one before in the same hour). Where a
-    later Ray lays its node out otherwise, it starts as ray.init has it."""
+    too (tools/fanout_bench.py tasks, each step against the one before in the same hour). The
+    monitor also made the stop a second longer: on SIGTERM it takes Ray's whole grace period.
+    Where a later Ray lays its node out otherwise, it starts (and stops) as ray.init has it."""
     try:
         from ray._private import node as ray_node
 
@@ -233,17 +232,6 @@ def _without_cluster_daemons():
         yield
     finally:
         ray_node.Node.__init__, ray_node.Node.start_api_server = original, api_server
-
-
-def _stop_autoscaler_monitor() -> None:
-    """Kill the embedded Ray's autoscaler monitor outright, where one was started after all (a
-    later Ray's layout, `_without_cluster_daemons`): on SIGTERM the monitor takes Ray's full
-    one-second grace period to exit, which was most of `ray.shutdown()` (1.0 of 1.35 s)."""
-    from ray._private import worker
-
-    node = getattr(worker, "_global_node", None)
-    if node is not None and hasattr(node, "kill_monitor"):
-        node.kill_monitor(check_alive=False)
 
 
 def _check_reachable(address: str) -> None:
