@@ -36,6 +36,7 @@ from sitl.physics import VehicleBatch
 from vectorpilot.action import check_action, scale_action
 from vectorpilot.observation import ROTATION, build_observation
 from vectorpilot.rotations import euler_to_quat, quat_multiply
+from vectorpilot.small_vectors import clip
 from vectorpilot.vehicle import VehicleParams, load_vehicle
 
 ENV_IDS = {"quadcopter": "VectorPilot/QuadHover-v0", "tiltrotor": "VectorPilot/TiltHover-v0"}
@@ -179,7 +180,7 @@ class HoverBatch:
 
     def step(self, action: np.ndarray):
         a = check_action(action, self.params.n_actuators).reshape(self.n, self.params.n_actuators)
-        clipped = np.minimum(np.maximum(a, -1.0), 1.0)   # np.clip's bits, without its Python wrapper's cost
+        clipped = clip(a, -1.0, 1.0)
         applied = a
         if self._flight:
             self.pipeline[:, 1:] = self.pipeline[:, :-1]

@@ -16,6 +16,7 @@ from vectorpilot.action import FULL_THRUST, PAPER_THRUST
 from vectorpilot.config import ConfigError, param
 from vectorpilot.observation import E_OMEGA, E_P, E_V, PAPER, ROTATION, ObservationLayout, heading_error_rad
 from vectorpilot.rotations import euler_to_quat, quat_multiply, uniform_quaternion
+from vectorpilot.small_vectors import clip
 
 # Row-major indices of R[2, 0], R[2, 1], R[2, 2] inside the observation.
 _R20, _R21, _R22 = ROTATION.start + 6, ROTATION.start + 7, ROTATION.start + 8
@@ -116,7 +117,7 @@ def reward_terms(task: HoverTask, obs: np.ndarray, action: np.ndarray, layout: O
     has_tilt = obs.shape[-1] > layout.dim(False)
     distance = distance_to_goal(obs) if distance_m is None else distance_m
     roll = np.arctan2(obs[..., _R21], obs[..., _R22])
-    pitch = np.arcsin(np.minimum(np.maximum(obs[..., _R20], -1.0), 1.0))   # np.clip's bits, cheaper
+    pitch = np.arcsin(clip(obs[..., _R20], -1.0, 1.0))
     terms = {
         "alive": np.full(obs.shape[:-1], task.beta),
         "action": -task.alpha_a * _norm(action),

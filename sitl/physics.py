@@ -18,6 +18,7 @@ import numpy as np
 from sitl.faults import FaultConfig, Randomisation
 from sitl.model import build_model
 from vectorpilot.messages import NO_TILT, VehicleState
+from vectorpilot.small_vectors import clip
 from vectorpilot.vehicle import ROTORS, VehicleParams
 
 # Named slices of qpos / qvel (free joint first, then the four tilt hinges).
@@ -242,7 +243,7 @@ class VehicleBatch:
         if p.has_tilt:
             faulty_rows = np.flatnonzero(self.faulty_servos.any(axis=1)) if self._any_faulty else ()
             if len(faulty_rows):
-                rate = np.minimum(np.maximum(tilt_rate_rads, -p.tilt_rate_max_rads), p.tilt_rate_max_rads)
+                rate = clip(tilt_rate_rads, -p.tilt_rate_max_rads, p.tilt_rate_max_rads)
                 accept = np.ones((self.n, 4), dtype=bool)
                 for i in faulty_rows:
                     draw = self.rngs[i].random(4) < self.faults.servo_accept_probability

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vectorpilot.small_vectors import clip
 from vectorpilot.vehicle import VehicleParams
 
 
@@ -39,14 +40,13 @@ def scale_action(action: np.ndarray, params: VehicleParams, thrust_range: str = 
 
     Actions outside [-1, 1] are clipped first: the policy's Gaussian samples may exceed it.
     """
-    a = np.minimum(np.maximum(action, -1.0), 1.0)   # np.clip's bits, without its Python wrapper's cost
+    a = clip(action, -1.0, 1.0)
     if thrust_range == FULL_THRUST:
         rotor = a[..., :4]
         span = np.where(rotor > 0.0, params.thrust_max_n - params.hover_thrust_n, params.hover_thrust_n - params.thrust_min_n)
         thrust = np.maximum(params.hover_thrust_n + rotor * span, params.thrust_min_n)
     else:
         half_range = (params.thrust_max_n - params.thrust_min_n) / 2.0
-        thrust = np.minimum(np.maximum(params.hover_thrust_n + a[..., :4] * half_range, params.thrust_min_n),
-                            params.thrust_max_n)
+        thrust = clip(params.hover_thrust_n + a[..., :4] * half_range, params.thrust_min_n, params.thrust_max_n)
     tilt_rate = a[..., 4:8] * params.tilt_rate_max_rads
     return thrust, tilt_rate
