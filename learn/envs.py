@@ -86,6 +86,11 @@ class HoverBatch:
         self.failed_starts: collections.deque[dict] = collections.deque(maxlen=FAILED_STARTS_KEPT)
         self.noise_rng = np.random.default_rng()  # the per-step noise of the whole batch (one draw a step)
         self._rows = np.arange(n)
+        self._gusts = conditions.gust_force_g > 0
+        self.steady_push_n = np.zeros((n, 3))   # the episode's constant disturbance, beneath its push
+        self.gust_n = np.zeros((n, 3))          # the episode's push (`FlightConditions.gust_force_g`)
+        self.gust_from = np.zeros(n, dtype=np.int64)
+        self._gust_steps = max(1, round(conditions.gust_duration_s / self.dt_s))
 
     def seed(self, i: int, seed: int | None) -> None:
         self.rngs[i] = seeding.np_random(seed)[0]
@@ -121,6 +126,8 @@ class HoverBatch:
                 self.delay[i] = rng.integers(0, c.delay_steps_max + 1)
                 self.bias[i] = sensing_bias(c, rng)
                 self.vehicles.push_n[i] = rng.standard_normal(3) * c.disturbance_force_g * self.params.mass_kg * 9.81
+                if self._gusts:
+                    self._draw_gust(i, rng)
             self.goal_end[i] = goal
             self.goal[i] = start["position_m"] if self.goal_step_m[i] else goal
             self.vehicles.reset(i, **start)
@@ -129,6 +136,15 @@ class HoverBatch:
             self.steps[i] = 0
             self.episodes[i] += 1
         return self.observe()
+
+    def _draw_gust(self, i: int, rng: np.random.Generator) -> None:
+        """Episode `i`'s push: up to `gust_force_g` m g, level, any direction, from a step of its first half."""
+        c = self.conditions
+        self.steady_push_n[i] = self.vehicles.push_n[i]
+        force = rng.random() * c.gust_force_g * self.params.mass_kg * 9.81
+        direction = rng.random() * 2.0 * np.pi
+        self.gust_n[i] = (force * np.cos(direction), force * np.sin(direction), 0.0)
+        self.gust_from[i] = rng.integers(0, max(1, self.task.max_steps // 2))
 
     def observe(self) -> np.ndarray:
         v = self.vehicles
@@ -189,6 +205,9 @@ class HoverBatch:
             self.history[:, 1:] = self.history[:, :-1]
             self.history[:, 0] = clipped
         thrust, tilt_rate = scale_action(applied, self.params, self.conditions.thrust_range)
+        if self._gusts:
+            pushing = (self.steps >= self.gust_from) & (self.steps < self.gust_from + self._gust_steps)
+            np.add(self.steady_push_n, pushing[:, None] * self.gust_n, out=self.vehicles.push_n)
         self.vehicles.step(thrust, tilt_rate, self.task.control_substeps)
         self.steps += 1
         if self._moving:

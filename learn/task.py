@@ -173,6 +173,10 @@ class FlightConditions:
     rate_noise_rads: float = param(0.0, unit="rad/s", lo=0.0, hi=10.0, doc="observed body rates: bias and white noise std")
     tilt_noise_rad: float = param(0.0, unit="rad", lo=0.0, hi=1.0, doc="observed tilt angles: white noise std")
     disturbance_force_g: float = param(0.0, lo=0.0, hi=1.0, doc="a constant force per episode, std as a fraction of m g (RLtools: 1/20)")
+    gust_force_g: float = param(0.0, lo=0.0, hi=2.0, doc="a push per episode: a level force of up to this fraction "
+                                "of m g (uniform), in a random direction, for gust_duration_s from a random step of the "
+                                "episode's first half, as `sitl --gust` pushes a flight (0: none)")
+    gust_duration_s: float = param(0.5, unit="s", lo=0.01, hi=10.0, doc="how long a training push lasts")
     dynamics_spread: float = param(0.0, lo=0.0, hi=0.5, doc="mass, inertia, motor lag and thrust gain each drawn in 1 +- this")
     takeoff_fraction: float = param(0.0, lo=0.0, hi=1.0, doc="episodes that start at rest on the ground with the goal above")
     landing_fraction: float = param(0.0, lo=0.0, hi=1.0, doc="episodes that start low with the goal at or under the ground")

@@ -149,3 +149,17 @@ def test_fly_refuses_an_unknown_mission_naming_the_bundled_ones(tmp_path):
     assert line == "fly: nowhere: no such file and no bundled mission of that name " \
                    "(bundled: headings, hover, paper_tour, square, survey)"
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", [["fly", "square"], ["bench", "flights", "--controllers", "policy"]])
+def test_a_flight_asked_to_fly_a_missing_or_other_vehicles_policy_is_refused_before_it_starts(tmp_path, command):
+    from autopilot.control.policy import shipped_policy
+
+    missing = tmp_path / "policy.npz"
+    error = one_line_error(run([*VECTORPILOT, *command, "--vehicle", "tiltrotor", "--policy", str(missing),
+                                "--out", str(tmp_path / "out")]))
+    assert str(missing) in error and "no such policy file" in error
+    error = one_line_error(run([*VECTORPILOT, *command, "--vehicle", "tiltrotor", "--policy",
+                                str(shipped_policy("quadcopter")), "--out", str(tmp_path / "out")]))
+    assert "policy drives 4 actuators, the tiltrotor has 8" in error
+    assert not (tmp_path / "out").exists()

@@ -101,6 +101,29 @@ def test_an_action_reaches_the_rotors_only_after_the_episode_delay():
     np.testing.assert_array_equal(observed[2][:, 26:30], 1.0)    # three steps back: the full-thrust one
 
 
+def test_a_training_push_is_level_and_acts_for_its_duration_from_a_step_of_the_episodes_first_half():
+    task = HoverTask(max_steps=100)
+    pushed, calm = (HoverBatch(load_vehicle("quadcopter"), task, 1, FaultConfig(), Randomisation(),
+                               FlightConditions(action_history=1, gust_force_g=g, gust_duration_s=0.2)) for g in (0.6, 0.0))
+    for b in (pushed, calm):
+        b.seed(0, 7)
+        b.reset_envs([0])
+        b.vehicles.reset(0, position_m=task.goal_m)      # at rest on the goal, at hover thrust
+    mass_g = pushed.params.mass_kg * 9.81
+    push, start = pushed.gust_n[0].copy(), int(pushed.gust_from[0])
+    assert 0.0 < np.linalg.norm(push) <= 0.6 * mass_g and push[2] == 0.0 and 0 <= start < 50
+    applied = []
+    for _ in range(start + 20):
+        for b in (pushed, calm):
+            b.step(np.zeros((1, 4)))
+        applied.append(pushed.vehicles.push_n[0].copy())
+    assert all(np.all(f == 0.0) for f in applied[:start])
+    np.testing.assert_array_equal(applied[start:], np.tile(push, (20, 1)))
+    gained = pushed.vehicles.velocity_mps[0] - calm.vehicles.velocity_mps[0]
+    expected = push / pushed.params.mass_kg * 0.2     # F / m over the push's 0.2 s
+    assert np.linalg.norm(gained[:2] - expected[:2]) < 0.2 * np.linalg.norm(expected)
+
+
 def test_with_the_delay_input_each_episode_sees_the_delay_its_actions_fly_through():
     b = batch("tiltrotor", n=8, delay_steps_max=4, delay_input=True)
     layout = b.layout

@@ -227,14 +227,18 @@ def markdown(rows: list[dict], command: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from autopilot.control.policy import PolicyError
     from vectorpilot.missionfile import MissionFileError, find_mission
+    from vectorpilot_cli.subcommands.fly import check_policy_file
 
-    for mission in args.missions:
-        try:
+    try:
+        for mission in args.missions:
             find_mission(mission)
-        except MissionFileError as exc:
-            print(f"bench flights: {exc}", file=sys.stderr)
-            return 2
+        for vehicle in args.vehicle or VEHICLES:
+            check_policy_file(args.policy if "policy" in args.controllers else None, vehicle)
+    except (MissionFileError, PolicyError) as exc:
+        print(f"bench flights: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out)
     cases = grid(args)
     command = "vectorpilot bench flights " + " ".join(_flags_of(args))

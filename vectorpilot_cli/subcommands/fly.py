@@ -62,14 +62,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         f"{FOXGLOVE_PORT}; passed through as `vectorpilot autopilot --foxglove PORT`)")
 
 
+def check_policy_file(path: str | None, vehicle: str) -> None:
+    """Load the policy a flight is asked to fly, as the autopilot will, so that a missing, broken or
+    other vehicle's file is refused before the processes start: the autopilot itself flies the PID
+    instead (a vehicle keeps flying), and the flight would pass for the policy's."""
+    if path:
+        from autopilot.control import make_controller
+        from vectorpilot.vehicle import load_vehicle
+
+        make_controller(load_vehicle(vehicle), "policy", path)
+
+
 def run(args: argparse.Namespace) -> int:
+    from autopilot.control.policy import PolicyError
     from vectorpilot.ground_station import GroundError, GroundStation
     from vectorpilot.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH
     from vectorpilot.missionfile import MissionFileError, find_mission, load_mission
 
     try:
         mission = load_mission(find_mission(args.mission))
-    except MissionFileError as exc:
+        check_policy_file(args.policy if args.controller == "policy" else None, args.vehicle)
+    except (MissionFileError, PolicyError) as exc:
         print(f"fly: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
