@@ -76,12 +76,16 @@ def test_one_quaternion_product_and_cross_product_are_the_batched_ones_to_the_bi
     assert np.stack([cross(x, y) for x, y in zip(u, v)]).tobytes() == cross(u, v).tobytes()
 
 
-def test_one_attitudes_euler_angles_are_the_batched_ones_to_the_bit():
-    """Telemetry's ATTITUDE takes one attitude's angles in Python floats (`rows_to_euler`); a
-    batch takes numpy's (`matrix_to_euler`): the same angles to the bit."""
+def test_one_attitudes_euler_angles_are_the_batched_ones_within_an_ulp():
+    """Telemetry's ATTITUDE takes one attitude's angles in Python floats (`rows_to_euler`, libm's
+    atan2 and asin); a batch takes numpy's (`matrix_to_euler`). The same formula: on an AVX2 CPU the
+    same bits, but on AVX-512 numpy's SIMD arctan2 and arcsin differ from libm's by an ulp on about
+    8% of inputs. MAVLink and the ULog carry the angles as float32, where that ulp is gone."""
     q = uniform_quaternion(np.random.default_rng(5).random((500, 3)))
     q[::50] = [math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)]   # level: the zeros, and the clip's edge
     one = np.array([rows_to_euler(*quat_to_rows(*x.tolist())) for x in q])
-    assert one.tobytes() == matrix_to_euler(quat_to_matrix(q)).tobytes()
-    assert np.stack([euler_ned_frd(x) for x in q]).tobytes() == \
-        np.stack([matrix_to_euler(quat_to_matrix(quat_enu_flu_to_ned_frd(x))) for x in q]).tobytes()
+    np.testing.assert_array_max_ulp(one, matrix_to_euler(quat_to_matrix(q)), maxulp=1)
+    np.testing.assert_array_max_ulp(np.stack([euler_ned_frd(x) for x in q]),
+                                    np.stack([matrix_to_euler(quat_to_matrix(quat_enu_flu_to_ned_frd(x))) for x in q]),
+                                    maxulp=1)
+    assert np.array_equal(one.astype(np.float32), matrix_to_euler(quat_to_matrix(q)).astype(np.float32))
