@@ -37,7 +37,7 @@ from vectorpilot.action import check_action, scale_action
 from vectorpilot.observation import ROTATION, build_observation
 from vectorpilot.rotations import euler_to_quat, quat_multiply
 from vectorpilot.small_vectors import clip
-from vectorpilot.vehicle import VehicleParams, load_vehicle
+from vectorpilot.vehicle import GRAVITY_MPS2, VehicleParams, load_vehicle
 
 ENV_IDS = {"quadcopter": "VectorPilot/QuadHover-v0", "tiltrotor": "VectorPilot/TiltHover-v0"}
 
@@ -125,7 +125,7 @@ class HoverBatch:
                 self.goal_yaw[i] = yaw
                 self.delay[i] = rng.integers(0, c.delay_steps_max + 1)
                 self.bias[i] = sensing_bias(c, rng)
-                self.vehicles.push_n[i] = rng.standard_normal(3) * c.disturbance_force_g * self.params.mass_kg * 9.81
+                self.vehicles.push_n[i] = rng.standard_normal(3) * c.disturbance_force_g * self.params.mass_kg * GRAVITY_MPS2
                 if self._gusts:
                     self._draw_gust(i, rng)
             self.goal_end[i] = goal
@@ -141,7 +141,7 @@ class HoverBatch:
         """Episode `i`'s push: up to `gust_force_g` m g, level, any direction, from a step of its first half."""
         c = self.conditions
         self.steady_push_n[i] = self.vehicles.push_n[i]
-        force = rng.random() * c.gust_force_g * self.params.mass_kg * 9.81
+        force = rng.random() * c.gust_force_g * self.params.mass_kg * GRAVITY_MPS2
         direction = rng.random() * 2.0 * np.pi
         self.gust_n[i] = (force * np.cos(direction), force * np.sin(direction), 0.0)
         self.gust_from[i] = rng.integers(0, max(1, self.task.max_steps // 2))
@@ -186,7 +186,7 @@ class HoverBatch:
         pending = self.pipeline[:, :c.delay_steps_max] * (self._pending < self.delay[:, None])[..., None]
         delay = np.zeros((self.n, c.delay_steps_max + 1))
         delay[self._rows, self.delay] = 1.0
-        force_std = max(c.disturbance_force_g, 1e-3) * self.params.mass_kg * 9.81
+        force_std = max(c.disturbance_force_g, 1e-3) * self.params.mass_kg * GRAVITY_MPS2
         return np.concatenate([pending.reshape(self.n, -1), delay, self.vehicles.push_n / force_std,
                                (self.vehicles.dynamics_scale - 1.0) / max(c.dynamics_spread, 1e-3)], axis=1)
 

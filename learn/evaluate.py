@@ -135,12 +135,12 @@ REPORT_SEEDS = range(0, 200)              # ...and report on these, which played
 
 
 def hover_score(params: VehicleParams, make_controller, seeds, fanout: FanOut | None = None,
-                conditions: TrialConditions = TrialConditions()) -> dict:
-    """The hover target on `seeds` of the paper's training start distribution (goal (0, 0, 5)):
-    starts reached within 0.2 m inside 1500 steps, starts that left the cube, and the median
-    and 95th percentile final distance of the rest, and the seeds of the starts not reached
-    (`lost`). `make_controller` must be picklable."""
-    results = run_trials(params, HoverTask(), make_controller, seeds, fanout=fanout, conditions=conditions)
+                conditions: TrialConditions = TrialConditions(), task: HoverTask = HoverTask()) -> dict:
+    """The hover target on `seeds` of `task`'s starts (by default the paper's training start
+    distribution, goal (0, 0, 5)): starts reached within 0.2 m inside 1500 steps, starts that left
+    the cube, and the median and 95th percentile final distance of the rest, and the seeds of the
+    starts not reached (`lost`). `make_controller` must be picklable."""
+    results = run_trials(params, task, make_controller, seeds, fanout=fanout, conditions=conditions)
     finals = [r.final_distance_m for r in results if not r.left_bounds]
     return {"reached": sum(r.reached for r in results), "of": len(results),
             "lost": [r.seed for r in results if not r.reached],

@@ -84,8 +84,9 @@ def test_one_attitudes_euler_angles_are_the_batched_ones_within_an_ulp():
     q = uniform_quaternion(np.random.default_rng(5).random((500, 3)))
     q[::50] = [math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)]   # level: the zeros, and the clip's edge
     one = np.array([rows_to_euler(*quat_to_rows(*x.tolist())) for x in q])
-    np.testing.assert_array_max_ulp(one, matrix_to_euler(quat_to_matrix(q)), maxulp=1)
+    batch = matrix_to_euler(quat_to_matrix(q))
+    np.testing.assert_array_max_ulp(one, batch, maxulp=1)
     np.testing.assert_array_max_ulp(np.stack([euler_ned_frd(x) for x in q]),
                                     np.stack([matrix_to_euler(quat_to_matrix(quat_enu_flu_to_ned_frd(x))) for x in q]),
                                     maxulp=1)
-    assert np.array_equal(one.astype(np.float32), matrix_to_euler(quat_to_matrix(q)).astype(np.float32))
+    assert np.array_equal(one.astype(np.float32), batch.astype(np.float32))

@@ -18,11 +18,10 @@ import argparse
 import dataclasses
 import functools
 
-import numpy as np
-
 from autopilot.control import make_controller
+from learn.evaluate import distance_text, hover_score
 from learn.task import HoverTask
-from learn.trials import TrialConditions, run_trials
+from learn.trials import TrialConditions
 from vectorpilot.fanout import FanOut
 from vectorpilot.vehicle import VEHICLES, load_vehicle
 
@@ -35,12 +34,10 @@ def start_classes(text: str) -> list[tuple[float, float]]:
 
 
 def score(params, task: HoverTask, controller: str, trials: int, conditions: TrialConditions, fanout: FanOut) -> str:
-    results = run_trials(params, task, functools.partial(make_controller, params, controller, None), range(trials),
-                         fanout=fanout, conditions=conditions)
-    reached = sum(r.reached for r in results)
-    left = sum(r.left_bounds for r in results)
-    median_cm = np.median([r.final_distance_m for r in results]) * 100
-    return f"{reached}/{trials} (left {left}, median {median_cm:.1f} cm)"
+    result = hover_score(params, functools.partial(make_controller, params, controller, None), range(trials), fanout,
+                         conditions, task)
+    return (f"{result['reached']}/{result['of']} (left {result['left_cube']}, "
+            f"median of the rest {distance_text(result['median_final_m'])})")
 
 
 def main() -> None:
