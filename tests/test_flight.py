@@ -298,6 +298,8 @@ def test_a_mission_completes_over_a_lossy_late_duplicating_reordering_sim_link(t
     reached = [m["fields"]["seq"] for topic, _, m in messages if topic == "/events" and m["kind"] == "item_reached"]
     assert reached == list(range(len(load_mission(MISSIONS / mission).items))), reached
     assert SimSummary.read(tmp_path / "sitl_summary.json").link_dropped > 20
+    # lockstep says that its delay changes only the pace; real time flies through it
+    assert ("each step waits for its own command" in result.stdout) == (clock == "lockstep"), result.stdout
 
 
 def test_a_weak_motor_is_reported_and_the_vehicle_flies_on(tmp_path):

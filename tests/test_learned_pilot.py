@@ -66,3 +66,14 @@ def test_the_learned_tilt_rotor_climbs_straight_and_tracks_the_square_close_to_i
     assert metrics.cross_track_p95_m < 0.35, metrics                            # 0.46-0.52 m before
     assert metrics.touchdown_speed_mps is None or metrics.touchdown_speed_mps <= 0.5
     assert metrics.landing_error_m < 0.25
+
+
+def test_the_learned_tilt_rotor_rides_out_a_push_through_a_30_ms_link_on_the_policy(tmp_path):
+    """The flight grid's gust (8 N for 0.5 s, 0.54 g), which the tilt-rotor shipped before stop 43
+    handed to the PID through this link (26% policy): trained on pushes, it stays in the envelope."""
+    record, metrics = fly(tmp_path, "square", *REAL_TIME_30_MS, "--sitl-arg=--gust=6,0.5,8,0,0", vehicle="tiltrotor")
+    assert metrics.completed and metrics.landed
+    flying = [t for t in record.topic("/tick") if t["controller"] != "idle"]
+    outside = [(t["time_s"], t["reason"]) for t in flying if t["controller"] == "pid" and "deadline" not in t["reason"]]
+    assert not outside, outside[:3]               # only a missed deadline on a busy machine may hand over
+    assert metrics.cross_track_p95_m < 0.3 and metrics.landing_error_m < 0.2, metrics

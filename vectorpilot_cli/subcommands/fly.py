@@ -75,6 +75,7 @@ def check_policy_file(path: str | None, vehicle: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from autopilot.control.policy import PolicyError
+    from sitl.cli import lockstep_delay_note, parse_arguments
     from vectorpilot.ground_station import GroundError, GroundStation
     from vectorpilot.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH
     from vectorpilot.missionfile import MissionFileError, find_mission, load_mission
@@ -94,6 +95,9 @@ def run(args: argparse.Namespace) -> int:
           f"sensor noise {noise}; logs in {out}", flush=True)
     live = ["--foxglove", str(args.foxglove)] if args.foxglove is not None else []
     lockstep = "--realtime" not in (*args.sitl_arg, *args.autopilot_arg)
+    delay_note = lockstep_delay_note(parse_arguments(args.sitl_arg)) if lockstep else None
+    if delay_note:
+        print(f"fly: {delay_note}", flush=True)
     held = ["--hold-on-ground"] if lockstep else []
     processes = launch(out, args.vehicle, controller=args.controller, policy=args.policy, seed=args.seed,
                        estimator=args.estimator, sitl_args=["--sensor-noise", noise, *args.sitl_arg],
