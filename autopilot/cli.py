@@ -62,6 +62,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(the paper's assumption)")
     parser.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing on the ground link: a 32-byte key "
                         "(raw or hex) readable by its owner only; unsigned messages may then only read")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="set a ground parameter for this run (repeatable), over the stored ones and not saved: "
+                             "PX4's `param set` in a startup script, e.g. --param SUP_ENV_SPEED=3.5")
     parser.add_argument("--log-meta", action="append", default=[], metavar="KEY=VALUE",
                         help="a note for the flight log's metadata, e.g. the simulator's faults (repeatable)")
     parser.add_argument("--realtime", action="store_true", help="the simulator runs in real time: enforce the policy's deadline")
@@ -82,6 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from autopilot.parameters import ParameterError
     from autopilot.process import AutopilotOptions, AutopilotProcess
     from vectorpilot.realtime import prepare_loop
     from vectorpilot.signing import SigningError, load_key
@@ -102,8 +106,14 @@ def run(args: argparse.Namespace) -> int:
                                sim_port=args.sim_port, gcs_bind=args.gcs_bind, gcs_targets=args.gcs_target,
                                state_dir=args.state_dir, log_path=args.log, realtime=args.realtime, estimator=args.estimator,
                                frame_timeout_s=args.timeout, log_metadata=_metadata(args.log_meta), foxglove_port=args.foxglove,
-                               spin_s=args.spin_us * 1e-6, hold_on_ground=args.hold_on_ground)
-    pilot = AutopilotProcess(params, options)
+                               spin_s=args.spin_us * 1e-6, hold_on_ground=args.hold_on_ground,
+                               parameters=parameter_values(args.param))
+    try:
+        pilot = AutopilotProcess(params, options)
+    except ParameterError as exc:
+        from vectorpilot.config import ConfigError
+
+        raise ConfigError(f"--param: {exc}") from None
     signal.signal(signal.SIGTERM, _interrupt)  # a clean stop: the log gets its index
     address = pilot.port.address
     print(f"autopilot: {params.kind}, {options.controller}; sim link udp {args.sim_host}:{args.sim_port}; ground link udp "
@@ -136,6 +146,22 @@ def run(args: argparse.Namespace) -> int:
         print("autopilot: missed ticks at monotonic t = " + " ".join(f"{t:.3f}" for t in summary.control.missed_at_monotonic_s),
               flush=True)
     return code
+
+
+def parameter_values(pairs: list[str]) -> dict[str, float]:
+    """`--param NAME=VALUE` flags as values by name (the table checks the names and ranges)."""
+    values = {}
+    for pair in pairs:
+        name, sep, text = pair.partition("=")
+        try:
+            if not sep or not name:
+                raise ValueError
+            values[name] = float(text)
+        except ValueError:
+            from vectorpilot.config import ConfigError
+
+            raise ConfigError(f"--param {pair!r}: expected NAME=VALUE with a number") from None
+    return values
 
 
 def _metadata(pairs: list[str]) -> dict[str, str]:

@@ -70,6 +70,8 @@ class AutopilotOptions:
     first_frame_timeout_s: float = 30.0
     battery: BatterySettings = dataclasses.field(default_factory=BatterySettings)
     spin_s: float = LOCKSTEP_SPIN_S          # after a command, poll this long for the next frame before sleeping
+    parameters: dict = dataclasses.field(default_factory=dict)  # ground parameters set for this run over the
+    # stored ones (`autopilot --param NAME=VALUE`), not saved: the stored file stays as the ground tools left it
     hold_on_ground: bool = False             # lockstep: while the vehicle waits on the ground for a ground tool (ready
     # to arm, its estimator settled; or landed and disarmed after a flight) leave the next frame unanswered
     # (simulated time stands still) until it is armed in a mode other than HOLD, so a flight a ground tool sets up
@@ -96,6 +98,10 @@ class AutopilotProcess:
         self.ground = GroundService(core, self.port, flight_parameters(core, opts.state_dir), store, self.log)
         for warning in self.ground.parameters.load():
             self.ground.say(warning, Severity.WARNING, EventKind.PARAMETER)
+        for name, value in opts.parameters.items():
+            value = self.ground.parameters.set(name, value, save=False)
+            self.ground.say(f"{name} = {value:g} for this run (not saved)", Severity.INFO, EventKind.PARAMETER,
+                            name=name, value=value)
         if self.log:
             table = self.ground.parameters
             self.log.parameters({name: table.get(name).get() for name in table.names()})

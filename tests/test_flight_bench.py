@@ -26,3 +26,40 @@ def test_the_flight_benchmark_flies_the_hover_mission_and_writes_its_row(tmp_pat
     assert "Command: `vectorpilot bench flights --missions=hover --vehicle=quadcopter --controllers=pid" in table
     assert "| hover | quadcopter | pid | lockstep | truth | 0 | no | yes | 3/3 | 0% |" in table
     assert (out / "hover_quadcopter_pid_lockstep_truth_nodelay_calm" / "flight.mcap").is_file()
+
+
+def test_each_benchmark_flight_flies_the_parameters_it_is_given_and_none_an_earlier_flight_left(tmp_path):
+    import json
+
+    from vectorpilot.flight_log import PARAMETERS_KEY, load_log
+
+    out = tmp_path / "bench"
+    state = out / "hover_quadcopter_pid_lockstep_truth_nodelay_calm" / "state"
+    state.mkdir(parents=True)
+    (state / "parameters.json").write_text(json.dumps({"version": 1, "parameters": {"MPC_LAND_CRWL": 0.1}}))
+    result = subprocess.run([sys.executable, "-m", "vectorpilot", "bench", "flights", "--missions", "hover",
+                             "--vehicle", "quadcopter", "--controllers", "pid", "--clock", "lockstep",
+                             "--estimators", "truth", "--param", "MPC_LAND_SPEED=0.4", "--out", str(out)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    record = load_log(state.parent / "flight.mcap", ["/events"])
+    flown = json.loads(record.metadata[PARAMETERS_KEY])
+    assert flown["MPC_LAND_SPEED"] == 0.4 and flown["MPC_LAND_CRWL"] == 0.3   # the given one; the stale one's default
+    said = [e["fields"] for e in record.topic("/events") if e["kind"] == "parameter"]
+    assert said == [{"name": "MPC_LAND_SPEED", "value": 0.4}], said              # the autopilot says so
+    assert not (state / "parameters.json").exists()                            # not saved
+    row = next(csv.DictReader(open(out / "flights.csv")))
+    assert row["parameters"] == "MPC_LAND_SPEED=0.4" and row["completed"] == "True"
+    assert "--param=MPC_LAND_SPEED=0.4" in (out / "flights.md").read_text()
+
+
+def test_a_benchmark_parameter_no_flight_would_take_is_refused_before_the_first_flight(tmp_path):
+    for bad, said in (("NO_SUCH_PARAM=1", "no parameter 'NO_SUCH_PARAM'"), ("MPC_LAND_SPEED=99", "outside"),
+                      ("MPC_LAND_SPEED", "expected NAME=VALUE")):
+        result = subprocess.run([sys.executable, "-m", "vectorpilot", "bench", "flights", "--missions", "hover",
+                                 "--vehicle", "quadcopter", "--controllers", "pid", "--clock", "lockstep",
+                                 "--param", bad, "--out", str(tmp_path / "bench")], capture_output=True, text=True,
+                                timeout=60)
+        assert result.returncode == 2 and said in result.stderr, result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "bench").exists()

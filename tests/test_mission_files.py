@@ -151,3 +151,15 @@ def test_parameters_are_range_checked_saved_and_applied_again(tmp_path):
     assert len(warnings) == 1 and "using defaults" in warnings[0]
     (tmp_path / "parameters.json").write_text(json.dumps({"version": 1, "parameters": {"MPC_XY_CRUISE": 99}}))
     assert "kept the default" in again.load()[0]
+
+
+@pytest.mark.parametrize("flag, said", [("NO_SUCH_PARAM=1", "no parameter 'NO_SUCH_PARAM'"),
+                                        ("MPC_XY_CRUISE=99", "outside"), ("MPC_XY_CRUISE=fast", "NAME=VALUE")])
+def test_an_autopilot_told_a_parameter_it_cannot_take_refuses_to_start_in_one_line(tmp_path, flag, said):
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "-m", "autopilot", "--param", flag, "--gcs-bind", "127.0.0.1:0",
+                             "--state-dir", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and said in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1

@@ -47,7 +47,7 @@ class Case:
 
 COLUMNS = ["mission", "vehicle", "controller", "clock", "estimator", "delay_ms", "jitter_ms", "gust", "completed",
            "reached", "policy_share", "cross_track_p95_m", "heading_error_p95_deg", "touchdown_speed_mps",
-           "landing_error_m", "deadline_misses", "late_frames", "simulated_s", "wall_s", "problem"]
+           "landing_error_m", "deadline_misses", "late_frames", "simulated_s", "wall_s", "problem", "parameters"]
 
 
 def _list(kind, choices=None):
@@ -78,6 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help=f"flights: off, on (on: sitl --gust {DEFAULT_GUST}; default off)")
     group.add_argument("--gust-spec", default=DEFAULT_GUST, metavar="T,DUR,FX,FY,FZ", help="flights: the gust")
     group.add_argument("--policy", help="flights: the policy file for the policy rows (default: the shipped one)")
+    group.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                       help="flights: a ground parameter for every flight (repeatable; `autopilot --param`); "
+                            "without, each flies the defaults")
     group.add_argument("--timeout", type=float, default=180.0, help="flights: wall seconds per flight (default 180)")
     group.add_argument("--out", default="out/bench_flights", help="flights: folder for the table, CSV and flights")
 
@@ -143,7 +146,8 @@ def fly(flight: Flight, folder: Path, timeout_s: float) -> dict:
     from vectorpilot_cli.subcommands import fly as fly_command
 
     folder.mkdir(parents=True, exist_ok=True)
-    for stale in ("flight.mcap", AUTOPILOT_SUMMARY, "sitl_summary.json"):
+    # a flight flies the parameters its flags give: none stored by an earlier flight in the folder
+    for stale in ("flight.mcap", AUTOPILOT_SUMMARY, "sitl_summary.json", "state/parameters.json"):
         (folder / stale).unlink(missing_ok=True)
     flags = argparse.Namespace(mission=flight.mission, vehicle=flight.vehicle, controller=flight.controller,
                                policy=flight.policy, estimator=flight.estimator, sensor_noise=None, seed=flight.seed,
@@ -185,13 +189,15 @@ def fly(flight: Flight, folder: Path, timeout_s: float) -> dict:
             "simulated_s": metrics.flown_until_s if metrics.flown_until_s is not None else pilot.time_s}
 
 
-def fly_case(case: Case, folder: Path, jitter_ms: float, gust_spec: str, policy: str | None, timeout_s: float) -> dict:
-    """Fly one case of the grid and return its row."""
+def fly_case(case: Case, folder: Path, jitter_ms: float, gust_spec: str, policy: str | None, timeout_s: float,
+             parameters: tuple[str, ...] = ()) -> dict:
+    """Fly one case of the grid, with the ground parameters `NAME=VALUE`, and return its row."""
     sitl_args, pilot_args = case_flags(case, jitter_ms, gust_spec)
+    pilot_args += [f"--param={pair}" for pair in parameters]
     flight = Flight(case.mission, case.vehicle, case.controller, case.estimator, policy, 0, tuple(sitl_args),
                     tuple(pilot_args))
     return {**dataclasses.asdict(case), "jitter_ms": jitter_ms if case.delay_ms > 0 else 0.0,
-            **fly(flight, folder, timeout_s)}
+            "parameters": " ".join(parameters), **fly(flight, folder, timeout_s)}
 
 
 def cell(value, digits: int = 2) -> str:
@@ -228,6 +234,7 @@ def markdown(rows: list[dict], command: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from autopilot.control.policy import PolicyError
+    from vectorpilot.config import ConfigError
     from vectorpilot.missionfile import MissionFileError, find_mission
     from vectorpilot_cli.subcommands.fly import check_policy_file
 
@@ -236,7 +243,8 @@ def run(args: argparse.Namespace) -> int:
             find_mission(mission)
         for vehicle in args.vehicle or VEHICLES:
             check_policy_file(args.policy if "policy" in args.controllers else None, vehicle)
-    except (MissionFileError, PolicyError) as exc:
+        check_parameters(args.param, args.vehicle or VEHICLES)
+    except (MissionFileError, PolicyError, ConfigError) as exc:
         print(f"bench flights: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
@@ -245,7 +253,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"bench flights: {len(cases)} flights; folders, table and CSV in {out}", flush=True)
     rows = []
     for index, case in enumerate(cases, 1):
-        row = fly_case(case, out / case.name, args.jitter_ms, args.gust_spec, args.policy, args.timeout)
+        row = fly_case(case, out / case.name, args.jitter_ms, args.gust_spec, args.policy, args.timeout, tuple(args.param))
         rows.append(row)
         print(f"[{index}/{len(cases)}] {case.name}: completed {cell(row['completed'])}, policy "
               f"{cell(row.get('policy_share'))}, cross-track p95 {cell(row.get('cross_track_p95_m'), 3)} m, "
@@ -275,4 +283,23 @@ def _flags_of(args: argparse.Namespace) -> list[str]:
         flags.append(f"--gust-spec={args.gust_spec}")
     if args.policy and "policy" in args.controllers:
         flags.append(f"--policy={args.policy}")
-    return flags
+    return flags + [f"--param={pair}" for pair in args.param]
+
+
+def check_parameters(pairs: list[str], vehicles) -> None:
+    """Refuse a `--param` that no flight would take (an unknown name, a value out of range), before
+    any flight: each autopilot would refuse it at start."""
+    from autopilot.cli import parameter_values
+    from autopilot.flight_core import FlightCore
+    from autopilot.parameters import ParameterError, flight_parameters
+    from vectorpilot.config import ConfigError
+    from vectorpilot.vehicle import load_vehicle
+
+    values = parameter_values(pairs)
+    for vehicle in vehicles if values else ():
+        table = flight_parameters(FlightCore(load_vehicle(vehicle), controller="pid"))
+        for name, value in values.items():
+            try:
+                table.set(name, value, save=False)
+            except ParameterError as exc:
+                raise ConfigError(f"--param: {exc}") from None
