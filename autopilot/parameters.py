@@ -139,6 +139,26 @@ class ParameterTable:
         return warnings
 
 
+def stored_changes(table: ParameterTable) -> list[tuple[str, float, float]]:
+    """(name, stored value, value now) for each stored value that `load` would change, read
+    without applying it: what a run is about to fly that differs from its defaults."""
+    if table.path is None or not table.path.is_file():
+        return []
+    try:
+        data = read_json(table.path)
+    except StoreError:
+        return []          # `load` says so, and keeps the defaults
+    changes = []
+    for name, value in (data or {}).get("parameters", {}).items():
+        try:
+            now, stored = table.get(name).get(), float(value)
+        except (ParameterError, TypeError, ValueError):
+            continue       # `load` says so
+        if stored != now:
+            changes.append((name, stored, now))
+    return changes
+
+
 def flight_parameters(core, state_folder: str | Path | None = None) -> ParameterTable:
     """The ground parameters of a flight core (`autopilot.flight_core.FlightCore`), from the
     declarations of its settings, and the failure injection."""

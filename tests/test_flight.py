@@ -1,6 +1,7 @@
 """Whole flights: sitl and autopilot as real processes, missions over real MAVLink on loopback."""
 
 import contextlib
+import json
 import subprocess
 import sys
 import time
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from vectorpilot.flight_log import read_messages
+from vectorpilot.flight_log import PARAMETERS_KEY, load_log, read_messages
 from vectorpilot_cli.harness import free_port, launch, start_autopilot
 from vectorpilot.ground_station import GroundStation
 from vectorpilot.missionfile import load_mission
@@ -396,3 +397,16 @@ def test_a_held_start_flies_the_same_flight_however_long_the_ground_tool_takes(t
                         read_messages(processes.log_path, ["/tick"])])
     assert len(flights[0]) == 600 and flights[0][0][0] == 0 and flights[0][-1][3] == "MISSION"
     assert flights[0] == flights[1]
+
+
+def test_a_flight_names_the_parameters_an_earlier_flight_stored_and_flies_them(tmp_path):
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "parameters.json").write_text(json.dumps({"version": 1, "parameters": {"MPC_LAND_SPEED": 0.4,
+                                                                                      "MPC_XY_CRUISE": 1.5}}))
+    result, _ = fly(tmp_path, str(MISSIONS / "hover.plan"), "--vehicle", "quadcopter", "--controller", "pid")
+    assert result.returncode == 0, result.stdout + result.stderr
+    said = [line for line in result.stdout.splitlines() if "parameters stored in" in line]
+    assert len(said) == 1 and said[0].endswith("MPC_LAND_SPEED = 0.4 (default 0.5)"), said   # the default one unnamed
+    flown = json.loads(load_log(tmp_path / "flight.mcap", ["/events"]).metadata[PARAMETERS_KEY])
+    assert flown["MPC_LAND_SPEED"] == 0.4

@@ -73,6 +73,19 @@ def check_policy_file(path: str | None, vehicle: str) -> None:
         make_controller(load_vehicle(vehicle), "policy", path)
 
 
+def say_stored_parameters(state: Path, vehicle: str) -> None:
+    """Name the parameters an earlier flight stored in the state folder that differ from the
+    defaults: this flight keeps them, as a vehicle keeps what a ground tool set."""
+    from autopilot.parameters import stored_changes
+    from vectorpilot_cli.flight_bench import default_parameters
+
+    changes = stored_changes(default_parameters(vehicle, state))
+    if changes:
+        values = ", ".join(f"{name} = {stored:g} (default {default:g})" for name, stored, default in changes)
+        print(f"fly: parameters stored in {state} by an earlier flight, kept for this one (delete "
+              f"{state / 'parameters.json'} for the defaults): {values}", flush=True)
+
+
 def run(args: argparse.Namespace) -> int:
     from autopilot.control.policy import PolicyError
     from sitl.cli import lockstep_delay_note, parse_arguments
@@ -88,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out)
     (out / "state" / "mission.json").unlink(missing_ok=True)
+    say_stored_parameters(out / "state", args.vehicle)
     items = mission.items
     ends_landed = items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
     noise = sensor_noise(args)
