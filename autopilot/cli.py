@@ -148,32 +148,29 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
-def parameter_values(pairs: list[str]) -> dict[str, float]:
-    """`--param NAME=VALUE` flags as values by name (the table checks the names and ranges)."""
+def _pairs(pairs: list[str], flag: str, shape: str, kind=str) -> dict:
+    """`flag KEY=VALUE` flags as values by key, each VALUE read as `kind`; one line saying `shape` if not."""
     values = {}
     for pair in pairs:
-        name, sep, text = pair.partition("=")
+        key, sep, text = pair.partition("=")
         try:
-            if not sep or not name:
+            if not sep or not key:
                 raise ValueError
-            values[name] = float(text)
+            values[key] = kind(text)
         except ValueError:
             from vectorpilot.config import ConfigError
 
-            raise ConfigError(f"--param {pair!r}: expected NAME=VALUE with a number") from None
+            raise ConfigError(f"{flag} {pair!r}: expected {shape}") from None
     return values
 
 
-def _metadata(pairs: list[str]) -> dict[str, str]:
-    notes = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            from vectorpilot.config import ConfigError
+def parameter_values(pairs: list[str]) -> dict[str, float]:
+    """`--param NAME=VALUE` flags as values by name (the table checks the names and ranges)."""
+    return _pairs(pairs, "--param", "NAME=VALUE with a number", float)
 
-            raise ConfigError(f"--log-meta {pair!r}: expected KEY=VALUE")
-        notes[key] = value
-    return notes
+
+def _metadata(pairs: list[str]) -> dict[str, str]:
+    return _pairs(pairs, "--log-meta", "KEY=VALUE")
 
 
 def _interrupt(signum, frame):

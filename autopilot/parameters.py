@@ -107,13 +107,16 @@ class ParameterTable:
         except KeyError:
             raise ParameterError(f"no parameter {name!r}") from None
 
-    def set(self, name: str, value: float, save: bool = True) -> float:
+    def checked(self, name: str, value: float) -> float:
+        """The value `set` would give `name` (rounded if an integer), without setting it."""
         param = self.get(name)
         if not math.isfinite(value) or not param.lo <= value <= param.hi:
             raise ParameterError(f"{name} = {value:g} is outside [{param.lo:g}, {param.hi:g}]")
-        if param.integer:
-            value = float(round(value))
-        param.set(value)
+        return float(round(value)) if param.integer else value
+
+    def set(self, name: str, value: float, save: bool = True) -> float:
+        param = self.get(name)
+        param.set(self.checked(name, value))
         if save and self.path is not None:
             self.save()
         return param.get()
@@ -122,41 +125,46 @@ class ParameterTable:
         values = {name: p.get() for name, p in self._params.items()}
         write_atomically(self.path, json.dumps({"version": FORMAT_VERSION, "parameters": values}, indent=1))
 
-    def load(self) -> list[str]:
-        """Apply saved values; returns one warning per value that could not be applied."""
+    def stored(self) -> tuple[dict[str, float], list[str]]:
+        """The saved values this table takes, read without applying them, and one warning per
+        value it refuses (or for a file it cannot read)."""
         if self.path is None:
-            return []
+            return {}, []
         try:
             data = read_json(self.path)
         except StoreError as exc:
-            return [f"{exc}; using defaults"]
-        warnings = []
+            return {}, [f"{exc}; using defaults"]
+        values, warnings = {}, []
         for name, value in (data or {}).get("parameters", {}).items():
             try:
-                self.set(name, float(value), save=False)
+                values[name] = self.checked(name, float(value))
             except (ParameterError, TypeError, ValueError) as exc:
                 warnings.append(f"{self.path}: {exc}; kept the default")
+        return values, warnings
+
+    def load(self) -> list[str]:
+        """Apply saved values; returns one warning per value that could not be applied."""
+        values, warnings = self.stored()
+        for name, value in values.items():
+            self.set(name, value, save=False)
         return warnings
 
 
 def stored_changes(table: ParameterTable) -> list[tuple[str, float, float]]:
-    """(name, stored value, value now) for each stored value that `load` would change, read
-    without applying it: what a run is about to fly that differs from its defaults."""
-    if table.path is None or not table.path.is_file():
-        return []
-    try:
-        data = read_json(table.path)
-    except StoreError:
-        return []          # `load` says so, and keeps the defaults
-    changes = []
-    for name, value in (data or {}).get("parameters", {}).items():
-        try:
-            now, stored = table.get(name).get(), float(value)
-        except (ParameterError, TypeError, ValueError):
-            continue       # `load` says so
-        if stored != now:
-            changes.append((name, stored, now))
-    return changes
+    """(name, stored value, value now) for each stored value that `load` would change (`load`
+    warns of those it refuses): what a run is about to fly that differs from its defaults."""
+    values, _ = table.stored()
+    now = {name: table.get(name).get() for name in values}
+    return [(name, value, now[name]) for name, value in values.items() if value != now[name]]
+
+
+def default_parameters(vehicle: str, state_folder: str | Path | None = None) -> ParameterTable:
+    """A vehicle's ground parameters at their defaults, as an autopilot starts before it loads
+    what `state_folder` stores."""
+    from autopilot.flight_core import FlightCore
+    from vectorpilot.vehicle import load_vehicle
+
+    return flight_parameters(FlightCore(load_vehicle(vehicle), controller="pid"), state_folder)
 
 
 def flight_parameters(core, state_folder: str | Path | None = None) -> ParameterTable:

@@ -83,11 +83,11 @@ def simulator_faults(args: argparse.Namespace):
     return from_mapping(SimulatorFaults, mapping, "faults")
 
 
-def lockstep_delay_note(args: argparse.Namespace) -> str | None:
-    """Why a link delay asked of a lockstep run changes only its pace (None when none is asked,
-    or the run is in real time): the simulator steps once a step's answer is in, however late."""
-    link = simulator_faults(args).link
-    if args.realtime or not (link.delay_ms > 0 or link.jitter_ms > 0):
+def lockstep_delay_note(link, realtime: bool) -> str | None:
+    """Why a link delay (`link`: the faults' `LinkFaults`) asked of a lockstep run changes only its
+    pace (None when none is asked, or the run is in real time): the simulator steps once a step's
+    answer is in, however late."""
+    if realtime or not (link.delay_ms > 0 or link.jitter_ms > 0):
         return None
     return (f"lockstep: the link's {link.delay_ms:g} ms delay (jitter {link.jitter_ms:g} ms) slows the run and reorders "
             "frames, but each step waits for its own command, so the vehicle flies as on a prompt link; "
@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
                        spin_s=args.spin_us * 1e-6)
     print(f"sitl: {world.params.kind} on udp {server.address[0]}:{server.address[1]}, "
           f"{'real time x%g' % args.speed if args.realtime else 'lockstep'}; waiting for the autopilot", flush=True)
-    for note in [lockstep_delay_note(args), *prepare_loop(args.rt_priority)]:
+    for note in [lockstep_delay_note(faults.link, args.realtime), *prepare_loop(args.rt_priority)]:
         if note:
             print(f"sitl: {note}", flush=True)
     try:

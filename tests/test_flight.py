@@ -403,10 +403,12 @@ def test_a_flight_names_the_parameters_an_earlier_flight_stored_and_flies_them(t
     state = tmp_path / "state"
     state.mkdir()
     (state / "parameters.json").write_text(json.dumps({"version": 1, "parameters": {"MPC_LAND_SPEED": 0.4,
-                                                                                      "MPC_XY_CRUISE": 1.5}}))
+                                                                                      "MPC_XY_CRUISE": 1.5,
+                                                                                      "MPC_TKO_SPEED": 99}}))
     result, _ = fly(tmp_path, str(MISSIONS / "hover.plan"), "--vehicle", "quadcopter", "--controller", "pid")
     assert result.returncode == 0, result.stdout + result.stderr
     said = [line for line in result.stdout.splitlines() if "parameters stored in" in line]
-    assert len(said) == 1 and said[0].endswith("MPC_LAND_SPEED = 0.4 (default 0.5)"), said   # the default one unnamed
+    # neither the default one nor the one out of range, which the autopilot refuses and warns of, is named
+    assert len(said) == 1 and said[0].endswith("MPC_LAND_SPEED = 0.4 (default 0.5)"), said
     flown = json.loads(load_log(tmp_path / "flight.mcap", ["/events"]).metadata[PARAMETERS_KEY])
-    assert flown["MPC_LAND_SPEED"] == 0.4
+    assert flown["MPC_LAND_SPEED"] == 0.4 and flown["MPC_TKO_SPEED"] == 1.0

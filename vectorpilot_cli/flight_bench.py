@@ -286,21 +286,11 @@ def _flags_of(args: argparse.Namespace) -> list[str]:
     return flags + [f"--param={pair}" for pair in args.param]
 
 
-def default_parameters(vehicle: str, state_folder: Path | None = None):
-    """A vehicle's ground parameter table at its defaults (as an autopilot starts, before it loads
-    what `state_folder` stores)."""
-    from autopilot.flight_core import FlightCore
-    from autopilot.parameters import flight_parameters
-    from vectorpilot.vehicle import load_vehicle
-
-    return flight_parameters(FlightCore(load_vehicle(vehicle), controller="pid"), state_folder)
-
-
 def check_parameters(pairs: list[str], vehicles) -> None:
     """Refuse a `--param` that no flight would take (an unknown name, a value out of range), before
     any flight: each autopilot would refuse it at start."""
     from autopilot.cli import parameter_values
-    from autopilot.parameters import ParameterError
+    from autopilot.parameters import ParameterError, default_parameters
     from vectorpilot.config import ConfigError
 
     values = parameter_values(pairs)
@@ -308,6 +298,6 @@ def check_parameters(pairs: list[str], vehicles) -> None:
         table = default_parameters(vehicle)
         for name, value in values.items():
             try:
-                table.set(name, value, save=False)
+                table.checked(name, value)
             except ParameterError as exc:
                 raise ConfigError(f"--param: {exc}") from None

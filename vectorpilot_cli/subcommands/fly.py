@@ -76,8 +76,7 @@ def check_policy_file(path: str | None, vehicle: str) -> None:
 def say_stored_parameters(state: Path, vehicle: str) -> None:
     """Name the parameters an earlier flight stored in the state folder that differ from the
     defaults: this flight keeps them, as a vehicle keeps what a ground tool set."""
-    from autopilot.parameters import stored_changes
-    from vectorpilot_cli.flight_bench import default_parameters
+    from autopilot.parameters import default_parameters, stored_changes
 
     changes = stored_changes(default_parameters(vehicle, state))
     if changes:
@@ -88,7 +87,7 @@ def say_stored_parameters(state: Path, vehicle: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from autopilot.control.policy import PolicyError
-    from sitl.cli import lockstep_delay_note, parse_arguments
+    from sitl.cli import lockstep_delay_note, parse_arguments, simulator_faults
     from vectorpilot.ground_station import GroundError, GroundStation
     from vectorpilot.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH
     from vectorpilot.missionfile import MissionFileError, find_mission, load_mission
@@ -109,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
           f"sensor noise {noise}; logs in {out}", flush=True)
     live = ["--foxglove", str(args.foxglove)] if args.foxglove is not None else []
     lockstep = "--realtime" not in (*args.sitl_arg, *args.autopilot_arg)
-    delay_note = lockstep_delay_note(parse_arguments(args.sitl_arg)) if lockstep else None
+    simulator = parse_arguments(args.sitl_arg)
+    delay_note = lockstep_delay_note(simulator_faults(simulator).link, not lockstep)
     if delay_note:
         print(f"fly: {delay_note}", flush=True)
     held = ["--hold-on-ground"] if lockstep else []
