@@ -65,7 +65,7 @@ def run_stage(stage, cfg: PPOConfig, seed: int, root: Path) -> dict:
     return stage(cfg, seed, root)
 
 
-FLIGHT_RECIPES = {"tiltrotor": "flight_tiltrotor_gusts", "quadcopter": "flight"}  # the longest job first
+FLIGHT_RECIPES = {"tiltrotor": "flight_tiltrotor_gusts", "quadcopter": "flight_gusts"}  # the longest job first
 
 
 def flight_run(vehicle: str, cfg: PPOConfig, seed: int, root: Path) -> dict:

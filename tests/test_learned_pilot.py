@@ -68,6 +68,17 @@ def test_the_learned_tilt_rotor_climbs_straight_and_tracks_the_square_close_to_i
     assert metrics.landing_error_m < 0.25
 
 
+def test_the_learned_quadcopter_rides_out_a_push_on_noisy_sensors_on_the_policy_and_its_path(tmp_path):
+    """The flight grid's gust (8 N for 0.5 s) along the square's first leg, which the quadcopter
+    shipped before stop 44 handed to the PID on the speed envelope (87% policy): trained on
+    pushes, it stays inside the envelope and within the path and landing targets."""
+    record, metrics = fly(tmp_path, "square", "--sitl-arg=--gust=6,0.5,8,0,0")
+    assert metrics.completed and metrics.landed
+    flying = [t for t in record.topic("/tick") if t["controller"] != "idle"]
+    assert [t["reason"] for t in flying if t["controller"] == "pid"][:3] == []
+    assert metrics.cross_track_p95_m < 0.3 and metrics.landing_error_m < 0.2, metrics
+
+
 def test_the_learned_tilt_rotor_rides_out_a_push_through_a_30_ms_link_on_the_policy(tmp_path):
     """The flight grid's gust (8 N for 0.5 s, 0.54 g), which the tilt-rotor shipped before stop 43
     handed to the PID through this link (26% policy): trained on pushes, it stays in the envelope."""

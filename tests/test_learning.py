@@ -244,8 +244,8 @@ def test_a_flight_experiment_trains_for_each_vehicle_the_pilot_train_trains_on_i
     assert "seed 4 flight pilots: tiltrotor" in experiment.stdout and "quadcopter" in experiment.stdout
     runs = json.loads((tmp_path / "experiment" / "experiment.json").read_text())["runs"]
     assert sorted((r["vehicle"], r["recipe"], r["steps"]) for r in runs) == \
-        [("quadcopter", "flight", 8192), ("tiltrotor", "flight_tiltrotor_gusts", 8192)]
-    for vehicle, recipe in (("quadcopter", "flight"), ("tiltrotor", "flight_tiltrotor_gusts")):
+        [("quadcopter", "flight_gusts", 8192), ("tiltrotor", "flight_tiltrotor_gusts", 8192)]
+    for vehicle, recipe in (("quadcopter", "flight_gusts"), ("tiltrotor", "flight_tiltrotor_gusts")):
         out = tmp_path / vehicle
         trained = subprocess.run([sys.executable, "-m", "vectorpilot", "train", "--vehicle", vehicle, "--config", recipe,
                                   "--seed", "4", "--no-progress", "--out", str(out), *steps], capture_output=True,

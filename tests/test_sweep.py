@@ -142,7 +142,7 @@ def test_the_same_sweep_on_a_two_node_cluster_gives_the_same_figures(embedded, r
     ({"serach": "grid"}, "unknown key 'serach'"),
     ({"space": {"gamma": [0.9, 1.5]}}, "space.gamma: 1.5 is above the maximum 1"),
     ({"space": {"gama": [0.9]}}, "space: 'gama' is not a PPOConfig field"),
-    ({"base": "fastest"}, "base: no recipe 'fastest' (bundled: fast, flight, flight_tiltrotor, flight_tiltrotor_gusts, flight_tiltrotor_long, paper; or a PPO YAML file)"),
+    ({"base": "fastest"}, "base: no recipe 'fastest' (bundled: fast, flight, flight_gusts, flight_tiltrotor, flight_tiltrotor_gusts, flight_tiltrotor_long, paper; or a PPO YAML file)"),
     ({"search": "random", "space": {"learning_rate": {"uniform": [1e-4, 2.0]}}, "samples": 2},
      "space.learning_rate: 2 is above the maximum 1"),
 ])

@@ -14,7 +14,7 @@
 # periods (a 30 ms sim link gives 3), only the previous action in the observation, and moving
 # goals on takeoff and landing. With 0-8 periods and the last 8 actions, 3 of 10 seeds met
 # the hover target and 3 settled 0.35-1.1 m off the goal; with this section, 10 of 10 meet
-# it (198-199 of 200, median and p95 at most 0.2 cm), and seed 5, shipped, meets every
+# it (198-199 of 200, median and p95 at most 0.2 cm), and seed 5, shipped until stop 44, meets every
 # mission target on sensor-noise seeds 0-3 (results/flight_task.md, 2026-12-19). The
 # previous action alone with 0-8 periods still left seed 1 37 cm off. Its tilt-rotor stage
 # does not learn (the std decays too fast for it): flight_tiltrotor.yaml trains the tilt-rotor.

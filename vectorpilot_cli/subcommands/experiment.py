@@ -18,7 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--task", choices=("paper", "flight"), default="paper",
                         help="paper: Developmental-NN and Conventional-NN on --config; flight: per seed the "
-                        "quadcopter on the flight recipe and the tilt-rotor on flight_tiltrotor_gusts, side by side")
+                        "quadcopter on flight_gusts and the tilt-rotor on flight_tiltrotor_gusts, side by side")
     parser.add_argument("--config", help="paper, fast, or a PPO YAML file (--task paper; default fast)")
     parser.add_argument("--steps", type=int, help="steps per stage (default: the configuration's)")
     fanout.add_arguments(parser)

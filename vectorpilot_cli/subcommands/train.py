@@ -19,7 +19,7 @@ from vectorpilot.vehicle import VEHICLES
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", choices=VEHICLES, help="default quadcopter; with --resume: the run's own")
-    parser.add_argument("--config", help="paper, fast, flight, flight_tiltrotor, flight_tiltrotor_gusts, flight_tiltrotor_long, or a PPO YAML file (default fast; with --resume: the run's own)")
+    parser.add_argument("--config", help="paper, fast, flight, flight_gusts, flight_tiltrotor, flight_tiltrotor_gusts, flight_tiltrotor_long, or a PPO YAML file (default fast; with --resume: the run's own)")
     parser.add_argument("--seed", type=int, help="default 0; with --resume: the run's own")
     parser.add_argument("--steps", type=int, help="the run's environment steps (default: the configuration's); "
                         "with --resume, a new total extends or shortens the run, its schedules following the new length")
