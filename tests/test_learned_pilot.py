@@ -75,7 +75,8 @@ def test_the_learned_quadcopter_rides_out_a_push_on_noisy_sensors_on_the_policy_
     record, metrics = fly(tmp_path, "square", "--sitl-arg=--gust=6,0.5,8,0,0")
     assert metrics.completed and metrics.landed
     flying = [t for t in record.topic("/tick") if t["controller"] != "idle"]
-    assert [t["reason"] for t in flying if t["controller"] == "pid"][:3] == []
+    handed_over = [(t["time_s"], t["reason"]) for t in flying if t["controller"] == "pid"]
+    assert not handed_over, handed_over[:3]       # lockstep: no deadline can be missed
     assert metrics.cross_track_p95_m < 0.3 and metrics.landing_error_m < 0.2, metrics
 
 

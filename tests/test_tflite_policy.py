@@ -78,9 +78,10 @@ def test_an_export_whose_tflite_disagrees_with_the_numpy_actor_is_deleted_with_o
 
     monkeypatch.setattr(tflite_export, "torch_actor", off_by_005)
     out = tmp_path / "off.tflite"
-    with pytest.raises(PolicyError, match=r"differ from the numpy actor's by (\S+) \(tolerance 1e-05\); nothing written") as refused:
+    refusal = r"differ from the numpy actor's by (\S+) \(tolerance 1e-05\); nothing written"
+    with pytest.raises(PolicyError, match=refusal) as refused:
         export_tflite(shipped_policy("quadcopter"), out)
-    said = float(re.search(r"by (\S+) \(tolerance", str(refused.value)).group(1))
+    said = float(re.search(refusal, str(refused.value)).group(1))
     assert 0.04 < said <= 0.05      # the bias moves the action before its tanh: by up to 0.05 after it
     assert list(tmp_path.iterdir()) == []
 
