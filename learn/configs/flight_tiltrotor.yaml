@@ -25,8 +25,8 @@
 # Flown as the autopilot flies them, the heading shown waiting for the body to come level
 # (autopilot/control/trim.py, POL_YAW_LEVEL), seeds 0-9 reach 198-200 of the 200 hover starts
 # (every seed at the target), and every lockstep mission completes on 100% policy
-# (results/flight_task.md, 2026-12-21, stop 37). The shipped tilt-rotor is seed 0 of
-# flight_tiltrotor_gusts.yaml (this with a push per episode, since stop 43); before, seed 0 of
+# (results/flight_task.md, 2026-12-21, stop 37). The shipped tilt-rotor is seed 3 of
+# flight_tiltrotor_gusts.yaml (this with a push per episode; since stop 45, seed 0 from stop 43); before, seed 0 of
 # flight_tiltrotor_long.yaml (ten epochs of 4,096 over 9M steps, 757 s: 199-200 on every seed,
 # and its missions keep closest to the path); 10 epochs of 4,096 over 6M gave 198-200.
 # `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor`. With the layouts now the
