@@ -89,3 +89,17 @@ def test_the_learned_tilt_rotor_rides_out_a_push_through_a_30_ms_link_on_the_pol
     outside = [(t["time_s"], t["reason"]) for t in flying if t["controller"] == "pid" and "deadline" not in t["reason"]]
     assert not outside, outside[:3]               # only a missed deadline on a busy machine may hand over
     assert metrics.cross_track_p95_m < 0.3 and metrics.landing_error_m < 0.2, metrics
+
+
+def test_the_learned_tilt_rotor_keeps_the_square_within_0_3_m_of_its_path_through_a_push_across_it(tmp_path):
+    """On the true state the grid's gust (8 N east for 0.5 s) comes on the square's second leg,
+    which runs north: the tilt-rotor shipped from stop 43 to 45 was carried 0.368 m off the path
+    there (p95; the PID 0.24 m). The one shipped since keeps within 0.278 m, on the policy."""
+    record, metrics = fly(tmp_path, "square", "--estimator", "truth", "--sitl-arg=--gust=6,0.5,8,0,0", vehicle="tiltrotor")
+    assert metrics.completed and metrics.landed
+    flying = [t for t in record.topic("/tick") if t["controller"] != "idle"]
+    handed_over = [(t["time_s"], t["reason"]) for t in flying if t["controller"] == "pid"]
+    assert not handed_over, handed_over[:3]       # lockstep: no deadline can be missed
+    pushed = [t for t in flying if 6.0 <= t["time_s"] <= 6.5]
+    assert pushed and {t["mission"]["current"] for t in pushed} == {2}, "the push should come on the second leg"
+    assert metrics.cross_track_p95_m < 0.3, metrics
