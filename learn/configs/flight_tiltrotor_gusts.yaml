@@ -6,9 +6,9 @@
 # through a 30 ms link to the PID. Every seed 0-9 reaches 198-200 hover starts. Seed 3 flies all
 # 40 policy cases of the flight grid on the policy, 39 at every mission target (through 30 ms on
 # the sensor estimator in the gust the headings mission touches down at 0.51 m/s); seed 0, 35 (a
-# push across the path on the true state takes it 0.36-0.38 m off). Seeds 3, 4 and 6 of 0-11 meet
-# every target on the grid's lockstep half (results/flight_task.md, stops 42, 43 and 45). A run
-# takes 150-320 s on the AVX-512 2-core machines, by hour and machine.
+# push across the path on the true state takes it 0.36-0.38 m off). Seeds 3, 4, 6 and 12 of 0-17
+# meet every target on the grid's lockstep half (results/flight_task.md, stops 42, 43 and 45). A
+# run takes 150-320 s on the AVX-512 2-core machines, by hour and machine.
 # `vectorpilot train --vehicle tiltrotor --config flight_tiltrotor_gusts --seed 3`
 base: flight_tiltrotor
 flight:
