@@ -4,6 +4,6 @@ The one place where `sitl` and the autopilot's shared definitions meet. Importin
 package registers the environment ids.
 """
 
-from learn.envs import register_envs
+from learn.registration import register_envs
 
 register_envs()

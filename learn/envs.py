@@ -39,9 +39,6 @@ from vectorpilot.rotations import euler_to_quat, quat_multiply
 from vectorpilot.small_vectors import clip
 from vectorpilot.vehicle import GRAVITY_MPS2, VehicleParams, load_vehicle
 
-ENV_IDS = {"quadcopter": "VectorPilot/QuadHover-v0", "tiltrotor": "VectorPilot/TiltHover-v0"}
-
-
 class HoverBatch:
     """N hover episodes in lockstep: the shared core of both environment classes."""
 
@@ -349,8 +346,3 @@ class HoverVecEnv(gymnasium.vector.VectorEnv):
             self.core.reset_envs(np.flatnonzero(done))
         return self.core.obs.copy(), reward, terminated, truncated, info
 
-
-def register_envs() -> None:
-    for vehicle, env_id in ENV_IDS.items():
-        if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point="learn.envs:HoverEnv", kwargs={"vehicle": vehicle})

@@ -13,7 +13,8 @@ import time
 from pathlib import Path
 
 from learn.export import export_trained_policy
-from learn.ppo import PPOConfig, load_config, run_name, train
+from learn.ppo import PPOConfig, load_config, train
+from learn.recipes import FLIGHT_RECIPES, run_name
 from learn.transfer import developmental_agent
 from vectorpilot.fanout import FanOut, run_jobs
 from vectorpilot.vehicle import load_vehicle
@@ -63,9 +64,6 @@ def run_experiment(cfg: PPOConfig, seeds, root: Path, fanout: FanOut | None = No
 def run_stage(stage, cfg: PPOConfig, seed: int, root: Path) -> dict:
     """One job of the experiment: a pipeline function for one seed."""
     return stage(cfg, seed, root)
-
-
-FLIGHT_RECIPES = {"tiltrotor": "flight_tiltrotor_gusts", "quadcopter": "flight_gusts"}  # the longest job first
 
 
 def flight_run(vehicle: str, cfg: PPOConfig, seed: int, root: Path) -> dict:

@@ -24,11 +24,11 @@ from torch import nn
 
 from learn.envs import HoverVecEnv, privileged_dim
 from learn.networks import Critic, make_actor
+from learn.recipes import bundled_recipes, find_recipe
 from learn.task import FlightConditions, HoverTask
 from vectorpilot.config import ConfigError, from_mapping, param, read_yaml
 from vectorpilot.vehicle import VehicleParams
 
-CONFIG_DIR = Path(__file__).parent / "configs"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,22 +96,6 @@ def critic_dim(has_tilt: bool, cfg: PPOConfig) -> int:
     """The critic's input width: the policy's observation, or the privileged critic's."""
     dim = cfg.layout.dim(has_tilt)
     return dim + privileged_dim(cfg.flight, 8 if has_tilt else 4) if cfg.privileged_critic else dim
-
-
-def bundled_recipes() -> str:
-    """The names `--config` and `base:` take without a path, for error messages."""
-    return ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
-
-
-def run_name(vehicle: str, recipe: str, seed: int, developmental: bool = False) -> str:
-    """A run's folder name, as `vectorpilot train` names it by default: <vehicle>-<recipe>[-dev]-seed<N>."""
-    return f"{vehicle}-{Path(recipe).stem}{'-dev' if developmental else ''}-seed{seed}"
-
-
-def find_recipe(name: str, folder: Path | None = None) -> Path | None:
-    """A bundled recipe by name (`flight`), else a YAML file relative to `folder`, else a path."""
-    candidates = [CONFIG_DIR / f"{name}.yaml"] + ([folder / name] if folder is not None else []) + [Path(name)]
-    return next((path for path in candidates if path.is_file()), None)
 
 
 def load_config(name_or_path: str, _seen: tuple[Path, ...] = ()) -> PPOConfig:

@@ -44,7 +44,8 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
-from learn.ppo import PPOConfig, bundled_recipes, find_recipe, load_checkpoint, load_config, save_checkpoint, train, training_task
+from learn.ppo import PPOConfig, load_checkpoint, load_config, save_checkpoint, train, training_task
+from learn.recipes import bundled_recipes, find_recipe
 from vectorpilot.config import ConfigError, from_mapping, read_yaml
 from vectorpilot.vehicle import VEHICLES
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from learn.recipes import CONFIG_DIR, FLIGHT_RECIPES
 from vectorpilot_cli.main import COMMANDS
 
 VECTORPILOT = [sys.executable, "-m", "vectorpilot"]
@@ -108,6 +109,13 @@ def test_every_subcommand_prints_its_help(program, command):
     result = run([*PROGRAMS[program], command, "--help"])
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith(f"usage: vectorpilot {command} ")
+
+
+def test_train_help_names_every_bundled_recipe_and_experiment_help_the_flight_recipes():
+    train = " ".join(run([*VECTORPILOT, "train", "--help"]).stdout.split())
+    assert all(f"{recipe.stem}," in train for recipe in sorted(CONFIG_DIR.glob("*.yaml")))
+    experiment = " ".join(run([*VECTORPILOT, "experiment", "--help"]).stdout.split())
+    assert all(f"on {recipe} " in experiment or f"on {recipe}," in experiment for recipe in FLIGHT_RECIPES.values())
 
 
 @pytest.mark.parametrize("package", ["sitl", "autopilot"])

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from learn.envs import ENV_IDS, HoverEnv, HoverVecEnv
+from learn.envs import HoverEnv, HoverVecEnv
+from learn.registration import ENV_IDS
 from learn.task import HoverTask
 from vectorpilot.action import ActionError, scale_action
 from vectorpilot.observation import E_OMEGA, E_P, E_TILT, E_V, ROTATION, build_observation

@@ -205,7 +205,7 @@ def test_one_seed_trains_one_tilt_rotor_whichever_command_trains_it(tmp_path):
 
     import yaml
 
-    from learn.ppo import CONFIG_DIR
+    from learn.recipes import CONFIG_DIR
 
     config = tmp_path / "tiny.yaml"  # the fast configuration, TINY in steps
     config.write_text(yaml.safe_dump({**yaml.safe_load((CONFIG_DIR / "fast.yaml").read_text()), **TINY}))

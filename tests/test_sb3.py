@@ -14,7 +14,7 @@ from stable_baselines3.common.env_checker import check_env
 from torch import nn
 
 from autopilot.control.policy import PolicyError, load_actor
-from learn.envs import ENV_IDS, register_envs
+from learn.registration import ENV_IDS, register_envs
 from learn.onnx_export import export_onnx
 from learn.sb3_policy import check_observations, convert_sb3
 from test_onnx_policy import fly_policy

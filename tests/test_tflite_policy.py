@@ -54,7 +54,7 @@ def test_a_converted_sb3_policy_exports_to_tflite_equal_to_its_predict(tmp_path)
     from stable_baselines3 import PPO
     from torch import nn
 
-    from learn.envs import ENV_IDS
+    from learn.registration import ENV_IDS
     from learn.sb3_policy import check_observations, convert_sb3
 
     model = PPO("MlpPolicy", gymnasium.make(ENV_IDS["quadcopter"]), device="cpu", seed=3,

@@ -14,7 +14,8 @@ import yaml
 
 from learn.envs import HoverVecEnv
 from learn.export import export_policy
-from learn.ppo import CONFIG_DIR, load_config, train, training_task
+from learn.ppo import load_config, train, training_task
+from learn.recipes import CONFIG_DIR
 from vectorpilot.vehicle import load_vehicle
 from vectorpilot_cli.main import main
 

@@ -11,6 +11,7 @@ import statistics
 import time
 from pathlib import Path
 
+from learn.recipes import FLIGHT_RECIPES
 from vectorpilot import fanout
 
 
@@ -18,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--task", choices=("paper", "flight"), default="paper",
                         help="paper: Developmental-NN and Conventional-NN on --config; flight: per seed the "
-                        "quadcopter on flight_gusts and the tilt-rotor on flight_tiltrotor_gusts, side by side")
+                        f"quadcopter on {FLIGHT_RECIPES['quadcopter']} and the tilt-rotor on {FLIGHT_RECIPES['tiltrotor']}, side by side")
     parser.add_argument("--config", help="paper, fast, or a PPO YAML file (--task paper; default fast)")
     parser.add_argument("--steps", type=int, help="steps per stage (default: the configuration's)")
     fanout.add_arguments(parser)
@@ -52,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
 def run_flight(args: argparse.Namespace) -> int:
     """Both flight pilots per seed; the pipeline's time is the two side by side."""
-    from learn.experiment import FLIGHT_RECIPES, flight_recipes, run_flight_experiment
+    from learn.experiment import flight_recipes, run_flight_experiment
     from vectorpilot.config import ConfigError
 
     if args.config is not None or args.no_conventional:

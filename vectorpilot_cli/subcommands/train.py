@@ -14,12 +14,13 @@ import argparse
 import dataclasses
 from pathlib import Path
 
+from learn.recipes import bundled_recipes
 from vectorpilot.vehicle import VEHICLES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", choices=VEHICLES, help="default quadcopter; with --resume: the run's own")
-    parser.add_argument("--config", help="paper, fast, flight, flight_gusts, flight_tiltrotor, flight_tiltrotor_gusts, flight_tiltrotor_long, or a PPO YAML file (default fast; with --resume: the run's own)")
+    parser.add_argument("--config", help=f"{bundled_recipes()}, or a PPO YAML file (default fast; with --resume: the run's own)")
     parser.add_argument("--seed", type=int, help="default 0; with --resume: the run's own")
     parser.add_argument("--steps", type=int, help="the run's environment steps (default: the configuration's); "
                         "with --resume, a new total extends or shortens the run, its schedules following the new length")
@@ -36,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from learn.export import export_trained_policy
-    from learn.ppo import Agent, check_resumable, config_of, load_config, run_name, train
+    from learn.ppo import Agent, check_resumable, config_of, load_config, train
+    from learn.recipes import run_name
     from learn.transfer import developmental_agent
     from vectorpilot.config import ConfigError
     from vectorpilot.vehicle import load_vehicle
