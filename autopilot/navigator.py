@@ -51,9 +51,10 @@ class NavigatorSettings:
     cruise_speed_mps: float = param(1.5, unit="m/s", lo=0.1, hi=10.0, doc="mission speed", ground="MPC_XY_CRUISE")
     climb_speed_mps: float = param(1.0, unit="m/s", lo=0.1, hi=5.0, doc="takeoff climb speed", ground="MPC_TKO_SPEED")
     land_speed_mps: float = param(0.5, unit="m/s", lo=0.1, hi=3.0, doc="landing descent speed", ground="MPC_LAND_SPEED")
-    land_crawl_speed_mps: float = param(0.3, unit="m/s", lo=0.05, hi=3.0, ground="MPC_LAND_CRWL",
-                                        doc="landing descent speed below MPC_LAND_ALT3 (PX4 crawls on a distance sensor; "
-                                            "here the height above home, the simulated ground being flat)")
+    land_crawl_speed_mps: float = param(0.2, unit="m/s", lo=0.05, hi=3.0, ground="MPC_LAND_CRWL",
+                                        doc="landing descent speed below MPC_LAND_ALT3 (PX4 crawls at 0.3 on a distance "
+                                            "sensor; here the height above home, the simulated ground being flat, and 0.2, "
+                                            "at which the learned tilt-rotor lands through a 30 ms link without a bounce)")
     land_crawl_height_m: float = param(1.0, unit="m", lo=0.0, hi=20.0, ground="MPC_LAND_ALT3",
                                        doc="height above home under which a landing crawls (0: never)")
     rtl_altitude_m: float = param(3.0, unit="m", lo=0.5, hi=100.0, doc="return altitude above home", ground="RTL_RETURN_ALT")

@@ -4,6 +4,10 @@ import csv
 import subprocess
 import sys
 
+from autopilot.navigator import NavigatorSettings
+
+CRAWL = NavigatorSettings().land_crawl_speed_mps   # MPC_LAND_CRWL's default
+
 
 def test_the_flight_benchmark_flies_the_hover_mission_and_writes_its_row(tmp_path):
     out = tmp_path / "bench"
@@ -19,7 +23,7 @@ def test_the_flight_benchmark_flies_the_hover_mission_and_writes_its_row(tmp_pat
     assert row["completed"] == "True" and row["reached"] == "3/3" and row["problem"] == ""
     assert float(row["policy_share"]) == 0.0
     assert float(row["cross_track_p95_m"]) < 0.1             # straight up, hold, straight down
-    assert 0.2 < float(row["touchdown_speed_mps"]) < 0.45    # the PID's last metre crawls at MPC_LAND_CRWL, 0.3 m/s
+    assert 0.1 < float(row["touchdown_speed_mps"]) < CRAWL + 0.15   # the PID's last metre crawls at MPC_LAND_CRWL
     assert float(row["landing_error_m"]) < 0.05
     assert row["heading_error_p95_deg"] == ""                # the hover mission commands no yaw
     table = (out / "flights.md").read_text()
@@ -44,7 +48,7 @@ def test_each_benchmark_flight_flies_the_parameters_it_is_given_and_none_an_earl
     assert result.returncode == 0, result.stdout + result.stderr
     record = load_log(state.parent / "flight.mcap", ["/events"])
     flown = json.loads(record.metadata[PARAMETERS_KEY])
-    assert flown["MPC_LAND_SPEED"] == 0.4 and flown["MPC_LAND_CRWL"] == 0.3   # the given one; the stale one's default
+    assert flown["MPC_LAND_SPEED"] == 0.4 and flown["MPC_LAND_CRWL"] == CRAWL   # the given one; the stale one's default
     said = [e["fields"] for e in record.topic("/events") if e["kind"] == "parameter"]
     assert said == [{"name": "MPC_LAND_SPEED", "value": 0.4}], said              # the autopilot says so
     assert not (state / "parameters.json").exists()                            # not saved
