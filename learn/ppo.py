@@ -153,7 +153,9 @@ class Agent(nn.Module):
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
         mean = self.actor(obs)
-        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
+        # No argument checks: they took a tenth of a rollout step's inference (318 -> 288 us for 64
+        # tilt-rotors), on a mean that is the actor's tanh and a std that is an exp; the same values.
+        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
 
 
 @dataclasses.dataclass

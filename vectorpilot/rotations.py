@@ -22,8 +22,11 @@ def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
     q = np.asarray(quat, dtype=np.float64)
     if q.shape == (4,):
         return _one_matrix(*q.tolist())
-    rows = quat_to_rows(q[..., 0], q[..., 1], q[..., 2], q[..., 3])
-    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+    matrix = np.empty(q.shape[:-1] + (3, 3))
+    for i, row in enumerate(quat_to_rows(q[..., 0], q[..., 1], q[..., 2], q[..., 3])):
+        for j, value in enumerate(row):
+            matrix[..., i, j] = value
+    return matrix
 
 
 def _one_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
