@@ -43,7 +43,7 @@ class HoverBatch:
     """N hover episodes in lockstep: the shared core of both environment classes."""
 
     def __init__(self, params: VehicleParams, task: HoverTask, n: int, faults: FaultConfig,
-                 randomisation: Randomisation, conditions: FlightConditions = FlightConditions()):
+                 randomisation: Randomisation, conditions: FlightConditions = FlightConditions(), physics_threads: int = 1):
         self.params, self.task, self.n, self.conditions = params, task, n, conditions
         self.layout = conditions.layout
         self._flight, self._ground = conditions.enabled, conditions.ground   # asked every step: a dataclass compare
@@ -55,7 +55,7 @@ class HoverBatch:
                                           thrust_gain_scale=band)
         self.rngs = [seeding.np_random(None)[0] for _ in range(n)]
         self.vehicles = VehicleBatch(params, n, faults=faults, randomisation=randomisation,
-                                     contacts=conditions.ground, sensors=False, rngs=self.rngs)
+                                     contacts=conditions.ground, sensors=False, rngs=self.rngs, threads=physics_threads)
         self.rest_height_m = _rest_height(params) if conditions.ground else 0.0
         self._task_goal = np.asarray(task.goal_m, dtype=float)
         self.goal = np.tile(self._task_goal, (n, 1))
@@ -302,18 +302,21 @@ class HoverVecEnv(gymnasium.vector.VectorEnv):
     episodes reset in the same step (autoreset mode SAME_STEP): the returned observation
     starts the next episode and `info["final_obs"]` holds the last one (rows marked by
     `info["_final_obs"]`).
+
+    `physics_threads` steps the vehicles on that many threads (`VehicleBatch`): the same
+    bits at any count.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 64, vehicle: str | VehicleParams = "tiltrotor", task: HoverTask | None = None,
                  faults: FaultConfig | None = None, randomisation: Randomisation | None = None,
-                 conditions: FlightConditions = FlightConditions()):
+                 conditions: FlightConditions = FlightConditions(), physics_threads: int = 1):
         self.params = _resolve(vehicle)
         self.task = task or HoverTask()
         self.num_envs = num_envs
         self.core = HoverBatch(self.params, self.task, num_envs, faults or FaultConfig(), randomisation or Randomisation(),
-                               conditions)
+                               conditions, physics_threads)
         self.single_observation_space, self.single_action_space = _spaces(self.params, conditions)
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)

@@ -13,6 +13,7 @@ import copy
 import csv
 import dataclasses
 import math
+import os
 import pickle
 import time
 from pathlib import Path
@@ -219,24 +220,38 @@ METRICS_FIELDS = ["update", "global_step", "seconds", "steps_per_s", "episode_re
 RECENT_EPISODES = 200   # the episode reward and length of a row are means over this many latest episodes
 
 
+def default_physics_threads() -> int:
+    """Two threads for a run's physics where the process may use two cores.
+
+    The rest of a run (the networks, the environment's Python) is one thread, so the second
+    one steps physics while the other core would idle: when a run is alone, and when the
+    shorter of two runs side by side has finished (`vectorpilot experiment`). More threads
+    would speed up only the physics, a fifth to a third of a run."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return min(2, cores)
+
+
 def train(params: VehicleParams, cfg: PPOConfig, *, seed: int = 0, agent: Agent | None = None,
           out_dir: Path | None = None, resume: dict | None = None,
           on_update: Callable[[dict], None] | None = None,
-          on_checkpoint: Callable[[dict], None] | None = None) -> TrainResult:
+          on_checkpoint: Callable[[dict], None] | None = None, physics_threads: int | None = None) -> TrainResult:
     """Train `agent` (a fresh one if None) for `cfg.total_steps` on the hover task.
 
     Every `cfg.checkpoint_every` updates the whole training state goes to `on_checkpoint` (and
     to `out_dir/checkpoint.pt`): `resume` with it, in any process, continues the run exactly,
     to the policy the run would have reached had it never stopped. The learning-rate and sigma
-    schedules count from the run's first update, not from the resume point."""
+    schedules count from the run's first update, not from the resume point. `physics_threads`
+    (default `default_physics_threads()`) changes the speed, never the result."""
     torch.set_num_threads(1)
     if resume is not None:
         check_resumable(resume, params, cfg)
     else:
         torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    envs = HoverVecEnv(cfg.num_envs, params, task=training_task(cfg), conditions=cfg.flight) if resume is None \
-        else pickle.loads(resume["envs"])
+    threads = default_physics_threads() if physics_threads is None else physics_threads
+    envs = HoverVecEnv(cfg.num_envs, params, task=training_task(cfg), conditions=cfg.flight, physics_threads=threads) \
+        if resume is None else pickle.loads(resume["envs"])
+    envs.vehicles.use_threads(threads)   # a resumed run steps on this process's threads, not the checkpoint's
     envs.privileged_critic = cfg.privileged_critic
     agent = agent if agent is not None else Agent(params.has_tilt, cfg)
     if resume is not None:

@@ -49,15 +49,19 @@ class VehicleBatch:
     after the motor lag), with named views `position_m`, `quaternion_wxyz`, `tilt_rad`,
     `velocity_mps`, `angular_velocity_rads` and `rotor_thrust_n`. They are live views of
     the simulations' state rows (a `mujoco.batch.Batch`, which steps every vehicle in one
-    call, bit-identical to a loop of `mj_step` over one MjData each): read them, copy what
-    must outlast the next step, and change a state through `reset`.
+    call, bit-identical to a loop of `mj_step` over one MjData each, on `threads` threads:
+    the same bits at any count): read them, copy what must outlast the next step, and change
+    a state through `reset`.
     """
 
     def __init__(self, params: VehicleParams, n: int, *, faults: FaultConfig = FaultConfig(),
                  randomisation: Randomisation = Randomisation(), contacts: bool = True,
-                 sensors: bool = True, rngs: list[np.random.Generator] | None = None):
+                 sensors: bool = True, rngs: list[np.random.Generator] | None = None, threads: int = 1):
         if n < 1:
             raise ValueError(f"need at least one vehicle, got n={n}")
+        if threads < 1:
+            raise ValueError(f"need at least one thread, got threads={threads}")
+        self.threads = threads
         self.params = params
         self.n = n
         self.faults = faults
@@ -90,7 +94,7 @@ class VehicleBatch:
         self.model = build_model(self.params, **self._build)
         changes = self.randomisation.changes_model
         self.models = [copy.deepcopy(self.model) if changes else self.model for _ in range(self.n)]
-        self._sims = mujoco.batch.Batch(self.model, self.n, nthread=1)
+        self._sims = mujoco.batch.Batch(self.model, self.n, nthread=self.threads)
         # The batch runs on our models (so a change to `model` takes effect) and is told again
         # before the next call when `_randomise` has changed one of `models`.
         self._sims.set_models(self.models if changes else self.model)
@@ -130,6 +134,7 @@ class VehicleBatch:
         return state
 
     def __setstate__(self, state: dict) -> None:
+        state.setdefault("threads", 1)   # pickled before batches had a thread count
         integration = state.pop("_integration")
         randomised = state.pop("_randomised", None)
         self.__dict__.update(state)
@@ -140,6 +145,16 @@ class VehicleBatch:
                     getattr(m, name)[:] = value
             self._models_changed = True
         self._state[:] = integration
+
+    def use_threads(self, threads: int) -> None:
+        """Step on `threads` threads from now on (a resumed run on another machine): the batch
+        is rebuilt around the same state, as a pickle's copy would be."""
+        if threads < 1:
+            raise ValueError(f"need at least one thread, got threads={threads}")
+        if threads != self.threads:
+            state = self.__getstate__()
+            state["threads"] = threads
+            self.__setstate__(state)
 
     # -- named readouts -------------------------------------------------------------
     @property

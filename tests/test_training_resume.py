@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 import yaml
 
 from learn.envs import HoverVecEnv
@@ -93,3 +94,24 @@ def test_resume_refuses_other_settings_than_the_run_trains_with(tmp_path, capsys
     assert main(["train", "--resume", checkpoint, "--config", "paper"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [f"vectorpilot train: {checkpoint}: the checkpoint's run "
                                                             "trains with num_envs = 8, not 1"]
+
+
+def test_a_run_on_two_physics_threads_trains_the_policy_of_one_and_resumes_on_either(tmp_path):
+    config = tmp_path / "tiny_flight.yaml"
+    config.write_text(yaml.safe_dump({**yaml.safe_load((CONFIG_DIR / "flight.yaml").read_text()), **TINY_FLIGHT}))
+    cfg, tilt = load_config(str(config)), load_vehicle("tiltrotor")
+    checkpoints = []
+    one = train(tilt, cfg, seed=3, physics_threads=1, on_checkpoint=checkpoints.append)
+    two = train(tilt, cfg, seed=3, physics_threads=2)
+    assert pickle.loads(one.checkpoint["envs"]).vehicles.threads == 1
+    assert pickle.loads(two.checkpoint["envs"]).vehicles.threads == 2
+    resumed = train(tilt, cfg, seed=3, resume=checkpoints[0], physics_threads=2)   # stopped on one, resumed on two
+    for other in (two, resumed):
+        ours, theirs = one.agent.state_dict(), other.agent.state_dict()
+        for name in ours:
+            assert torch.equal(ours[name], theirs[name]), name
+
+
+def test_train_refuses_fewer_than_one_physics_thread(capsys):
+    assert main(["train", "--physics-threads", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "vectorpilot train: --physics-threads: need at least 1, got 0"

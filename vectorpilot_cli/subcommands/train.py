@@ -30,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="continue a stopped run from its checkpoint.pt, exactly, to its total steps")
     parser.add_argument("--out", type=Path, help="run folder (default runs/<vehicle>-<config>-seed<N>; "
                         "with --resume: the checkpoint's folder)")
+    parser.add_argument("--physics-threads", type=int, metavar="N",
+                        help="threads stepping the vehicles (default: 2 where this process may use two cores); "
+                        "the same policy at any count, only faster")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (log lines instead)")
 
 
@@ -43,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
     from vectorpilot.config import ConfigError
     from vectorpilot.vehicle import load_vehicle
 
+    if args.physics_threads is not None and args.physics_threads < 1:
+        raise ConfigError(f"--physics-threads: need at least 1, got {args.physics_threads}")
     agent, resume = None, None
     if args.resume is not None:
         if args.from_quadcopter is not None:
@@ -92,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
 
     if bar is not None and resume is not None:
         bar.update(min(int(resume["global_step"]), cfg.total_steps))
-    result = train(params, cfg, seed=seed, agent=agent, out_dir=out, resume=resume, on_update=show)
+    result = train(params, cfg, seed=seed, agent=agent, out_dir=out, resume=resume, on_update=show,
+                   physics_threads=args.physics_threads)
     if bar is not None:
         bar.close()
     policy = export_trained_policy(result.agent.actor, out / "policy.npz", cfg.flight)
