@@ -31,7 +31,6 @@ from vectorpilot.config import ConfigError, from_mapping, param, read_yaml
 from vectorpilot.vehicle import VehicleParams
 
 
-
 @dataclasses.dataclass(frozen=True)
 class PPOConfig:
     """PPO settings; `paper.yaml` is Table 2, `fast.yaml` what trains fastest here."""
