@@ -25,53 +25,54 @@ def run_dirs(root: Path, seed: int) -> dict[str, Path]:
             "conventional": root / f"tiltrotor-conv-seed{seed}"}
 
 
-def developmental_pipeline(cfg: PPOConfig, seed: int, root: Path) -> dict:
+def developmental_pipeline(cfg: PPOConfig, seed: int, root: Path, physics_threads: int | None = None) -> dict:
     """Quadcopter stage, then the tilt-rotor stage with A1, A2 transferred and frozen."""
     dirs = run_dirs(root, seed)
     start = time.perf_counter()
-    quad = train(load_vehicle("quadcopter"), cfg, seed=seed, out_dir=dirs["quadcopter"])
+    quad = train(load_vehicle("quadcopter"), cfg, seed=seed, out_dir=dirs["quadcopter"], physics_threads=physics_threads)
     export_trained_policy(quad.agent.actor, dirs["quadcopter"] / "policy.npz", cfg.flight)
     quad_seconds = time.perf_counter() - start
     dev = train(load_vehicle("tiltrotor"), cfg, seed=seed, agent=developmental_agent(quad.agent, cfg, seed),
-                out_dir=dirs["developmental"])
+                out_dir=dirs["developmental"], physics_threads=physics_threads)
     export_trained_policy(dev.agent.actor, dirs["developmental"] / "policy.npz", cfg.flight)
     return {"seed": seed, "method": "developmental", "quad_seconds": quad_seconds,
             "tilt_seconds": time.perf_counter() - start - quad_seconds,
             "steps": quad.global_step + dev.global_step}
 
 
-def conventional_run(cfg: PPOConfig, seed: int, root: Path) -> dict:
+def conventional_run(cfg: PPOConfig, seed: int, root: Path, physics_threads: int | None = None) -> dict:
     """The same tilt-rotor actor trained from scratch for the same number of steps: `train`'s own
     fresh agent, drawn from the seed, so the seed gives the policy `vectorpilot train --vehicle
     tiltrotor --seed N` gives."""
     dirs = run_dirs(root, seed)
     start = time.perf_counter()
-    conv = train(load_vehicle("tiltrotor"), cfg, seed=seed, out_dir=dirs["conventional"])
+    conv = train(load_vehicle("tiltrotor"), cfg, seed=seed, out_dir=dirs["conventional"], physics_threads=physics_threads)
     export_trained_policy(conv.agent.actor, dirs["conventional"] / "policy.npz", cfg.flight)
     return {"seed": seed, "method": "conventional", "tilt_seconds": time.perf_counter() - start, "steps": conv.global_step}
 
 
-def run_experiment(cfg: PPOConfig, seeds, root: Path, fanout: FanOut | None = None, conventional: bool = True) -> list[dict]:
+def run_experiment(cfg: PPOConfig, seeds, root: Path, fanout: FanOut | None = None, conventional: bool = True,
+                   physics_threads: int | None = None) -> list[dict]:
     """Every seed's developmental pipeline (and Conventional-NN), each a job; `root` must be
     a folder every worker writes to (on a cluster of several machines, a shared one)."""
     root = root.resolve()
-    jobs = [(developmental_pipeline, cfg, s, root) for s in seeds]
+    jobs = [(developmental_pipeline, cfg, s, root, physics_threads) for s in seeds]
     if conventional:
-        jobs += [(conventional_run, cfg, s, root) for s in seeds]
+        jobs += [(conventional_run, cfg, s, root, physics_threads) for s in seeds]
     return run_jobs(run_stage, jobs, fanout, label="trainings")
 
 
-def run_stage(stage, cfg: PPOConfig, seed: int, root: Path) -> dict:
+def run_stage(stage, cfg: PPOConfig, seed: int, root: Path, physics_threads: int | None = None) -> dict:
     """One job of the experiment: a pipeline function for one seed."""
-    return stage(cfg, seed, root)
+    return stage(cfg, seed, root, physics_threads)
 
 
-def flight_run(vehicle: str, cfg: PPOConfig, seed: int, root: Path) -> dict:
+def flight_run(vehicle: str, cfg: PPOConfig, seed: int, root: Path, physics_threads: int | None = None) -> dict:
     """One flight-task pilot from scratch: the policy `vectorpilot train --vehicle V --config
     FLIGHT_RECIPES[V] --seed N` trains, in the folder it names."""
     out = root / run_name(vehicle, FLIGHT_RECIPES[vehicle], seed)
     start = time.perf_counter()
-    result = train(load_vehicle(vehicle), cfg, seed=seed, out_dir=out)
+    result = train(load_vehicle(vehicle), cfg, seed=seed, out_dir=out, physics_threads=physics_threads)
     export_trained_policy(result.agent.actor, out / "policy.npz", cfg.flight)
     return {"seed": seed, "vehicle": vehicle, "recipe": FLIGHT_RECIPES[vehicle], "seconds": time.perf_counter() - start,
             "steps": result.global_step}
@@ -83,9 +84,10 @@ def flight_recipes(steps: int | None = None) -> dict[str, PPOConfig]:
     return recipes if steps is None else {v: dataclasses.replace(cfg, total_steps=steps) for v, cfg in recipes.items()}
 
 
-def run_flight_experiment(recipes: dict[str, PPOConfig], seeds, root: Path, fanout: FanOut | None = None) -> list[dict]:
+def run_flight_experiment(recipes: dict[str, PPOConfig], seeds, root: Path, fanout: FanOut | None = None,
+                          physics_threads: int | None = None) -> list[dict]:
     """Both flight pilots of every seed on `recipes` (`flight_recipes`), each a job (the
     tilt-rotors first: they take longest)."""
     root = root.resolve()
-    jobs = [(vehicle, recipes[vehicle], s, root) for vehicle in FLIGHT_RECIPES for s in seeds]
+    jobs = [(vehicle, recipes[vehicle], s, root, physics_threads) for vehicle in FLIGHT_RECIPES for s in seeds]
     return run_jobs(flight_run, jobs, fanout, label="trainings")

@@ -200,7 +200,8 @@ def test_a_seed_draws_the_same_new_layers_whatever_ran_before_it():
 
 def test_one_seed_trains_one_tilt_rotor_whichever_command_trains_it(tmp_path):
     """Developmental-NN through `experiment` and `train --from-quadcopter`; Conventional-NN through
-    `experiment` and `train --vehicle tiltrotor`."""
+    `experiment` and `train --vehicle tiltrotor`; the experiment's on one physics thread, train's on
+    its default."""
     from learn.experiment import conventional_run, developmental_pipeline, run_dirs
 
     import yaml
@@ -210,8 +211,8 @@ def test_one_seed_trains_one_tilt_rotor_whichever_command_trains_it(tmp_path):
     config = tmp_path / "tiny.yaml"  # the fast configuration, TINY in steps
     config.write_text(yaml.safe_dump({**yaml.safe_load((CONFIG_DIR / "fast.yaml").read_text()), **TINY}))
     torch.rand(1000)  # the experiment's worker has drawn from torch's global generator before
-    developmental_pipeline(load_config(str(config)), 5, tmp_path / "experiment")
-    conventional_run(load_config(str(config)), 5, tmp_path / "experiment")
+    developmental_pipeline(load_config(str(config)), 5, tmp_path / "experiment", physics_threads=1)
+    conventional_run(load_config(str(config)), 5, tmp_path / "experiment", physics_threads=1)
     common = [sys.executable, "-m", "vectorpilot", "train", "--config", str(config), "--seed", "5", "--no-progress"]
     quad_out, tilt_out = tmp_path / "quad", tmp_path / "tilt"
     assert subprocess.run(common + ["--vehicle", "quadcopter", "--out", str(quad_out)], capture_output=True,

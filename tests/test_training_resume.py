@@ -112,6 +112,11 @@ def test_a_run_on_two_physics_threads_trains_the_policy_of_one_and_resumes_on_ei
             assert torch.equal(ours[name], theirs[name]), name
 
 
-def test_train_refuses_fewer_than_one_physics_thread(capsys):
-    assert main(["train", "--physics-threads", "0"]) == 2
-    assert capsys.readouterr().err.strip() == "vectorpilot train: --physics-threads: need at least 1, got 0"
+@pytest.mark.parametrize("command", ["train", "experiment"])
+@pytest.mark.parametrize("value, reason", [("0", "need at least 1, got 0"), ("two", "'two' is not a whole number of threads")])
+def test_a_training_command_refuses_anything_but_a_positive_number_of_physics_threads(capsys, command, value, reason):
+    with pytest.raises(SystemExit) as stopped:
+        main([command, "--physics-threads", value])
+    assert stopped.value.code == 2
+    assert capsys.readouterr().err.strip() == (f"vectorpilot {command}: argument --physics-threads: {reason} "
+                                               f"(see vectorpilot {command} --help)")

@@ -52,3 +52,20 @@ def add_spin_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spin-us", type=microseconds, default=LOCKSTEP_SPIN_S * 1e6, metavar="US",
                         help=f"lockstep: poll this long for the other process's answer before sleeping (default "
                         f"{LOCKSTEP_SPIN_S * 1e6:g}, which saves a wake-up per tick; 0 where flights outnumber the cores)")
+
+
+def add_physics_threads_argument(parser: argparse.ArgumentParser) -> None:
+    """`--physics-threads`, the same for every command that trains (`learn.ppo.train`)."""
+
+    def threads(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of threads") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"need at least 1, got {value}")
+        return value
+
+    parser.add_argument("--physics-threads", type=threads, metavar="N",
+                        help="threads stepping each training's vehicles (default: 2 where the process may use two "
+                        "cores); the same policy at any count, only faster")

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from learn.recipes import FLIGHT_RECIPES
 from vectorpilot import fanout
+from vectorpilot.command_line import add_physics_threads_argument
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,6 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="paper, fast, or a PPO YAML file (--task paper; default fast)")
     parser.add_argument("--steps", type=int, help="steps per stage (default: the configuration's)")
     fanout.add_arguments(parser)
+    add_physics_threads_argument(parser)
     parser.add_argument("--no-conventional", action="store_true", help="train only the developmental pipeline")
     parser.add_argument("--out", type=Path, default=Path("runs"), help="folder for the runs (default runs/)")
 
@@ -37,7 +39,8 @@ def run(args: argparse.Namespace) -> int:
     if args.steps is not None:
         cfg = dataclasses.replace(cfg, total_steps=args.steps)
     with fanout.from_arguments(args) as jobs:
-        results = run_experiment(cfg, args.seeds, args.out, jobs, conventional=not args.no_conventional)
+        results = run_experiment(cfg, args.seeds, args.out, jobs, conventional=not args.no_conventional,
+                                 physics_threads=args.physics_threads)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "experiment.json").write_text(json.dumps({"task": "paper", "config": args.config or "fast", "settings": dataclasses.asdict(cfg),
                                                           "runs": results}, indent=2))
@@ -62,7 +65,7 @@ def run_flight(args: argparse.Namespace) -> int:
     recipes = flight_recipes(args.steps)
     start = time.perf_counter()
     with fanout.from_arguments(args) as jobs:
-        results = run_flight_experiment(recipes, args.seeds, args.out, jobs)
+        results = run_flight_experiment(recipes, args.seeds, args.out, jobs, physics_threads=args.physics_threads)
     wall = time.perf_counter() - start
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {vehicle: dataclasses.asdict(cfg) for vehicle, cfg in recipes.items()}

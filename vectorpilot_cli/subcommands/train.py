@@ -15,6 +15,7 @@ import dataclasses
 from pathlib import Path
 
 from learn.recipes import bundled_recipes
+from vectorpilot.command_line import add_physics_threads_argument
 from vectorpilot.vehicle import VEHICLES
 
 
@@ -30,9 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="continue a stopped run from its checkpoint.pt, exactly, to its total steps")
     parser.add_argument("--out", type=Path, help="run folder (default runs/<vehicle>-<config>-seed<N>; "
                         "with --resume: the checkpoint's folder)")
-    parser.add_argument("--physics-threads", type=int, metavar="N",
-                        help="threads stepping the vehicles (default: 2 where this process may use two cores); "
-                        "the same policy at any count, only faster")
+    add_physics_threads_argument(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (log lines instead)")
 
 
@@ -46,8 +45,6 @@ def run(args: argparse.Namespace) -> int:
     from vectorpilot.config import ConfigError
     from vectorpilot.vehicle import load_vehicle
 
-    if args.physics_threads is not None and args.physics_threads < 1:
-        raise ConfigError(f"--physics-threads: need at least 1, got {args.physics_threads}")
     agent, resume = None, None
     if args.resume is not None:
         if args.from_quadcopter is not None:
