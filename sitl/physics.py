@@ -42,6 +42,13 @@ _REBUILT = ("model", "models", "_sims", "_state", "_clean_state", "qpos", "qvel"
             "_message_index")
 
 
+def _thread_count(threads: int) -> int:
+    """A batch's thread count, checked where a batch is built and where it changes."""
+    if threads < 1:
+        raise ValueError(f"need at least one thread, got threads={threads}")
+    return threads
+
+
 class VehicleBatch:
     """`n` independent vehicles of one airframe sharing one compiled model (unless randomised).
 
@@ -59,9 +66,7 @@ class VehicleBatch:
                  sensors: bool = True, rngs: list[np.random.Generator] | None = None, threads: int = 1):
         if n < 1:
             raise ValueError(f"need at least one vehicle, got n={n}")
-        if threads < 1:
-            raise ValueError(f"need at least one thread, got threads={threads}")
-        self.threads = threads
+        self.threads = _thread_count(threads)
         self.params = params
         self.n = n
         self.faults = faults
@@ -149,9 +154,7 @@ class VehicleBatch:
     def use_threads(self, threads: int) -> None:
         """Step on `threads` threads from now on (a resumed run on another machine): the batch
         is rebuilt around the same state, as a pickle's copy would be."""
-        if threads < 1:
-            raise ValueError(f"need at least one thread, got threads={threads}")
-        if threads != self.threads:
+        if _thread_count(threads) != self.threads:
             state = self.__getstate__()
             state["threads"] = threads
             self.__setstate__(state)
