@@ -252,6 +252,7 @@ class TrialJob:
     vehicle: str
     selection_trials: int
     checkpoint_every: int
+    physics_threads: int | None = None   # each trial's physics threads (`learn.ppo.train`; None: its default)
 
 
 def trial_figures(job: TrialJob, values: dict, seed: int, resume: dict | None,
@@ -265,7 +266,7 @@ def trial_figures(job: TrialJob, values: dict, seed: int, resume: dict | None,
 
     cfg = dataclasses.replace(setting_config(job.base, values), checkpoint_every=job.checkpoint_every)
     params = load_vehicle(job.vehicle)
-    result = train(params, cfg, seed=seed, resume=resume, on_checkpoint=on_checkpoint)
+    result = train(params, cfg, seed=seed, resume=resume, on_checkpoint=on_checkpoint, physics_threads=job.physics_threads)
     policy = export_trained_policy(result.agent.actor, policy_path, cfg.flight)
     factory = functools.partial(make_controller, params, "policy", str(policy))
     score = hover_score(params, factory, SELECTION_SEEDS[:job.selection_trials])
@@ -314,8 +315,10 @@ class SweepResult:
     failed: list[str]              # trials that did not finish: an error, or the sweep stopped
 
 
-def run_sweep(spec: SweepSpec, out: Path, fanout, *, command: str = "", log: Callable[[str], None] = print) -> SweepResult:
-    """Every trial of `spec` on Ray Tune over `fanout`; the tables, policies and best.yaml into `out`."""
+def run_sweep(spec: SweepSpec, out: Path, fanout, *, command: str = "", log: Callable[[str], None] = print,
+              physics_threads: int | None = None) -> SweepResult:
+    """Every trial of `spec` on Ray Tune over `fanout`; the tables, policies and best.yaml into `out`.
+    `physics_threads` is each trial's, as `vectorpilot train --physics-threads` takes it."""
     out = out.resolve()
     fanout.connect()
     out.mkdir(parents=True, exist_ok=True)
@@ -332,7 +335,7 @@ def run_sweep(spec: SweepSpec, out: Path, fanout, *, command: str = "", log: Cal
     storage = out / "tune"
     shutil.rmtree(storage / "sweep", ignore_errors=True)  # a sweep writes over the one before it in OUT
     job = TrialJob(base=spec.base, vehicle=spec.vehicle, selection_trials=spec.selection_trials,
-                   checkpoint_every=spec.checkpoint_every)
+                   checkpoint_every=spec.checkpoint_every, physics_threads=physics_threads)
     tuner = tune.Tuner(
         tune.with_resources(tune.with_parameters(sweep_trial, job=job), {"cpu": 1}),
         param_space={"trial": tune.grid_search(trials)},

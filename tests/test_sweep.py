@@ -80,10 +80,12 @@ def kill_a_trial_worker(sweep: subprocess.Popen, trials: Path, timeout_s: float 
 
 @pytest.fixture(scope="module")
 def embedded(tmp_path_factory):
-    """The tiny sweep on the embedded Ray, one trial's worker killed after its first checkpoint."""
+    """The tiny sweep on the embedded Ray, one trial's worker killed after its first checkpoint; each
+    trial's physics on one thread (the straight run it is compared with takes the default: two where
+    two cores are free)."""
     folder = tmp_path_factory.mktemp("sweep")
     spec, out = write_spec(folder), folder / "embedded"
-    sweep = subprocess.Popen([VECTORPILOT, "sweep", str(spec), "--out", str(out), "--workers", "2"],
+    sweep = subprocess.Popen([VECTORPILOT, "sweep", str(spec), "--out", str(out), "--workers", "2", "--physics-threads", "1"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         killed = kill_a_trial_worker(sweep, out / "tune" / "sweep")

@@ -112,7 +112,7 @@ def test_a_run_on_two_physics_threads_trains_the_policy_of_one_and_resumes_on_ei
             assert torch.equal(ours[name], theirs[name]), name
 
 
-@pytest.mark.parametrize("command", ["train", "experiment"])
+@pytest.mark.parametrize("command", ["train", "experiment", "sweep"])
 @pytest.mark.parametrize("value, reason", [("0", "need at least 1, got 0"), ("two", "'two' is not a whole number of threads")])
 def test_a_training_command_refuses_anything_but_a_positive_number_of_physics_threads(capsys, command, value, reason):
     with pytest.raises(SystemExit) as stopped:

@@ -14,12 +14,14 @@ import sys
 from pathlib import Path
 
 from vectorpilot import fanout
+from vectorpilot.command_line import add_physics_threads_argument
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("spec", metavar="SPEC", help="a bundled sweep by name (paper_table2) or a sweep YAML file")
     parser.add_argument("--out", type=Path, help="results folder (default runs/sweep-<spec name>)")
     parser.add_argument("--steps", type=int, help="environment steps per trial, overriding the spec's `steps`")
+    add_physics_threads_argument(parser)
     fanout.add_arguments(parser)
 
 
@@ -33,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
           f"{spec.base.total_steps:,} steps ({spec.base_name}, {spec.vehicle}); results in {out}", flush=True)
     command = "vectorpilot sweep " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["sweep"] else ""
     with fanout.from_arguments(args) as where:
-        result = run_sweep(spec, out, where, command=command, log=lambda line: print(line, flush=True))
+        result = run_sweep(spec, out, where, command=command, log=lambda line: print(line, flush=True),
+                           physics_threads=args.physics_threads)
     print(trials_table(spec, result.rows))
     print()
     print(summary_table(spec, result.summary))
