@@ -171,7 +171,7 @@ class AutopilotProcess:
             # just answered: poll briefly for the next frame (lockstep's comes in a few hundred µs) before sleeping
             # in select(); in real time it is a period away
             spin_s = self.options.spin_s if just_answered and not self.options.realtime else 0.0
-            frame = sim.poll_frame(spin_s) if core.frame is not None else None
+            frame = sim.poll_frame(spin_s, drain=self.options.realtime) if core.frame is not None else None
             just_answered = False
             readable = [] if frame is not None else self._wait_for_input(now)
             if frame is None and sim.sock in readable:

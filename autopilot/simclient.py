@@ -85,12 +85,14 @@ class SimClient:
                 self.passed_over = 0
                 return frame
 
-    def poll_frame(self, spin_s: float = 0.0) -> SensorFrame | None:
+    def poll_frame(self, spin_s: float = 0.0, drain: bool = True) -> SensorFrame | None:
         """The newest complete frame waiting on the socket, polling for up to `spin_s` without sleeping.
 
         Polling a little before sleeping in select() keeps the core awake for the lockstep
         answer (a few tenths of a millisecond away), which saves the wake-up latency of two processes per tick.
-        Older frames drained on the way are counted in `passed_over` (ticks the loop missed)."""
+        Older frames drained on the way are counted in `passed_over` (ticks the loop missed). Without
+        `drain` the first frame is returned as it comes: in lockstep the simulator sends the next frame
+        only for our answer, so nothing newer can wait behind it (a resent copy is read on the next poll)."""
         newest, count = None, 0
         give_up = time.perf_counter() + spin_s
         while (received := poll_stamped(self.sock, 0.0 if newest is not None else give_up - time.perf_counter())) is not None:
@@ -99,6 +101,8 @@ class SimClient:
                 if newest is None:
                     self.first_arrival_s = received[2]
                 newest, count, self.arrival_s = frame, count + 1, received[2]
+                if not drain:
+                    break
         self.passed_over = max(count - 1, 0)
         return newest
 

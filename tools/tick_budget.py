@@ -58,7 +58,7 @@ def fly(vehicle: str, estimator: str, ticks: int, log: bool, folder: Path) -> di
             t0 = clock()
             server._send_frame()
             t1 = clock()
-            frame = pilot.sim.poll_frame(0.1)
+            frame = pilot.sim.poll_frame(0.1, drain=False)  # as the lockstep loop polls
             t2 = clock()
             control = pilot.core.control(frame, pilot.sim.gps)
             t3 = clock()
