@@ -130,7 +130,7 @@ class Supervisor:
             started = self.clock() if self.clock else 0.0
             command = self.policy.update(state, self._policy_setpoint(setpoint, ground_m), dt)
             elapsed = self.clock() - started if self.clock else 0.0
-            if not (math.isfinite(command.thrust_n.sum()) and math.isfinite(command.tilt_rate_rads.sum())):
+            if not (math.isfinite(sum(command.thrust_n.tolist())) and math.isfinite(sum(command.tilt_rate_rads.tolist()))):
                 reason, command = "policy output not finite", None
             elif elapsed > self.settings.deadline_s:
                 self.deadline_misses += 1

@@ -49,6 +49,13 @@ def _thread_count(threads: int) -> int:
     return threads
 
 
+def _limit(x: float, low: float, high: float) -> float:
+    """np.minimum(np.maximum(x, low), high) of one float: NaN passes, and a tie gives the bound
+    (numpy's vectorised maximum and minimum do, so -0.0 against a bound of 0.0 is 0.0)."""
+    x = x if x > low or x != x else low
+    return x if x < high or x != x else high
+
+
 class VehicleBatch:
     """`n` independent vehicles of one airframe sharing one compiled model (unless randomised).
 
@@ -253,6 +260,45 @@ class VehicleBatch:
         `sense` also computes the sensors (`sensordata`) at the new state, as `forward` would."""
         p = self.params
         period_s = substeps * p.timestep_s
+        if self.n == 1 and not self._any_faulty:
+            self._command_one(thrust_n, tilt_rate_rads, period_s)
+        else:
+            self._command_batch(thrust_n, tilt_rate_rads, period_s)
+        self.ctrl[:] = self._command
+        if self._wind:
+            self._update_wind(period_s)
+        pushed = np.count_nonzero(self.push_n) > 0
+        if self._wind or pushed or self._pushed:
+            np.add(self.wind_n, self.push_n, out=self._force)
+        self._pushed = pushed  # one more step after a push ends clears the force
+        self._refresh_models()
+        self._sims.step(nstep=substeps, stage=_SENSE if sense else _NO_STAGES)
+        self.time_s += period_s
+
+    def _command_one(self, thrust_n, tilt_rate_rads, period_s: float) -> None:
+        """`_command_batch` for one vehicle whose servos all work, in Python floats: the same
+        doubles, operation for operation, without numpy's cost per call on 4-vectors (the
+        simulator steps one vehicle at every tick, on its critical path)."""
+        p = self.params
+        low, high = p.thrust_min_n, p.thrust_max_n
+        thrust = [_limit(t, low, high) * scale * gain for t, scale, gain in
+                  zip(np.ravel(thrust_n).tolist(), self.motor_scale[0].tolist(), self.thrust_gain[0].tolist())]
+        command = thrust
+        if p.has_tilt:
+            limit = p.tilt_rate_max_rads
+            held = [_limit(r, -limit, limit) for r in np.ravel(tilt_rate_rads).tolist()]
+            self.held_tilt_rate[0] = held
+            command = thrust + [_limit(rate, *p.servo_end_stops(at, period_s))
+                                for rate, at in zip(held, self.qpos[0, TILT].tolist())]
+        self._command[0, :len(command)] = command
+        if not all(map(math.isfinite, command)):
+            raise ValueError("actuator commands must be finite")
+
+    def _command_batch(self, thrust_n, tilt_rate_rads, period_s: float) -> None:
+        """The actuator commands the step flies: thrusts within the rotor's range and scaled by
+        each motor's health and gain; tilt rates within the servo's, held where a faulty servo
+        ignores a new one, and never carrying a tilt past its end stops within the period."""
+        p = self.params
         thrust = self._thrust_command
         np.maximum(thrust_n, p.thrust_min_n, out=thrust)
         np.minimum(thrust, p.thrust_max_n, out=thrust)
@@ -278,16 +324,6 @@ class VehicleBatch:
             np.minimum(tilt, upper, out=tilt)
         if np.count_nonzero(np.isfinite(self._command)) < self._command.size:
             raise ValueError("actuator commands must be finite")
-        self.ctrl[:] = self._command
-        if self._wind:
-            self._update_wind(period_s)
-        pushed = np.count_nonzero(self.push_n) > 0
-        if self._wind or pushed or self._pushed:
-            np.add(self.wind_n, self.push_n, out=self._force)
-        self._pushed = pushed  # one more step after a push ends clears the force
-        self._refresh_models()
-        self._sims.step(nstep=substeps, stage=_SENSE if sense else _NO_STAGES)
-        self.time_s += period_s
 
     def _update_wind(self, dt: float) -> None:
         f = self.faults

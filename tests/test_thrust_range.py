@@ -15,7 +15,7 @@ from learn.networks import TiltActor
 from learn.ppo import load_config
 from learn.task import FlightConditions, HoverTask
 from sitl.faults import FaultConfig, Randomisation
-from vectorpilot.action import scale_action
+from vectorpilot.action import clip_one_action, scale_action, scale_one_action
 from vectorpilot.messages import Setpoint, VehicleState
 from vectorpilot.observation import ObservationLayout
 from vectorpilot.vehicle import load_vehicle
@@ -35,6 +35,25 @@ def test_the_full_thrust_range_reaches_every_rotor_thrust_and_keeps_hover_at_zer
     assert paper[2, 0] == pytest.approx(hover)
     assert paper[4, 0] == pytest.approx(hover + (top - low) / 2) and paper[4, 0] < top
     np.testing.assert_array_equal(scale_action(actions * 3.0, params, "full")[0], full[[0, 0, 2, 4, 4]])   # clipped first
+
+
+@pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
+@pytest.mark.parametrize("thrust_range", ["paper", "full"])
+def test_one_action_scales_to_the_same_doubles_as_the_batch(vehicle, thrust_range):
+    """The autopilot's per-tick scaling in floats gives the batched numpy scaling's bits,
+    clipping, -0.0 and non-finite actions included."""
+    params = load_vehicle(vehicle)
+    rng = np.random.default_rng(7)
+    edges = np.array([-np.inf, -3.0, -1.0, -0.5, -0.0, 0.0, 1e-17, 0.5, 1.0, 3.0, np.inf, np.nan])
+    actions = np.concatenate([rng.uniform(-1.5, 1.5, (200, params.n_actuators)),
+                              rng.choice(edges, (60, params.n_actuators))])
+    for action in actions:
+        clipped = clip_one_action(action)
+        np.testing.assert_array_equal(clipped, np.clip(action, -1.0, 1.0))
+        thrust, rate = scale_one_action(clipped, params, thrust_range)
+        batch_thrust, batch_rate = scale_action(action, params, thrust_range)
+        assert thrust.dtype == batch_thrust.dtype and rate.shape == batch_rate.shape
+        assert thrust.tobytes() == batch_thrust.tobytes() and rate.tobytes() == batch_rate.tobytes()
 
 
 def test_a_full_thrust_recipe_flies_its_episodes_on_the_whole_range():

@@ -207,6 +207,33 @@ def test_vehicles_stepped_together_move_exactly_as_each_stepped_alone(params):
             np.testing.assert_array_equal(state[0], batch_state[i], err_msg=f"vehicle {i}, step {step}")
 
 
+def test_one_vehicle_steps_in_floats_exactly_as_a_batch_steps_it(params):
+    """A lone vehicle with working servos takes its commands in Python floats (the simulator's
+    path): past the rotor and servo limits and into the end stops, on a weak motor and a
+    randomised thrust gain, it moves bit for bit as the same vehicle in a batch."""
+    faults = FaultConfig(motor_thrust_scale=(1.0, 0.6, 1.0, 1.0))
+    randomisation = Randomisation(thrust_gain_scale=(0.9, 1.1))
+    together = VehicleBatch(params, 3, faults=faults, randomisation=randomisation, contacts=False,
+                            rngs=[np.random.default_rng(seed) for seed in range(3)])
+    alone = VehicleBatch(params, 1, faults=faults, randomisation=randomisation, contacts=False,
+                         rngs=[np.random.default_rng(1)])
+    rng = np.random.default_rng(5)
+    for step in range(60):
+        thrust = params.hover_thrust_n * (1.0 + 1.5 * rng.uniform(-1, 1, (3, 4)))   # below 0 and above the top
+        thrust[0, step % 4] = -0.0
+        tilt = 3.0 * params.tilt_rate_max_rads * rng.uniform(-1, 1, (3, 4)) if params.has_tilt else None
+        if tilt is not None:
+            tilt[:, :2] = [3.0 * params.tilt_rate_max_rads, -3.0 * params.tilt_rate_max_rads]   # into both end stops
+        together.step(thrust, tilt, 2)
+        alone.step(thrust[1:2], None if tilt is None else tilt[1:2], 2)
+        np.testing.assert_array_equal(alone.ctrl[0], together.ctrl[1], err_msg=f"step {step}")
+        np.testing.assert_array_equal(np.concatenate([alone.qpos[0], alone.qvel[0], alone.act[0]]),
+                                      np.concatenate([together.qpos[1], together.qvel[1], together.act[1]]))
+    if params.has_tilt:
+        np.testing.assert_array_equal(alone.held_tilt_rate[0], together.held_tilt_rate[1])
+        assert np.abs(alone.tilt_rad).max() > 0.9 * params.tilt_range_rad   # the end stops were reached
+
+
 def test_a_heavier_randomised_airframe_sinks_on_the_thrust_that_holds_the_nominal_one(params):
     vehicles = VehicleBatch(params, 8, contacts=False, randomisation=Randomisation(mass_scale=(0.7, 1.3)))
     hover = np.full((8, 4), params.hover_thrust_n)
@@ -230,15 +257,17 @@ def test_a_sensing_step_reads_what_mj_forward_reads_at_the_new_state(params):
     assert np.abs(vehicles.sensordata[1]).max() > 1.0
 
 
-def test_a_command_that_is_not_finite_is_refused_before_it_reaches_the_rotors():
-    vehicles = VehicleBatch(load_vehicle("tiltrotor"), 2, contacts=False)
+@pytest.mark.parametrize("n", [1, 2])
+def test_a_command_that_is_not_finite_is_refused_before_it_reaches_the_rotors(n):
+    vehicles = VehicleBatch(load_vehicle("tiltrotor"), n, contacts=False)
     before = vehicles.ctrl.copy()
-    thrust = np.full((2, 4), 5.0)
-    thrust[1, 2] = np.nan
-    with pytest.raises(ValueError, match="finite"):
-        vehicles.step(thrust, np.zeros((2, 4)))
-    np.testing.assert_array_equal(vehicles.ctrl, before)
-    vehicles.step(np.full((2, 4), 5.0), np.zeros((2, 4)))
+    for bad in ("thrust", "tilt"):
+        thrust, tilt = np.full((n, 4), 5.0), np.zeros((n, 4))
+        (thrust if bad == "thrust" else tilt)[n - 1, 2] = np.nan
+        with pytest.raises(ValueError, match="finite"):
+            vehicles.step(thrust, tilt)
+        np.testing.assert_array_equal(vehicles.ctrl, before)
+    vehicles.step(np.full((n, 4), 5.0), np.zeros((n, 4)))
     assert np.all(np.isfinite(vehicles.qpos))
 
 

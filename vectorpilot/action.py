@@ -50,3 +50,24 @@ def scale_action(action: np.ndarray, params: VehicleParams, thrust_range: str = 
         thrust = clip(params.hover_thrust_n + a[..., :4] * half_range, params.thrust_min_n, params.thrust_max_n)
     tilt_rate = a[..., 4:8] * params.tilt_rate_max_rads
     return thrust, tilt_rate
+
+
+def clip_one_action(action: np.ndarray) -> list[float]:
+    """One vehicle's action clipped to [-1, 1] as Python floats (NaN passes through, as in np.clip)."""
+    return [min(max(x, -1.0), 1.0) for x in action.tolist()]
+
+
+def scale_one_action(clipped: list[float], params: VehicleParams,
+                     thrust_range: str = PAPER_THRUST) -> tuple[np.ndarray, np.ndarray]:
+    """`scale_action` of one vehicle's action already clipped (`clip_one_action`), in Python
+    floats: the same doubles, operation for operation, without numpy's cost per call on
+    4-vectors (the autopilot scales one action every tick)."""
+    hover, low, high = params.hover_thrust_n, params.thrust_min_n, params.thrust_max_n
+    if thrust_range == FULL_THRUST:
+        above, below = high - hover, hover - low
+        thrust = [max(hover + a * (above if a > 0.0 else below), low) for a in clipped[:4]]
+    else:
+        half_range = (high - low) / 2.0
+        thrust = [min(max(hover + a * half_range, low), high) for a in clipped[:4]]
+    rate_max = params.tilt_rate_max_rads
+    return np.array(thrust), np.array([a * rate_max for a in clipped[4:8]])

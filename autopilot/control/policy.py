@@ -31,10 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.control.trim import SetpointTrim, TrimSettings
-from vectorpilot.action import PAPER_THRUST, THRUST_RANGES, scale_action
+from vectorpilot.action import PAPER_THRUST, THRUST_RANGES, clip_one_action, scale_one_action
 from vectorpilot.messages import ActuatorCommand, Setpoint, VehicleState
 from vectorpilot.observation import PAPER, ObservationLayout, observe
-from vectorpilot.small_vectors import clip
 from vectorpilot.vehicle import VehicleParams
 
 POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
@@ -342,12 +341,13 @@ class PolicyController:
         if self.inject_non_finite:
             action = np.full(self.actor.act_dim, np.nan)
         self.last_action = action
+        clipped = clip_one_action(action)
         if self.layout.action_history:
             self.history[1:] = self.history[:-1]
-            self.history[0] = clip(action, -1.0, 1.0)
+            self.history[0] = clipped
         # A non-finite action scales to a non-finite command, which the supervisor hands to the PID
         # (`check_action` would raise instead); the actors give float64 of the vehicle's width.
-        thrust, tilt_rate = scale_action(action, self.params, self.actor.thrust_range)
+        thrust, tilt_rate = scale_one_action(clipped, self.params, self.actor.thrust_range)
         return ActuatorCommand(thrust_n=thrust, tilt_rate_rads=tilt_rate)
 
 

@@ -73,7 +73,8 @@ class SetpointTrim:
         if s.gain_per_s <= 0.0 and s.yaw_gain_per_s <= 0.0:
             return self._level_first(state, setpoint)
         c, n = math.cos(setpoint.yaw_rad), math.sin(setpoint.yaw_rad)
-        dx, dy, dz = (state.position_m - setpoint.position_m).tolist()
+        goal = setpoint.position_m.tolist()
+        dx, dy, dz = (p - g for p, g in zip(state.position_m.tolist(), goal))
         error = (*into_heading_frame(c, n, dx, dy), dz)
         yaw_error = yaw_error_rad(state.quaternion_wxyz, setpoint.yaw_rad)
         if math.sqrt(sum(e * e for e in error)) < s.zone_m and abs(yaw_error) < s.yaw_zone_rad:
@@ -82,9 +83,9 @@ class SetpointTrim:
             yaw_limit = s.yaw_zone_rad
             self.yaw_offset_rad = min(yaw_limit, max(-yaw_limit, self.yaw_offset_rad + s.yaw_gain_per_s * dt * yaw_error))
         ox, oy, oz = self.offset_m
-        shift = np.array([c * ox - n * oy, n * ox + c * oy, oz])   # the offset back in the world frame
+        shift = (c * ox - n * oy, n * ox + c * oy, oz)   # the offset back in the world frame
         yaw = heading_shown(state.quaternion_wxyz, setpoint.yaw_rad - self.yaw_offset_rad, s.yaw_level_power)
-        return Setpoint(position_m=setpoint.position_m - shift, yaw_rad=yaw,
+        return Setpoint(position_m=np.array([g - d for g, d in zip(goal, shift)]), yaw_rad=yaw,
                         velocity_mps=setpoint.velocity_mps, max_speed_mps=setpoint.max_speed_mps)
 
     def _level_first(self, state: VehicleState, setpoint: Setpoint) -> Setpoint:
