@@ -84,6 +84,18 @@ def test_bench_env_prints_rates_beside_raw_mj_step():
     assert float(ratio.rstrip("%")) == pytest.approx(100 * vector_rate / raw_rate, abs=1)
 
 
+def test_bench_lockstep_prints_the_rate_beside_the_ping_pong_around_it():
+    result = run([*VECTORPILOT, "bench", "lockstep", "--repeats", "1", "--seconds", "2", "--vehicle", "quadcopter"])
+    assert result.returncode == 0, result.stderr
+    header, row = result.stdout.strip().splitlines()[-2:]
+    assert "ping-pong/s" in header and "ticks/ping-pong" in header
+    name, ticks, real_time, pong, ratio = row.split()
+    assert name == "quadcopter" and real_time.endswith("x")
+    ticks_rate, pong_rate = (float(value.replace(",", "")) for value in (ticks, pong))
+    assert ticks_rate > 0 and pong_rate > 0
+    assert float(ratio.rstrip("%")) == pytest.approx(100 * ticks_rate / pong_rate, abs=1)
+
+
 @pytest.mark.parametrize("text", ["mass_kg: 1.5\nkind: tiltrotor\nwings: 2\n", "kind: [\n"])
 def test_bad_vehicle_file_gets_a_one_line_error(tmp_path, text):
     path = Path(tmp_path) / "bad.yaml"

@@ -30,12 +30,17 @@ def ticks_per_s(checkout: Path, vehicle: str, seconds: float, estimator: str = "
     with tempfile.TemporaryDirectory() as folder:
         sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(port), "--duration",
                                  str(seconds)], cwd=checkout, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port), "--hover",
-                                "0", "0", "1", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
-                                f"127.0.0.1:{free_port()}", "--state-dir", f"{folder}/state", "--estimator", estimator]
-                               + (["--log", f"{folder}/f.mcap"] if log else []),
-                               cwd=checkout, env=env, capture_output=True, text=True, timeout=seconds * 10 + 60)
-        sitl.wait(timeout=30)
+        try:
+            pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port),
+                                    "--hover", "0", "0", "1", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
+                                    f"127.0.0.1:{free_port()}", "--state-dir", f"{folder}/state", "--estimator", estimator]
+                                   + (["--log", f"{folder}/f.mcap"] if log else []),
+                                   cwd=checkout, env=env, capture_output=True, text=True, timeout=seconds * 10 + 60)
+            sitl.wait(timeout=30)
+        finally:
+            if sitl.poll() is None:   # the autopilot failed: a lockstep simulator would wait for it forever
+                sitl.kill()
+                sitl.wait()
     found = re.search(r"\((\d+) ticks/s\)", pilot.stdout)
     if not found:
         raise SystemExit(f"{checkout}: the autopilot printed no rate:\n{pilot.stdout[-2000:]}{pilot.stderr[-2000:]}")

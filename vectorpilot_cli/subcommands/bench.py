@@ -1,7 +1,7 @@
 """`vectorpilot bench env`: environment steps per second beside raw `mujoco.mj_step`;
 `vectorpilot bench inference`: the actor's batch-1 latency in numpy beside onnxruntime and eager torch;
 `vectorpilot bench lockstep`: sitl + autopilot processes in lockstep, logging on, ticks per
-second beside a bare pymavlink UDP ping-pong between two processes, measured in turn;
+second beside a bare pymavlink UDP ping-pong between two processes, measured just before and after each flight;
 `vectorpilot bench realtime`: both processes in real time at 100 Hz, missed ticks and frame
 lateness beside a bare sleep loop's lateness, measured at the same time;
 `vectorpilot bench replay [--log LOG]`: reading and summarising a flight log (by default a
@@ -264,6 +264,15 @@ def measure_lockstep(vehicle: str, simulated_s: float) -> float:
     if flight.autopilot.ticks_per_s is None:
         raise RuntimeError(f"the autopilot flew too few ticks to have a rate:\n{flight.output}")
     return flight.autopilot.ticks_per_s
+
+
+def _bracketed_lockstep(vehicle: str, simulated_s: float) -> tuple[float, float]:
+    """One lockstep flight's ticks/s and the ping-pong's exchanges/s around it: the mean of a
+    ping-pong just before the flight and one just after, so that a shared machine's drift
+    during the flight falls on the baseline too."""
+    before = measure_ping_pong(1.0)
+    ticks = measure_lockstep(vehicle, simulated_s)
+    return ticks, (before + measure_ping_pong(1.0)) / 2
 
 
 def _p50_p99_max(durations: dict) -> tuple[float, float, float]:
@@ -587,7 +596,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"lockstep, both processes, logging on, {simulated:g} s simulated at 100 Hz per run; medians of {args.repeats}")
         print(f"{'vehicle':<12} {'ticks/s':>9} {'x real time':>12} {'ping-pong/s':>12} {'ticks/ping-pong':>16}")
         for vehicle in vehicles:
-            runs = [(measure_lockstep(vehicle, simulated), measure_ping_pong(2.0)) for _ in range(args.repeats)]
+            runs = [_bracketed_lockstep(vehicle, simulated) for _ in range(args.repeats)]
             ticks = statistics.median(r[0] for r in runs)
             pong = statistics.median(r[1] for r in runs)
             ratio = statistics.median(r[0] / r[1] for r in runs)
