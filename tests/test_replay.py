@@ -9,10 +9,11 @@ from pathlib import Path
 import jsonschema
 import pytest
 from mcap.reader import make_reader
-from mcap.writer import Writer
+from mcap.writer import CompressionType, Writer
 
 from vectorpilot.config import ConfigError
-from vectorpilot.flight_log import load_log
+from vectorpilot import flight_log
+from vectorpilot.flight_log import SUMMARY_TOPICS, load_log
 from replay.resim import resimulate
 from replay.stream import stream
 from sitl.summary import SimSummary
@@ -69,14 +70,15 @@ def test_a_lockstep_flight_re_simulates_exactly_even_with_a_gust(logs):
     assert recorded["gust"] == {"start_s": 5.0, "duration_s": 0.4, "force_n": [20.0, 0.0, 0.0]}
 
 
-def rewrite(source: Path, target: Path, metadata: dict | None = None, keep_bytes: int | None = None) -> Path:
-    """A copy of a log with other metadata (or cut short)."""
+def rewrite(source: Path, target: Path, metadata: dict | None = None, keep_bytes: int | None = None,
+            compression: CompressionType = CompressionType.ZSTD, chunk_size: int = 1024 * 768) -> Path:
+    """A copy of a log with other metadata (or cut short, or chunked another way)."""
     if keep_bytes is not None:
         target.write_bytes(source.read_bytes()[:keep_bytes])
         return target
     with open(source, "rb") as handle, open(target, "wb") as out:
         reader = make_reader(handle)
-        writer = Writer(out)
+        writer = Writer(out, compression=compression, chunk_size=chunk_size)
         writer.start()
         schemas, channels = {}, {}
         for schema, channel, message in reader.iter_messages():
@@ -132,6 +134,25 @@ def test_a_truncated_log_is_read_up_to_its_last_intact_chunk(logs, tmp_path):
     (tmp_path / "not.mcap").write_text("hello")
     bad = replay(tmp_path / "not.mcap")
     assert bad.returncode == 2 and bad.stderr.strip() == f"replay: {tmp_path / 'not.mcap'}: not an MCAP file"
+
+
+@pytest.mark.parametrize("compression", [CompressionType.NONE, CompressionType.LZ4, CompressionType.ZSTD])
+def test_a_log_reads_the_same_messages_as_the_mcap_reader_whatever_its_chunks(logs, tmp_path, compression, monkeypatch):
+    """`load_log` walks the chunks itself: every topic selection gives the mcap package's own
+    messages, in its order, for chunks of any compression and size (through the index: the
+    record-by-record path for damaged logs is not taken)."""
+    copy = rewrite(logs["gust"], tmp_path / "copy.mcap", compression=compression, chunk_size=20_000)
+    ticks = load_log(logs["gust"], {"/tick"}).messages
+    total = load_log(logs["gust"]).total
+    monkeypatch.setattr(flight_log, "_read_records", lambda *args: pytest.fail("the index was not used"))
+    for topics in (None, SUMMARY_TOPICS, {"/mavlink/out"}, {"/none"}):
+        with open(copy, "rb") as handle:
+            expected = [(channel.topic, message.log_time, json.loads(message.data)) for _, channel, message in
+                        make_reader(handle).iter_messages(topics=sorted(topics) if topics else None, log_time_order=False)]
+        read = load_log(copy, topics)
+        assert read.complete and read.note == ""
+        assert read.messages == expected and read.total == total
+    assert len(expected) == 0 and len(ticks) > 1000 and load_log(copy, {"/tick"}).messages == ticks
 
 
 def test_every_channel_matches_its_schema_and_uses_foxglove_names_where_they_apply(logs):

@@ -94,8 +94,15 @@ def load_log(path: str | Path, topics: set[str] | None = None) -> FlightRecord:
     with handle:
         if handle.read(8) != b"\x89MCAP0\r\n":
             raise LogError(f"{path}: not an MCAP file")
+        # Millions of new dicts and lists, none of them cyclic: the collector would only rescan
+        # them, while they are built and ever after (the first collection once it is enabled again
+        # scanned a 10-minute flight's for a third of a second). So it pauses, and what the log
+        # became is frozen out of its sight (reference counting still frees it); what was garbage
+        # before is collected first, so that the freeze keeps nothing but live objects.
         collecting = gc.isenabled()
-        gc.disable()  # millions of new dicts and lists, none cyclic: the collector would only rescan them
+        if collecting:
+            gc.collect()
+        gc.disable()
         try:
             handle.seek(0)
             indexed = _read_indexed(handle, topics)
@@ -105,6 +112,7 @@ def load_log(path: str | Path, topics: set[str] | None = None) -> FlightRecord:
             return _read_records(path, handle, topics)
         finally:
             if collecting:
+                gc.freeze()
                 gc.enable()
 
 
@@ -148,17 +156,67 @@ def _read_indexed(handle, topics: set[str] | None):
     try:
         reader = make_reader(handle)
         summary = reader.get_summary()
-        if summary is None or summary.statistics is None:
+        if summary is None or summary.statistics is None or not summary.chunk_indexes:
             return None
         metadata = {}
         for entry in reader.iter_metadata():
             metadata.update(entry.metadata)
-        messages = [(channel.topic, message.log_time, orjson.loads(message.data))
-                    for _schema, channel, message in reader.iter_messages(topics=sorted(topics) if topics else None,
-                                                                          log_time_order=False)]
+        wanted = {channel_id: channel.topic for channel_id, channel in summary.channels.items()
+                  if topics is None or channel.topic in topics}
+        messages: list[tuple[str, int, dict]] = []
+        for chunk_index in summary.chunk_indexes:   # in the index's order, as the mcap reader's insert order has them
+            if wanted.keys() & chunk_index.message_index_offsets.keys() or not chunk_index.message_index_offsets:
+                _chunk_messages(handle, chunk_index, wanted, messages)
         return metadata, messages, summary.statistics.message_count
     except (McapError, EOFError, ValueError, struct.error, orjson.JSONDecodeError):
         return None
+
+
+_MESSAGE_OPCODE = 0x05
+_RECORD_HEAD = struct.Struct("<BQ")          # opcode, length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")       # channel id, sequence, log time, publish time; the data follows
+_CHUNK_DECOMPRESSORS = {"": lambda data, size: data}
+
+
+def _decompressor(compression: str):
+    """The chunk compressions MCAP names (and the mcap package reads): none, zstd and lz4 frames."""
+    if compression not in _CHUNK_DECOMPRESSORS:
+        try:
+            if compression == "zstd":
+                import zstandard
+                _CHUNK_DECOMPRESSORS["zstd"] = zstandard.decompress
+            elif compression == "lz4":
+                import lz4.frame
+                _CHUNK_DECOMPRESSORS["lz4"] = lambda data, size: lz4.frame.decompress(data)
+            else:
+                raise ValueError(f"chunk compression {compression!r} is not supported")
+        except ImportError as exc:
+            raise ValueError(f"{compression} chunks need the {exc.name} package") from None
+    return _CHUNK_DECOMPRESSORS[compression]
+
+
+def _chunk_messages(handle, chunk_index, wanted: dict[int, str], messages: list) -> None:
+    """One chunk's messages of the `wanted` channels onto `messages`, in record order, decoded.
+    The mcap package reads the chunk record; its records are walked here with `struct`, a
+    message's data decoded only when its channel is wanted (the package's reader builds an
+    object for every record, which was most of a replay's time)."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk
+
+    handle.seek(chunk_index.chunk_start_offset + _RECORD_HEAD.size)
+    chunk = Chunk.read(ReadDataStream(handle))
+    data = memoryview(_decompressor(chunk.compression)(chunk.data, chunk.uncompressed_size))
+    at, end = 0, len(data)
+    while at < end:
+        opcode, length = _RECORD_HEAD.unpack_from(data, at)
+        body, at = at + _RECORD_HEAD.size, at + _RECORD_HEAD.size + length
+        if at > end:
+            raise ValueError("a chunk record runs past the end of its chunk")
+        if opcode == _MESSAGE_OPCODE:
+            channel_id, _sequence, log_time, _published = _MESSAGE_HEAD.unpack_from(data, body)
+            topic = wanted.get(channel_id)
+            if topic is not None:
+                messages.append((topic, log_time, orjson.loads(data[body + _MESSAGE_HEAD.size:at])))
 
 
 def read_messages(path: str | Path, topics: list[str] | None = None):
