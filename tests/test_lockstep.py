@@ -1,6 +1,7 @@
 """sitl and autopilot as real processes on a loopback UDP sim link, in lockstep; each run read
 back from the processes' JSON summaries."""
 
+import signal
 import subprocess
 import sys
 import tempfile
@@ -10,7 +11,7 @@ import pytest
 
 from autopilot.summary import AutopilotSummary
 from sitl.summary import SimSummary
-from vectorpilot_cli.harness import free_port
+from vectorpilot_cli.harness import end_simulator, free_port
 
 
 def fly(vehicle: str, controller: str = "pid", seconds: float = 4.0, seed: int = 0, sitl_args=(), autopilot_args=()):
@@ -63,3 +64,12 @@ def test_processes_that_sleep_instead_of_polling_fly_the_identical_lockstep_flig
     sleeping, _ = fly("tiltrotor", seconds=2.0, sitl_args=["--spin-us", "0"], autopilot_args=["--spin-us", "0"])
     assert sleeping.ticks == polling.ticks == 200
     assert sleeping.final_position_m == polling.final_position_m
+
+
+def test_a_lockstep_simulator_whose_autopilot_never_answers_is_killed_by_the_harness():
+    """A lockstep sitl waits for its autopilot for ever (one may start later, or restart);
+    `end_simulator` gives it its time and then ends it, so a failed benchmark leaves none behind."""
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", "quadcopter", "--port", str(free_port()),
+                             "--duration", "5"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    end_simulator(sitl, timeout_s=3.0)
+    assert sitl.returncode == -signal.SIGKILL   # still waiting when its time was up: it never ends by itself

@@ -21,7 +21,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from vectorpilot_cli.harness import free_port
+from vectorpilot_cli.harness import end_simulator, free_port
 
 
 def ticks_per_s(checkout: Path, vehicle: str, seconds: float, estimator: str = "truth", log: bool = True) -> float:
@@ -36,11 +36,8 @@ def ticks_per_s(checkout: Path, vehicle: str, seconds: float, estimator: str = "
                                     f"127.0.0.1:{free_port()}", "--state-dir", f"{folder}/state", "--estimator", estimator]
                                    + (["--log", f"{folder}/f.mcap"] if log else []),
                                    cwd=checkout, env=env, capture_output=True, text=True, timeout=seconds * 10 + 60)
-            sitl.wait(timeout=30)
         finally:
-            if sitl.poll() is None:   # the autopilot failed: a lockstep simulator would wait for it forever
-                sitl.kill()
-                sitl.wait()
+            end_simulator(sitl)
     found = re.search(r"\((\d+) ticks/s\)", pilot.stdout)
     if not found:
         raise SystemExit(f"{checkout}: the autopilot printed no rate:\n{pilot.stdout[-2000:]}{pilot.stderr[-2000:]}")

@@ -30,7 +30,7 @@ import numpy as np
 
 from autopilot.process import AutopilotOptions, AutopilotProcess
 from vectorpilot.vehicle import load_vehicle
-from vectorpilot_cli.harness import free_port
+from vectorpilot_cli.harness import end_simulator, free_port
 
 WARM_UP_TICKS = 200
 STAGES = ("wait for the frame", "parse the frame", "control", "send the command", "after-tick")
@@ -64,12 +64,9 @@ def fly(vehicle: str, seconds: float, log: bool, folder: Path) -> dict[str, floa
     pilot._after_tick = _timed(pilot._after_tick, *times["after"])
     try:
         pilot.run()
-        sitl.wait(timeout=30)
     finally:
         pilot.close()
-        if sitl.poll() is None:   # the flight failed: a lockstep simulator would wait for its autopilot forever
-            sitl.kill()
-            sitl.wait()
+        end_simulator(sitl)
     starts, durations = ({k: np.array(v[i]) for k, v in times.items()} for i in (0, 1))
     ticks = len(starts["control"]) - WARM_UP_TICKS - 1
     if ticks < 100 or core.controller != "policy":

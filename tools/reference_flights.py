@@ -19,7 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from vectorpilot_cli.harness import free_port
+from vectorpilot_cli.harness import end_simulator, free_port
 
 # name: (vehicle, simulated seconds, sitl arguments, autopilot arguments)
 FLIGHTS = {
@@ -39,12 +39,14 @@ def fly(checkout: Path, out: Path, name: str) -> Path:
         sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(port), "--duration",
                                  str(seconds), "--seed", "0", *sitl_args], cwd=checkout, env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port), "--hover",
-                                "1", "0.5", "2", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
-                                f"127.0.0.1:{free_port()}", "--state-dir", state, "--log", str(log), "--estimator", "truth",
-                                *pilot_args],
-                               cwd=checkout, env=env, capture_output=True, text=True, timeout=300)
-        sitl.wait(timeout=60)
+        try:
+            pilot = subprocess.run([sys.executable, "-m", "autopilot", "--vehicle", vehicle, "--sim-port", str(port),
+                                    "--hover", "1", "0.5", "2", "--timeout", "1", "--gcs-bind", "127.0.0.1:0", "--gcs-target",
+                                    f"127.0.0.1:{free_port()}", "--state-dir", state, "--log", str(log), "--estimator",
+                                    "truth", *pilot_args],
+                                   cwd=checkout, env=env, capture_output=True, text=True, timeout=300)
+        finally:
+            end_simulator(sitl, 60.0)
     if pilot.returncode != 0:
         raise SystemExit(f"{name}: the autopilot failed:\n{pilot.stderr[-2000:]}")
     return log

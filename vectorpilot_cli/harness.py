@@ -91,6 +91,16 @@ class Processes:
                 process.wait()
 
 
+def end_simulator(sitl: subprocess.Popen, timeout_s: float = 30.0) -> None:
+    """Wait for a simulator to end its flight, and kill it if it does not: a lockstep simulator
+    whose autopilot failed resends its frame and polls for the answer until one comes."""
+    try:
+        sitl.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        sitl.kill()
+        sitl.wait()
+
+
 def start_autopilot(out: Path, vehicle: str, sim_port: int, gcs_ports: list[int], *, controller: str = "policy",
                     policy: str | None = None, estimator: str = "truth", extra: list[str] = (),
                     log_name: str = "flight.mcap") -> subprocess.Popen:
