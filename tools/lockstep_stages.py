@@ -12,8 +12,9 @@ around each: about a microsecond added to each stage). A tick is then
 and the simulator's half (decode, step, encode the next frame) runs while the autopilot is
 in its after-tick and its wait. When the wait is short beside the rest, the autopilot's own
 CPU time bounds the rate; where the after-tick's slow ticks (telemetry, a log chunk) outlast
-the simulator's half, the next frame waits for them. Means of each stage per tick, then the
-medians over the repeats; the first 200 ticks (start-up) are left out.
+the simulator's half, the next frame waits for them. The wait also holds the loop's own
+bookkeeping between an after-tick and the next control (a few microseconds). Means of each
+stage per tick, then the medians over the repeats; the first 200 ticks (start-up) are left out.
 """
 
 from __future__ import annotations
