@@ -54,7 +54,7 @@ def scale_action(action: np.ndarray, params: VehicleParams, thrust_range: str = 
 
 def clip_one_action(action: np.ndarray) -> list[float]:
     """One vehicle's action clipped to [-1, 1] as Python floats (NaN passes through, as in np.clip)."""
-    return [min(max(x, -1.0), 1.0) for x in action.tolist()]
+    return [clip(x, -1.0, 1.0) for x in action.tolist()]
 
 
 def scale_one_action(clipped: list[float], params: VehicleParams,
@@ -68,6 +68,6 @@ def scale_one_action(clipped: list[float], params: VehicleParams,
         thrust = [max(hover + a * (above if a > 0.0 else below), low) for a in clipped[:4]]
     else:
         half_range = (high - low) / 2.0
-        thrust = [min(max(hover + a * half_range, low), high) for a in clipped[:4]]
+        thrust = [clip(hover + a * half_range, low, high) for a in clipped[:4]]
     rate_max = params.tilt_rate_max_rads
     return np.array(thrust), np.array([a * rate_max for a in clipped[4:8]])

@@ -175,38 +175,19 @@ def _read_indexed(handle, topics: set[str] | None):
 _MESSAGE_OPCODE = 0x05
 _RECORD_HEAD = struct.Struct("<BQ")          # opcode, length
 _MESSAGE_HEAD = struct.Struct("<HIQQ")       # channel id, sequence, log time, publish time; the data follows
-_CHUNK_DECOMPRESSORS = {"": lambda data, size: data}
-
-
-def _decompressor(compression: str):
-    """The chunk compressions MCAP names (and the mcap package reads): none, zstd and lz4 frames."""
-    if compression not in _CHUNK_DECOMPRESSORS:
-        try:
-            if compression == "zstd":
-                import zstandard
-                _CHUNK_DECOMPRESSORS["zstd"] = zstandard.decompress
-            elif compression == "lz4":
-                import lz4.frame
-                _CHUNK_DECOMPRESSORS["lz4"] = lambda data, size: lz4.frame.decompress(data)
-            else:
-                raise ValueError(f"chunk compression {compression!r} is not supported")
-        except ImportError as exc:
-            raise ValueError(f"{compression} chunks need the {exc.name} package") from None
-    return _CHUNK_DECOMPRESSORS[compression]
-
-
 def _chunk_messages(handle, chunk_index, wanted: dict[int, str], messages: list) -> None:
     """One chunk's messages of the `wanted` channels onto `messages`, in record order, decoded.
-    The mcap package reads the chunk record; its records are walked here with `struct`, a
-    message's data decoded only when its channel is wanted (the package's reader builds an
-    object for every record, which was most of a replay's time)."""
+    The mcap package reads and decompresses the chunk; its records are walked here with
+    `struct`, a message's data decoded only when its channel is wanted (the package's reader
+    builds an object for every record, which was most of a replay's time)."""
     from mcap.data_stream import ReadDataStream
     from mcap.records import Chunk
+    from mcap.stream_reader import get_chunk_data_stream
 
     handle.seek(chunk_index.chunk_start_offset + _RECORD_HEAD.size)
-    chunk = Chunk.read(ReadDataStream(handle))
-    data = memoryview(_decompressor(chunk.compression)(chunk.data, chunk.uncompressed_size))
-    at, end = 0, len(data)
+    stream, end = get_chunk_data_stream(Chunk.read(ReadDataStream(handle)))
+    data = memoryview(stream.read(end))
+    at = 0
     while at < end:
         opcode, length = _RECORD_HEAD.unpack_from(data, at)
         body, at = at + _RECORD_HEAD.size, at + _RECORD_HEAD.size + length
