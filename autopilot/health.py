@@ -59,16 +59,25 @@ class ServoModel:
         self.kv_nms = params.servo_kv_nms
         self.step_s = params.timestep_s
         self.velocity = [0.0] * 4
+        self._dt = None   # the tick length `_coefficients` were computed for: a lockstep tick is always the same
+
+    def _coefficients(self, dt: float) -> tuple[float, float]:
+        """(decay, carry) of a tick of `dt`: the share of a rate error left at its end, and the
+        angle a unit rate error adds over it."""
+        if dt != self._dt:
+            steps = max(1, round(dt / self.step_s))
+            h = dt / steps
+            keep = 1.0 / (1.0 + h * self.kv_nms / self.inertia_kgm2)   # each step keeps this share of the rate error
+            decay = keep ** steps
+            self._dt, self._decay, self._carry = dt, decay, h * keep * (1.0 - decay) / (1.0 - keep)
+        return self._decay, self._carry
 
     def applied_rate(self, tilt_change_rad: list[float], dt: float) -> list[float]:
         """The constant rate that moved the servos by `tilt_change_rad` in `dt`, from the
         model's velocity at its start; advances the model's velocity to the tick's end."""
-        steps = max(1, round(dt / self.step_s))
-        h = dt / steps
-        keep = 1.0 / (1.0 + h * self.kv_nms / self.inertia_kgm2)   # each step keeps this share of the rate error
-        decay = keep ** steps
-        carry = h * keep * (1.0 - decay) / (1.0 - keep)             # the angle a unit rate error adds in dt
-        rate = [(change - v * carry) / (dt - carry) for change, v in zip(tilt_change_rad, self.velocity)]
+        decay, carry = self._coefficients(dt)
+        span = dt - carry
+        rate = [(change - v * carry) / span for change, v in zip(tilt_change_rad, self.velocity)]
         self.velocity = [r + (v - r) * decay for r, v in zip(rate, self.velocity)]
         return rate
 
@@ -89,6 +98,7 @@ class ActuatorHealth:
         self._previous_rate = None
         self._servo_ticks = [collections.deque(maxlen=SERVO_WINDOW) for _ in ROTORS]
         self._servo_ignored = [0] * len(ROTORS)    # the True ticks in each window, kept as they come and go
+        self._lag_dt, self._lag = None, 0.0        # the motor lag's share of a tick, for the tick length last seen
 
     def update(self, command: ActuatorCommand, state: VehicleState, dt: float, *, armed: bool,
                airborne: bool) -> list[Finding]:
@@ -98,8 +108,9 @@ class ActuatorHealth:
         if self._servo is not None:
             findings += self._servos(command, state, dt, airborne)
         p = self.params
-        lag = 1.0 - math.exp(-dt / p.motor_time_constant_s)  # the simulator's exact first-order lag
-        low, high = p.thrust_min_n, p.thrust_max_n
+        if dt != self._lag_dt:
+            self._lag_dt, self._lag = dt, 1.0 - math.exp(-dt / p.motor_time_constant_s)  # the simulator's exact first-order lag
+        lag, low, high = self._lag, p.thrust_min_n, p.thrust_max_n
         self.expected = [e + lag * (min(max(t, low), high) - e) for e, t in zip(self.expected, command.thrust_n.tolist())]
         return findings
 
@@ -132,33 +143,46 @@ class ActuatorHealth:
             ran = self._servo.applied_rate([t - s for t, s in zip(tilt, sent_tilt)], dt)
             if airborne and self._previous_rate is not None:
                 change = [abs(r - q) for r, q in zip(sent_rate, self._previous_rate)]
-                excited = [c > SERVO_EXCITATION_RADS for c in change]
-                ignored = [abs(a - r) > 0.5 * c for a, r, c in zip(ran, sent_rate, change)]
-                for i in range(4):
-                    if not excited[i]:
-                        continue
-                    others = [j for j in range(4) if j != i and excited[j]]
-                    if others and all(ignored[j] for j in others):
-                        continue  # every servo kept its old rate: the frame was late, not the servo
-                    ticks = self._servo_ticks[i]
-                    if len(ticks) == SERVO_WINDOW:
-                        self._servo_ignored[i] -= ticks[0]
-                    ticks.append(ignored[i])
-                    self._servo_ignored[i] += ignored[i]
-                shares = [count / SERVO_WINDOW if len(ticks) == SERVO_WINDOW else None
-                          for count, ticks in zip(self._servo_ignored, self._servo_ticks)]
-                judged = [x for x in shares if x is not None]
-                baseline = 2.0 * min(judged) + 0.1 if judged else 1.0  # what the model's errors explain
-                for i, share in enumerate(shares):
-                    if share is not None and not self.servo_faulty[i] and share > max(SERVO_IGNORED_SHARE, baseline):
-                        self.servo_faulty[i] = True
-                        findings.append(Finding(f"tilt servo {ROTORS[i]}", f"tilt servo {ROTORS[i]} ignores "
-                                                f"{share:.0%} of its rate commands", can_fly_on=True))
+                excited = [i for i, c in enumerate(change) if c > SERVO_EXCITATION_RADS]
+                if excited:
+                    ignored = [abs(a - r) > 0.5 * c for a, r, c in zip(ran, sent_rate, change)]
+                    self._count_servo_ticks(excited, ignored)
+                    findings += self._faulty_servos()
             self._previous_rate = sent_rate
-        # The rate the simulator will run: limited by the servo and by its end stops.
-        limit, rate = p.tilt_rate_max_rads, []
-        for r, t in zip(command.tilt_rate_rads.tolist(), tilt):
-            lower, upper = p.servo_end_stops(t, dt)
-            rate.append(min(max(min(max(r, -limit), limit), lower), upper))
+        # The rate the simulator will run: limited by the servo and by its end stops
+        # (VehicleParams.servo_end_stops, written out: four calls a tick were a tenth of this check).
+        limit, stop = p.tilt_rate_max_rads, p.tilt_range_rad
+        rate = [min(max(min(max(r, -limit), limit), (-stop - t) / dt), (stop - t) / dt)
+                for r, t in zip(command.tilt_rate_rads.tolist(), tilt)]
         self._sent = (tilt, rate)
+        return findings
+
+    def _count_servo_ticks(self, excited: list[int], ignored: list[bool]) -> None:
+        """Each excited servo's tick into its window, unless every other excited servo also kept
+        its old rate: then the frame was late, not the servo."""
+        others = len(excited) - 1
+        ignoring = sum(ignored[j] for j in excited)
+        for i in excited:
+            if others and ignoring - ignored[i] == others:
+                continue
+            ticks = self._servo_ticks[i]
+            if len(ticks) == SERVO_WINDOW:
+                self._servo_ignored[i] -= ticks[0]
+            ticks.append(ignored[i])
+            self._servo_ignored[i] += ignored[i]
+
+    def _faulty_servos(self) -> list[Finding]:
+        """Servos newly found faulty: their full window ignores more than the model's errors explain."""
+        shares = [count / SERVO_WINDOW if len(ticks) == SERVO_WINDOW else None
+                  for count, ticks in zip(self._servo_ignored, self._servo_ticks)]
+        judged = [x for x in shares if x is not None]
+        if not judged:
+            return []
+        baseline = 2.0 * min(judged) + 0.1   # what the model's errors explain
+        findings = []
+        for i, share in enumerate(shares):
+            if share is not None and not self.servo_faulty[i] and share > max(SERVO_IGNORED_SHARE, baseline):
+                self.servo_faulty[i] = True
+                findings.append(Finding(f"tilt servo {ROTORS[i]}", f"tilt servo {ROTORS[i]} ignores "
+                                        f"{share:.0%} of its rate commands", can_fly_on=True))
         return findings
