@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from autopilot.control import make_controller
-from autopilot.health import ActuatorHealth
+from autopilot.health import ActuatorHealth, ServoModel
 from learn.task import HoverTask, sample_initial_state
 from sitl.faults import FaultConfig
 from sitl.physics import VehicleBatch
@@ -57,3 +57,15 @@ def test_a_motor_without_control_margin_is_told_apart_from_a_weak_one():
     failing = fly_and_watch(motor_scale=(1.0, 1.0, 0.25, 1.0), seconds=1.0)
     assert [(f.actuator, f.can_fly_on) for f in weak] == [("motor left", True)]
     assert [(f.actuator, f.can_fly_on) for f in failing] == [("motor back", False)]
+
+
+def test_the_servo_model_recovers_a_rate_the_same_whatever_tick_lengths_came_before():
+    """A tick of another length (a late frame in real time) uses its own constants, and the next
+    ordinary tick its own again: the rates are those of a model that never saw the others."""
+    change = [0.003, -0.002, 0.0, 0.0011]
+    for dt in (0.01, 0.02, 0.013, 0.01):
+        seasoned = ServoModel(TILT)
+        for earlier in (0.01, 0.02, 0.005):
+            seasoned.applied_rate([0.0] * 4, earlier)
+        seasoned.velocity = [0.0] * 4
+        assert seasoned.applied_rate(change, dt) == ServoModel(TILT).applied_rate(change, dt)
