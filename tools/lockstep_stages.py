@@ -12,9 +12,12 @@ around each: about a microsecond added to each stage). A tick is then
 and the simulator's half (decode, step, encode the next frame) runs while the autopilot is
 in its after-tick and its wait. When the wait is short beside the rest, the autopilot's own
 CPU time bounds the rate; where the after-tick's slow ticks (telemetry, a log chunk) outlast
-the simulator's half, the next frame waits for them. The wait also holds the loop's own
-bookkeeping between an after-tick and the next control (a few microseconds). Means of each
-stage per tick, then the medians over the repeats; the first 200 ticks (start-up) are left out.
+the simulator's half, the next frame waits for them. The wait splits into the loop's own
+bookkeeping between an after-tick and the next control, and the time spent polling a socket
+with no frame on it yet: the autopilot's idle. Beside them, the simulator's side: how long it
+waits for each answer after sending its frame (p50 of its own summary), so the share of the
+tick it computes. Means of each stage per tick, then the medians over the repeats; the first
+200 ticks (start-up) are left out.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.process import AutopilotOptions, AutopilotProcess
+from sitl.summary import SimSummary
 from vectorpilot.vehicle import load_vehicle
 from vectorpilot_cli.harness import end_simulator, free_port
 
@@ -50,15 +54,16 @@ def _timed(function, starts: list[float], durations: list[float]):
 
 def fly(vehicle: str, seconds: float, log: bool, folder: Path) -> dict[str, float]:
     """Mean microseconds per tick of each stage, the after-tick's p50 and p90, and the ticks per second."""
-    port = free_port()
+    port, sim_summary = free_port(), folder / "sitl_summary.json"
     sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--port", str(port), "--duration",
-                             str(seconds)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             str(seconds), "--summary", str(sim_summary)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     options = AutopilotOptions(log_path=str(folder / "stages.mcap") if log else None, state_dir=str(folder), sim_port=port,
                                gcs_bind=("127.0.0.1", 0), gcs_targets=[("127.0.0.1", free_port())], frame_timeout_s=1.0)
     pilot = AutopilotProcess(load_vehicle(vehicle), options)
     pilot.core.scripted_hover = np.array([0.0, 0.0, 1.0])
-    times = {stage: ([], []) for stage in ("parse", "control", "send", "after")}   # (starts, durations)
+    times = {stage: ([], []) for stage in ("poll", "parse", "control", "send", "after")}   # (starts, durations)
     sim, core = pilot.sim, pilot.core
+    sim.poll_frame = _timed(sim.poll_frame, *times["poll"])
     sim._parse = _timed(sim._parse, *times["parse"])
     core.control = _timed(core.control, *times["control"])
     sim.send = _timed(sim.send, *times["send"])
@@ -78,13 +83,17 @@ def fly(vehicle: str, seconds: float, log: bool, folder: Path) -> dict[str, floa
     next_control = starts["control"][WARM_UP_TICKS + 1:WARM_UP_TICKS + 1 + ticks]
     parse_in = (starts["parse"] >= after_end[0]) & (starts["parse"] < next_control[-1])
     parse = durations["parse"][parse_in].sum() / ticks
-    means = {"wait for the frame": (next_control - after_end).mean() - parse, "parse the frame": parse,
+    poll_in = (starts["poll"] >= after_end[0]) & (starts["poll"] < next_control[-1])
+    idle = durations["poll"][poll_in].sum() / ticks - parse   # polling before the frame came
+    answer = SimSummary.read(folder / "sitl_summary.json").answer_delay
+    means = {"wait for the frame": (next_control - after_end).mean() - parse, "idle": idle, "parse the frame": parse,
              "control": durations["control"][kept].mean(), "send the command": durations["send"][kept].mean(),
              "after-tick": durations["after"][kept].mean()}
     after = durations["after"][kept] * 1e6
     return {**{stage: value * 1e6 for stage, value in means.items()},
             "ticks/s": (ticks - 1) / (next_control[-1] - next_control[0]),
-            "after-tick p50": float(np.percentile(after, 50)), "after-tick p90": float(np.percentile(after, 90))}
+            "after-tick p50": float(np.percentile(after, 50)), "after-tick p90": float(np.percentile(after, 90)),
+            "simulator waits p50": answer["p50_ms"] * 1e3}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,9 +111,14 @@ def main(argv: list[str] | None = None) -> int:
           f"(means; medians of {args.repeats} runs of {args.seconds:g} s)")
     for stage in STAGES:
         print(f"  {stage:<22} {median[stage]:7.1f}")
-    print(f"  {'tick':<22} {sum(median[s] for s in STAGES):7.1f}   ({median['ticks/s']:,.0f} ticks/s)")
+        if stage == STAGES[0]:
+            print(f"    {'of which idle':<20} {median['idle']:7.1f}   (polling before the frame came; the rest is the loop's bookkeeping)")
+    tick = sum(median[s] for s in STAGES)
+    print(f"  {'tick':<22} {tick:7.1f}   ({median['ticks/s']:,.0f} ticks/s)")
     print(f"  after-tick p50 {median['after-tick p50']:.1f}, p90 {median['after-tick p90']:.1f}; "
-          f"the autopilot busy {busy:.0%} of the tick")
+          f"the autopilot busy {busy:.0%} of the tick, idle {median['idle'] / tick:.0%}")
+    waits = median["simulator waits p50"]
+    print(f"  the simulator waits p50 {waits:.0f} us for each answer: it computes about {max(tick - waits, 0.0) / tick:.0%} of the tick")
     return 0
 
 
