@@ -128,6 +128,24 @@ def test_numpy_actor_matches_torch_within_1e_5(actor_cls, tmp_path):
     np.testing.assert_array_equal(got[0], numpy_actor(actor)(obs[0]))
 
 
+@pytest.mark.parametrize("vehicle", ["quadcopter", "tiltrotor"])
+@pytest.mark.parametrize("policy", ["shipped", "paper"])
+def test_one_observation_gets_the_doubles_of_the_general_path_and_keeps_them(vehicle, policy):
+    """The per-tick path (buffers kept between calls) computes what the general one does, bit for
+    bit, on any input; and an action handed out is not overwritten by the next call."""
+    from autopilot.control.policy import paper_policy, shipped_policy
+
+    actor = NumpyActor.load(shipped_policy(vehicle) if policy == "shipped" else paper_policy(vehicle))
+    rng = np.random.default_rng(7)
+    obs = rng.normal(size=(3000, actor.obs_dim)) * rng.choice([1e-3, 1.0, 30.0, 1e4], size=(3000, 1))
+    obs[1, 2], obs[2, 0], obs[3] = np.nan, -np.inf, -0.0
+    kept = actor(obs[0])
+    first = kept.copy()
+    for o in obs:
+        assert actor(o).tobytes() == actor(o.tolist()).tobytes()   # a list takes the general path
+    assert kept.tobytes() == first.tobytes()
+
+
 def test_policy_controller_rejects_a_policy_for_the_other_vehicle(tmp_path):
     path = export_policy(QuadActor(), tmp_path / "quad.npz")
     with pytest.raises(PolicyError, match="drives 4 actuators, the tiltrotor has 8"):

@@ -135,6 +135,8 @@ class NumpyActor:
         if architecture == "mlp":
             self._check_chain()
         self.act_dim = self._w[f"{layers[-1]}.weight"].shape[0]
+        self._layers = tuple((self._w[f"{layer}.weight"], self._w[f"{layer}.bias"]) for layer in layers)
+        self._buffers = _Buffers(self) if architecture in _LAYERS else None
 
     def _check_chain(self) -> None:
         width = self.obs_dim
@@ -182,6 +184,9 @@ class NumpyActor:
             raise PolicyError(f"{path}: {exc}") from None
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        b = self._buffers
+        if b is not None and type(obs) is np.ndarray and obs.shape == b.x.shape and obs.dtype == np.float64:
+            return self._one(obs, b)
         w = self._w
         x = (np.asarray(obs, dtype=np.float64) - self.mean) * self.inv_scale
         if self.architecture == "quadcopter":
@@ -196,12 +201,52 @@ class NumpyActor:
             return self._mlp(x)
         return np.tanh(w["out.weight"] @ h + w["out.bias"])
 
+    def _one(self, obs: np.ndarray, b: "_Buffers") -> np.ndarray:
+        """One observation, through buffers kept between calls: the operations of the general path
+        in the same order on the same doubles (bit-identical, which a test checks), without
+        allocating an array per step or concatenating the tilt-rotor's two branches (M1's input
+        is one buffer the two write into). The autopilot calls this at every tick."""
+        x, layers = b.x, self._layers
+        np.subtract(obs, self.mean, out=x)
+        np.multiply(x, self.inv_scale, out=x)
+        if self.architecture == "quadcopter":
+            (w1, b1), (w2, b2), (wo, bo) = layers
+            h1, h2 = b.hidden
+            np.tanh(np.add(np.dot(w1, x, out=h1), b1, out=h1), out=h1)
+            np.tanh(np.add(np.dot(w2, h1, out=h2), b2, out=h2), out=h2)
+            last = h2
+        else:
+            (w1, b1), (w2, b2), (wt, bt), (wm, bm), (wo, bo) = layers
+            h1, joined, base, tilt, h = b.hidden
+            np.tanh(np.add(np.dot(w1, b.x_base, out=h1), b1, out=h1), out=h1)
+            np.tanh(np.add(np.dot(w2, h1, out=base), b2, out=base), out=base)
+            np.tanh(np.add(np.dot(wt, b.x_tilt, out=tilt), bt, out=tilt), out=tilt)
+            np.tanh(np.add(np.dot(wm, joined, out=h), bm, out=h), out=h)
+            last = h
+        out = np.dot(wo, last, out=b.out)
+        return np.tanh(np.add(out, bo, out=out))
+
     def _mlp(self, x: np.ndarray) -> np.ndarray:
         w, act = self._w, ACTIVATIONS[self.activation]
         for layer in self.layers[:-1]:
             x = act(w[f"{layer}.weight"] @ x + w[f"{layer}.bias"])
         out = w[f"{self.layers[-1]}.weight"] @ x + w[f"{self.layers[-1]}.bias"]
         return np.tanh(out) if self.squash == "tanh" else np.clip(out, -1.0, 1.0)
+
+
+class _Buffers:
+    """An actor's working arrays for one observation at a time (`NumpyActor._one`)."""
+
+    def __init__(self, actor: NumpyActor):
+        width = [weight.shape[0] for weight, _ in actor._layers]
+        self.x = np.empty(actor.obs_dim)
+        self.x_base, self.x_tilt = self.x[:actor.base_dim], self.x[actor.base_dim:]
+        self.out = np.empty(actor.act_dim)
+        if actor.architecture == "quadcopter":
+            self.hidden = (np.empty(width[0]), np.empty(width[1]))
+        else:   # a1, then a2 and t1 side by side in M1's input, then m1
+            joined = np.empty(width[1] + width[2])
+            self.hidden = (np.empty(width[0]), joined, joined[:width[1]], joined[width[1]:], np.empty(width[3]))
 
 
 class OnnxActor:
