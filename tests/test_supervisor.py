@@ -62,7 +62,7 @@ def test_a_policy_whose_own_output_is_not_finite_hands_over_to_the_pid_and_the_f
     """Not injected: the network itself gives NaN (an ONNX graph can, whatever its file checks)."""
     sup = supervisor()
     run(sup, 100)
-    sup.policy.actor._w["out.bias"] = np.full(PARAMS.n_actuators, np.nan)
+    sup.policy.actor._w["out.bias"][:] = np.nan   # the running network's own bias, in place
     decision = sup.update(hovering(), SETPOINT, DT, 0.0)
     assert decision.controller == PID and decision.switched
     assert decision.reason == "policy output not finite"
