@@ -200,14 +200,15 @@ _FROM_WIRE = _conversion(ned_to_enu, 4, ned_to_enu, frd_to_flu, 8, frd_to_flu, f
 
 def _frame(parts: dict, has_tilt: bool) -> SensorFrame:
     odometry = parts["ODOMETRY"]
-    # one array and one finiteness check for the whole frame (this runs at every tick)
-    values = np.array(odometry[_ODOMETRY_MOTION] + parts["ACTUATOR_OUTPUT_STATUS"][_ACTUATORS_USED]
-                      + parts["HIL_SENSOR"][_SENSOR_USED], dtype=np.float64)
-    if not np.isfinite(values).all():
+    # one array and one finiteness check for the whole frame (this runs at every tick; the check on
+    # the decoded floats, before the array, costs a third of numpy's on it)
+    raw = odometry[_ODOMETRY_MOTION] + parts["ACTUATOR_OUTPUT_STATUS"][_ACTUATORS_USED] + parts["HIL_SENSOR"][_SENSOR_USED]
+    values = np.array(raw, dtype=np.float64)
+    if not all(map(math.isfinite, raw)):
         bad = next(name for name, part in _FRAME_FIELDS if not np.isfinite(values[part]).all())
         raise SimLinkError(f"{bad} has non-finite values")
     quat = values[_QUATERNION]
-    norm = math.sqrt(float(quat @ quat))
+    norm = math.sqrt(float(np.dot(quat, quat)))   # np.dot: `@`'s dot product, without matmul's dispatch
     if not 0.9 < norm < 1.1:
         raise SimLinkError(f"ODOMETRY.q is not a unit quaternion (norm {norm:.3f})")
     source, sign = _FROM_WIRE
