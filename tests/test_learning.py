@@ -1,7 +1,9 @@
 """PPO, the paper's networks, developmental transfer and the numpy runtime actor."""
 
+import copy
 import csv
 import dataclasses
+import pickle
 import subprocess
 import sys
 
@@ -144,6 +146,8 @@ def test_one_observation_gets_the_doubles_of_the_general_path_and_keeps_them(veh
     for o in obs:
         assert actor(o).tobytes() == actor(o.tolist()).tobytes()   # a list takes the general path
     assert kept.tobytes() == first.tobytes()
+    for copied in (pickle.loads(pickle.dumps(actor)), copy.deepcopy(actor)):   # as a worker gets it
+        assert all(copied(o).tobytes() == actor(o).tobytes() for o in obs[:100])
 
 
 def test_policy_controller_rejects_a_policy_for_the_other_vehicle(tmp_path):

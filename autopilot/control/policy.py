@@ -135,8 +135,21 @@ class NumpyActor:
         if architecture == "mlp":
             self._check_chain()
         self.act_dim = self._w[f"{layers[-1]}.weight"].shape[0]
-        self._layers = tuple((self._w[f"{layer}.weight"], self._w[f"{layer}.bias"]) for layer in layers)
-        self._buffers = _Buffers(self) if architecture in _LAYERS else None
+        self._prepare()
+
+    def _prepare(self) -> None:
+        """The layers in order and the one-observation buffers, built from the weights."""
+        self._layers = tuple((self._w[f"{layer}.weight"], self._w[f"{layer}.bias"]) for layer in self.layers)
+        self._buffers = _Buffers(self) if self.architecture in _LAYERS else None
+
+    # A copy (pickled to a worker, deep-copied) builds its own buffers: pickle would copy each view of
+    # one buffer into an array of its own, and the layers would then read what no layer wrote.
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in ("_layers", "_buffers")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._prepare()
 
     def _check_chain(self) -> None:
         width = self.obs_dim
