@@ -23,6 +23,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Callable
 
 import mujoco
 import numpy as np
@@ -37,10 +38,13 @@ from vectorpilot_cli.harness import free_port
 STAGES = ("sim: frame, encode, send", "autopilot: receive, parse frame", "autopilot: control", "autopilot: encode, send command",
           "sim: receive, decode command", "sim: step", "autopilot: record, log, telemetry")
 CRITICAL = STAGES[:6]
+WARM_UP_TICKS = 100
 
 
-def fly(vehicle: str, estimator: str, ticks: int, log: bool, folder: Path) -> dict[str, float]:
-    """Mean microseconds of CPU per tick of each stage over `ticks` ticks (after a second of warm-up)."""
+def fly(vehicle: str, estimator: str, ticks: int, log: bool, folder: Path,
+        on_measuring: Callable[[], None] | None = None) -> dict[str, float]:
+    """Mean microseconds of CPU per tick of each stage over `ticks` ticks (after a second of warm-up;
+    `on_measuring` is called as the measured ticks begin)."""
     params = load_vehicle(vehicle)
     server = SimServer(SimWorld(params), port=0)
     options = AutopilotOptions(estimator=estimator, log_path=str(folder / "tick_budget.mcap") if log else None,
@@ -54,7 +58,9 @@ def fly(vehicle: str, estimator: str, ticks: int, log: bool, folder: Path) -> di
         pilot.sim.hello()
         if not server._receive(1.0) and server.peer is None:
             raise RuntimeError("the simulator did not hear the autopilot's hello")
-        for tick in range(ticks + 100):
+        for tick in range(ticks + WARM_UP_TICKS):
+            if tick == WARM_UP_TICKS and on_measuring is not None:
+                on_measuring()
             t0 = clock()
             server._send_frame()
             t1 = clock()
@@ -71,7 +77,7 @@ def fly(vehicle: str, estimator: str, ticks: int, log: bool, folder: Path) -> di
             t6 = clock()
             pilot._after_tick(control, frame.state.time_s)
             t7 = clock()
-            if tick >= 100:
+            if tick >= WARM_UP_TICKS:
                 for stage, start, end in zip(STAGES, (t0, t1, t2, t3, t4, t5, t6), (t1, t2, t3, t4, t5, t6, t7)):
                     totals[stage] += end - start
     finally:
@@ -82,12 +88,9 @@ def fly(vehicle: str, estimator: str, ticks: int, log: bool, folder: Path) -> di
     return {stage: total / ticks * 1e6 for stage, total in totals.items()}
 
 
-def floors(vehicle: str, calls: int = 5000) -> dict[str, float]:
-    """Microseconds of the work no Python around it can avoid."""
-    from autopilot.control.policy import load_actor, shipped_policy
-
-    params = load_vehicle(vehicle)
-    world = SimWorld(params)
+def mj_step_us(vehicle: str, calls: int = 5000) -> tuple[float, int]:
+    """CPU microseconds of `mujoco.mj_step` for one control period in the air, and its substeps."""
+    world = SimWorld(load_vehicle(vehicle))
     model = world.vehicle.model
     data = mujoco.MjData(model)
     data.qpos[2] = 2.0   # in the air, as in the hover
@@ -95,7 +98,15 @@ def floors(vehicle: str, calls: int = 5000) -> dict[str, float]:
     start = time.thread_time()
     for _ in range(calls):
         mujoco.mj_step(model, data, nstep=substeps)
-    mj = (time.thread_time() - start) / calls * 1e6
+    return (time.thread_time() - start) / calls * 1e6, substeps
+
+
+def floors(vehicle: str, calls: int = 5000) -> dict[str, float]:
+    """Microseconds of the work no Python around it can avoid."""
+    from autopilot.control.policy import load_actor, shipped_policy
+
+    params = load_vehicle(vehicle)
+    mj, substeps = mj_step_us(vehicle, calls)
     actor = load_actor(shipped_policy(params.kind))
     obs = np.zeros(actor.inv_scale.shape, dtype=np.float64) if hasattr(actor, "inv_scale") else None
     policy = float("nan")

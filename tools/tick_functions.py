@@ -7,7 +7,7 @@ A function timed warm, alone in a loop, costs a half to a third of what it costs
 where the rest of the tick has evicted its code and data from the caches; a change that is
 faster warm can be no faster there. This flies `tools/tick_budget.py`'s in-process lockstep
 (both processes' code back to back in one process, the real sim-link bytes over loopback UDP,
-a real MCAP log) with a wrapper around each function of `TIMED` (about 0.3 us each, nested
+a real MCAP log, its warm-up left out) with a wrapper around each function of `TIMED` (about 0.3 us each, nested
 ones included in their callers), and prints the microseconds of CPU time per tick each took,
 inclusive of what it calls. Each checkout runs in its own process (its modules on
 PYTHONPATH), the checkouts alternating in every repeat, the order turning; figures are medians
@@ -29,6 +29,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import tick_budget   # this folder's: its in-process lockstep flight and its mj_step floor
 
 # (module, attribute path, label): the first half of the autopilot, the simulator's half, the after-tick
 TIMED = (
@@ -56,7 +58,6 @@ TIMED = (
     ("autopilot.log_writer", "FlightLog.tick", "  log"),
     ("autopilot.ground_service", "GroundService.send_telemetry", "  telemetry"),
 )
-WARM_UP_TICKS = 300
 REFERENCE = "reference: one mj_step, warm"
 
 
@@ -83,62 +84,11 @@ def _wrap(totals: collections.Counter, module_name: str, path: str, label: str) 
 
 def measure(vehicle: str, ticks: int) -> dict[str, float]:
     """One flight in this process: microseconds of CPU per tick of each function of TIMED."""
-    import numpy as np
-
-    from autopilot.process import AutopilotOptions, AutopilotProcess
-    from sitl.server import SimServer
-    from sitl.world import SimWorld
-    from vectorpilot.vehicle import load_vehicle
-    from vectorpilot_cli.harness import free_port
-
     totals: collections.Counter = collections.Counter()
     present = [label for module, path, label in TIMED if _wrap(totals, module, path, label)]
-    params = load_vehicle(vehicle)
     with tempfile.TemporaryDirectory() as folder:
-        server = SimServer(SimWorld(params), port=0)
-        options = AutopilotOptions(log_path=str(Path(folder) / "tick_functions.mcap"), state_dir=folder,
-                                   sim_port=server.address[1], gcs_bind=("127.0.0.1", 0),
-                                   gcs_targets=[("127.0.0.1", free_port())])
-        pilot = AutopilotProcess(params, options)
-        pilot.core.scripted_hover = np.array([0.0, 0.0, 2.0])
-        try:
-            pilot.sim.hello()
-            if not server._receive(1.0) and server.peer is None:
-                raise RuntimeError("the simulator did not hear the autopilot's hello")
-            for tick in range(WARM_UP_TICKS + ticks):
-                if tick == WARM_UP_TICKS:
-                    totals.clear()
-                server._send_frame()
-                frame = pilot.sim.poll_frame(0.1, drain=False)
-                control = pilot.core.control(frame, pilot.sim.gps)
-                pilot.sim.send(frame.time_usec, control.command, pilot.core.armed)
-                if not server._receive(1.0):
-                    raise RuntimeError(f"tick {tick}: the command did not reach the simulator")
-                server._step()
-                pilot._after_tick(control, frame.state.time_s)
-        finally:
-            pilot.close()
-            server.close()
-    if pilot.core.controller != "policy":
-        raise RuntimeError(f"the policy was not flying at the end: {pilot.core.controller} ({pilot.core.reason})")
-    return {**{label: totals[label] / ticks * 1e6 for label in present}, REFERENCE: _mj_step_us(vehicle)}
-
-
-def _mj_step_us(vehicle: str, calls: int = 5000) -> float:
-    """CPU microseconds of one `mujoco.mj_step` of the vehicle, in the same process just after
-    the flight: the machine's speed of the moment, which `--relative` divides out."""
-    import mujoco
-
-    from sitl.model import build_model
-    from vectorpilot.vehicle import load_vehicle
-
-    model = build_model(load_vehicle(vehicle))
-    data = mujoco.MjData(model)
-    data.qpos[2] = 2.0
-    start = time.thread_time()
-    for _ in range(calls):
-        mujoco.mj_step(model, data)
-    return (time.thread_time() - start) / calls * 1e6
+        tick_budget.fly(vehicle, "truth", ticks, True, Path(folder), on_measuring=totals.clear)
+    return {**{label: totals[label] / ticks * 1e6 for label in present}, REFERENCE: tick_budget.mj_step_us(vehicle)[0]}
 
 
 def run_checkout(checkout: Path, vehicle: str, ticks: int) -> dict[str, float]:
