@@ -85,7 +85,7 @@ def fly(vehicle: str, seconds: float, log: bool, folder: Path) -> dict[str, floa
     parse = durations["parse"][parse_in].sum() / ticks
     poll_in = (starts["poll"] >= after_end[0]) & (starts["poll"] < next_control[-1])
     idle = durations["poll"][poll_in].sum() / ticks - parse   # polling before the frame came
-    answer = SimSummary.read(folder / "sitl_summary.json").answer_delay
+    answer = SimSummary.read(sim_summary).answer_delay
     means = {"wait for the frame": (next_control - after_end).mean() - parse, "idle": idle, "parse the frame": parse,
              "control": durations["control"][kept].mean(), "send the command": durations["send"][kept].mean(),
              "after-tick": durations["after"][kept].mean()}
