@@ -149,11 +149,11 @@ class ActuatorHealth:
                     self._count_servo_ticks(excited, ignored)
                     findings += self._faulty_servos()
             self._previous_rate = sent_rate
-        # The rate the simulator will run: limited by the servo and by its end stops
-        # (VehicleParams.servo_end_stops, written out: four calls a tick were a tenth of this check).
-        limit, stop = p.tilt_rate_max_rads, p.tilt_range_rad
-        rate = [min(max(min(max(r, -limit), limit), (-stop - t) / dt), (stop - t) / dt)
-                for r, t in zip(command.tilt_rate_rads.tolist(), tilt)]
+        # The rate the simulator will run: limited by the servo and by its end stops.
+        limit, rate = p.tilt_rate_max_rads, []
+        for r, t in zip(command.tilt_rate_rads.tolist(), tilt):
+            lower, upper = p.servo_end_stops(t, dt)
+            rate.append(min(max(min(max(r, -limit), limit), lower), upper))
         self._sent = (tilt, rate)
         return findings
 
